@@ -1,0 +1,36 @@
+"""The blocks of l1fmu, by the name a scenario or ``l1fmu export`` uses for them."""
+
+from __future__ import annotations
+
+from importlib import import_module
+
+from .base import Component, ScalarVariable, Variable
+
+_REGISTRY = {
+    "reference_1": ("signals", "Reference1"),
+    "reference_6": ("signals", "Reference6"),
+    "disturbance_1": ("signals", "Disturbance1"),
+    "disturbance_6": ("signals", "Disturbance6"),
+}
+
+
+def names() -> list[str]:
+    """Names of every registered component type."""
+    return list(_REGISTRY)
+
+
+def get(name: str) -> type[Component]:
+    """Component class registered under ``name``; raises ``KeyError`` with the known names."""
+    try:
+        module, cls = _REGISTRY[name]
+    except KeyError:
+        raise KeyError(f"unknown component type '{name}' (known: {', '.join(_REGISTRY)})") from None
+    return getattr(import_module(f"{__name__}.{module}"), cls)
+
+
+def create(name: str, **parameters: object) -> Component:
+    """Instantiate the component type ``name`` with the given parameters."""
+    return get(name)(**parameters)
+
+
+__all__ = ["Component", "ScalarVariable", "Variable", "create", "get", "names"]

@@ -1,0 +1,411 @@
+"""The component description every block of l1fmu is written against.
+
+A component declares its variables (parameters, inputs, outputs) with units, start values and
+FMI-style structured names, keeps all of its numeric state in two arrays, and advances with
+``step(t, h)``: inputs are held constant over the step (zero-order hold, as FMI co-simulation
+does) and the component integrates internally, usually with fixed RK4 sub-steps.
+
+The same description is used unchanged by the in-process backend of the master and by the
+pythonfmu adapter that turns a component into an FMU.
+"""
+
+from __future__ import annotations
+
+import difflib
+import math
+from dataclasses import dataclass, field
+from typing import ClassVar, Iterator, Literal
+
+import numpy as np
+
+from ..errors import ParameterError
+
+Causality = Literal["parameter", "input", "output"]
+Variability = Literal["fixed", "tunable", "continuous", "discrete"]
+VarType = Literal["Real", "Integer", "Boolean", "String"]
+
+
+@dataclass(frozen=True)
+class Variable:
+    """A named variable of a component: a scalar, a vector or a matrix of scalars.
+
+    Parameters
+    ----------
+    name : str
+        Base name, e.g. ``"tau"``. Elements are named ``tau[1]`` ... ``tau[n]`` (FMI structured
+        naming, 1-based) or ``m[i,j]`` for a matrix (row-major).
+    causality : {"parameter", "input", "output"}
+    unit : str or tuple of str
+        SI unit symbol (``"N"``, ``"m/s"``, ``"rad"``), empty for dimensionless; a tuple gives
+        one unit per element (``eta``: m, m, m, rad, rad, rad).
+    start : float, int, bool, str or sequence
+        Start value; a scalar start is broadcast to every element.
+    shape : tuple of int
+        ``()`` for a scalar, ``(n,)`` for a vector, ``(n, m)`` for a matrix.
+    type : {"Real", "Integer", "Boolean", "String"}
+        Only Real variables may be vectors or matrices.
+    description : str
+        One line for the FMU's modelDescription and the documentation.
+    variability : {"fixed", "tunable", "continuous", "discrete"}, optional
+        Defaults to ``fixed`` for parameters and ``continuous`` otherwise. Tunable parameters may
+        change between steps (timed events); fixed ones only before initialisation.
+    choices : tuple of str
+        Allowed values of a String parameter.
+    min, max : float, optional
+        Bounds of a Real or Integer value, checked when set.
+    """
+
+    name: str
+    causality: Causality
+    unit: str | tuple[str, ...] = ""
+    start: object = 0.0
+    shape: tuple[int, ...] = ()
+    type: VarType = "Real"
+    description: str = ""
+    variability: Variability | None = None
+    choices: tuple[str, ...] = ()
+    min: float | None = None
+    max: float | None = None
+
+    def __post_init__(self) -> None:
+        if self.variability is None:
+            object.__setattr__(self, "variability",
+                               "fixed" if self.causality == "parameter" else "continuous")
+        if self.type != "Real" and self.shape:
+            raise TypeError(f"{self.name}: only Real variables may be arrays")
+
+    @property
+    def size(self) -> int:
+        """Number of scalar elements."""
+        return int(np.prod(self.shape)) if self.shape else 1
+
+    def element_names(self) -> list[str]:
+        """Structured names of the scalar elements, row-major."""
+        if not self.shape:
+            return [self.name]
+        if len(self.shape) == 1:
+            return [f"{self.name}[{i + 1}]" for i in range(self.shape[0])]
+        rows, cols = self.shape
+        return [f"{self.name}[{i + 1},{j + 1}]" for i in range(rows) for j in range(cols)]
+
+    def element_unit(self, index: int) -> str:
+        """Unit of element ``index`` (row-major)."""
+        return self.unit if isinstance(self.unit, str) else self.unit[index]
+
+    def start_values(self) -> list:
+        """Start value of every element."""
+        if self.type != "Real":
+            return [self.start]
+        arr = np.broadcast_to(np.asarray(self.start, dtype=float), self.shape or (1,))
+        return [float(v) for v in np.ravel(arr)]
+
+
+@dataclass(frozen=True)
+class ScalarVariable:
+    """One scalar element as FMI sees it.
+
+    Attributes
+    ----------
+    name : str
+        Structured name (``tau[2]``).
+    variable : Variable
+        The declaration it belongs to.
+    index : int
+        Element index within the declaration (row-major).
+    value_reference : int
+        FMI value reference, unique per type.
+    offset : int
+        Position in the component's ``values`` array (Real only, else -1).
+    """
+
+    name: str
+    variable: Variable
+    index: int
+    value_reference: int
+    offset: int
+
+    @property
+    def unit(self) -> str:
+        """Unit of this element."""
+        return self.variable.element_unit(self.index)
+
+
+@dataclass
+class _Layout:
+    """Name lookup tables built once per component class."""
+
+    variables: dict[str, Variable]
+    slices: dict[str, slice]
+    scalars: list[ScalarVariable]
+    by_name: dict[str, ScalarVariable]
+    n_real: int
+    inputs_slices: list[slice] = field(default_factory=list)
+
+
+class Component:
+    """Base class of every l1fmu block.
+
+    Subclasses set ``type_name``, ``summary`` and ``VARIABLES`` and implement ``_initialize`` and
+    ``_step``. All Real variables live in one float64 array ``values`` (views by name through
+    ``v(name)``), Integer/Boolean/String parameters in ``options``, and all internal numeric state
+    (integrator states, estimates, filters, flags) in ``x``. That is the whole state: copying
+    ``values``, ``options`` and ``x`` is an exact snapshot.
+
+    Parameters
+    ----------
+    **parameters
+        Parameter values by base name (``eta0=[...]``) or element name (``"eta0[3]"``).
+        Unknown names raise ``ParameterError``.
+    """
+
+    type_name: ClassVar[str] = ""
+    summary: ClassVar[str] = ""
+    VARIABLES: ClassVar[tuple[Variable, ...]] = ()
+    default_step: ClassVar[float] = 1e-3
+    _layouts: ClassVar[dict[type, _Layout]] = {}
+
+    def __init__(self, **parameters: object) -> None:
+        self._layout = self._get_layout()
+        self.values = np.zeros(self._layout.n_real)
+        self.options: dict[str, object] = {}
+        self.x = np.zeros(0)
+        self.time = 0.0
+        self.initialized = False
+        self._set_starts()
+        self._construction_parameters = dict(parameters)
+        self.set_parameters(parameters)
+
+    @classmethod
+    def _get_layout(cls) -> _Layout:
+        layout = Component._layouts.get(cls)
+        if layout is None:
+            layout = _build_layout(cls.VARIABLES)
+            Component._layouts[cls] = layout
+        return layout
+
+    # ---- description -------------------------------------------------------------------
+    @classmethod
+    def variables(cls) -> tuple[Variable, ...]:
+        """Declared variables, in declaration order."""
+        return cls.VARIABLES
+
+    @classmethod
+    def scalar_variables(cls) -> list[ScalarVariable]:
+        """Every scalar element with its value reference, as an FMU exposes them."""
+        return cls._get_layout().scalars
+
+    @classmethod
+    def variable(cls, name: str) -> Variable:
+        """Declaration of a base name; raises ``KeyError`` with suggestions."""
+        layout = cls._get_layout()
+        try:
+            return layout.variables[name]
+        except KeyError:
+            raise KeyError(_unknown(name, layout.variables)) from None
+
+    @classmethod
+    def resolve(cls, name: str) -> list[ScalarVariable]:
+        """Scalar elements named by a base name (all elements) or one element name."""
+        layout = cls._get_layout()
+        if name in layout.by_name and name not in layout.variables:
+            return [layout.by_name[name]]
+        if name in layout.variables:
+            var = layout.variables[name]
+            return [layout.by_name[n] for n in var.element_names()]
+        if name in layout.by_name:
+            return [layout.by_name[name]]
+        raise KeyError(_unknown(name, {**layout.variables, **layout.by_name}))
+
+    def v(self, name: str) -> np.ndarray:
+        """Writable view of a Real variable, shaped as declared (scalars as shape (1,))."""
+        var = self._layout.variables[name]
+        return self.values[self._layout.slices[name]].reshape(var.shape or (1,))
+
+    # ---- parameters ----------------------------------------------------------------------
+    def set_parameters(self, parameters: dict[str, object]) -> None:
+        """Set several parameters; every unknown or invalid one is reported at once."""
+        errors = []
+        for name, value in parameters.items():
+            try:
+                self.set_parameter(name, value)
+            except ParameterError as exc:
+                errors.append(str(exc))
+        if errors:
+            raise ParameterError(f"{self.type_name}: " + "; ".join(errors))
+
+    def set_parameter(self, name: str, value: object) -> None:
+        """Set a parameter by base or element name, checking type, size and bounds."""
+        try:
+            elements = self.resolve(name)
+        except KeyError as exc:
+            raise ParameterError(exc.args[0]) from None
+        var = elements[0].variable
+        if var.causality != "parameter":
+            raise ParameterError(f"'{name}' is an {var.causality}, not a parameter")
+        if self.initialized and var.variability == "fixed":
+            raise ParameterError(f"'{name}' is a fixed parameter and cannot change after initialisation")
+        if var.type == "Real":
+            arr = np.asarray(value, dtype=float).ravel() if _is_number_like(value) else None
+            if arr is None:
+                raise ParameterError(f"'{name}' expects a number or a list of {len(elements)} numbers, "
+                                     f"got {value!r}")
+            if arr.size == 1 and len(elements) > 1:
+                arr = np.full(len(elements), arr[0])
+            if arr.size != len(elements):
+                raise ParameterError(f"'{name}' expects {len(elements)} value(s), got {arr.size}")
+            for v in arr:
+                _check_bounds(name, var, v)
+            self.values[[e.offset for e in elements]] = arr
+        else:
+            self.options[var.name] = _coerce_option(name, var, value)
+
+    def reset(self) -> None:
+        """Return to the state right after construction (start values and given parameters)."""
+        self.initialized = False
+        self._set_starts()
+        self.x = np.zeros(0)
+        self.set_parameters(self._construction_parameters)
+
+    def _set_starts(self) -> None:
+        for var in self.VARIABLES:
+            if var.type == "Real":
+                self.values[self._layout.slices[var.name]] = var.start_values()
+            else:
+                self.options[var.name] = var.start
+
+    # ---- life cycle -------------------------------------------------------------------------
+    def initialize(self, t0: float) -> None:
+        """Compute the internal state and the outputs at ``t0`` from parameters and inputs.
+
+        May be called several times before the first step (as the master propagates outputs
+        to inputs); each call starts again from the parameters.
+        """
+        self.time = float(t0)
+        self._initialize(self.time)
+
+    def finish_initialization(self) -> None:
+        """Leave initialisation: fixed parameters are frozen from now on."""
+        self.initialized = True
+
+    def step(self, t: float, h: float) -> None:
+        """Advance from ``t`` to ``t + h`` (s) with inputs held constant.
+
+        Raises
+        ------
+        ValueError
+            If ``h`` is not positive and finite, or an input is not finite.
+        """
+        if not (h > 0.0 and math.isfinite(h)):
+            raise ValueError(f"communication step h = {h!r} must be positive and finite")
+        for sl in self._layout.inputs_slices:
+            seg = self.values[sl]
+            if not np.all(np.isfinite(seg)):
+                bad = [s.name for s in self._layout.scalars
+                       if s.offset >= 0 and sl.start <= s.offset < sl.stop
+                       and not math.isfinite(self.values[s.offset])]
+                raise ValueError(f"input {', '.join(bad)} is not finite")
+        self._step(float(t), float(h))
+        self.time = float(t) + float(h)
+
+    def get_state(self) -> tuple:
+        """Exact snapshot of everything that evolves: values, options, internal state, time."""
+        return (self.values.copy(), dict(self.options), self.x.copy(), self.time, self.initialized)
+
+    def set_state(self, state: tuple) -> None:
+        """Restore a snapshot taken by ``get_state``."""
+        values, options, x, time, initialized = state
+        self.values[:] = values
+        self.options = dict(options)
+        self.x = np.array(x, dtype=float)
+        self.time = float(time)
+        self.initialized = bool(initialized)
+
+    def substeps(self, h: float) -> int:
+        """Number of RK4 sub-steps for a step of ``h`` s, from the ``rk4_step`` parameter."""
+        dt = float(self.values[self._layout.slices["rk4_step"]][0])
+        return max(1, math.ceil(h / dt - 1e-9))
+
+    # ---- to implement ---------------------------------------------------------------------
+    def _initialize(self, t0: float) -> None:
+        raise NotImplementedError
+
+    def _step(self, t: float, h: float) -> None:
+        raise NotImplementedError
+
+
+RK4_STEP = Variable("rk4_step", "parameter", "s", 1e-3,
+                    description="Largest internal RK4 sub-step; a communication step is split into "
+                                "ceil(h / rk4_step) equal sub-steps", min=1e-7)
+
+
+def _build_layout(variables: tuple[Variable, ...]) -> _Layout:
+    by_var: dict[str, Variable] = {}
+    slices: dict[str, slice] = {}
+    scalars: list[ScalarVariable] = []
+    vr_next: dict[str, int] = {}
+    offset = 0
+    input_slices = []
+    for var in variables:
+        if var.name in by_var:
+            raise TypeError(f"variable '{var.name}' declared twice")
+        by_var[var.name] = var
+        if var.type == "Real":
+            slices[var.name] = slice(offset, offset + var.size)
+            if var.causality == "input":
+                input_slices.append(slices[var.name])
+        for i, element in enumerate(var.element_names()):
+            vr = vr_next.get(var.type, 0)
+            vr_next[var.type] = vr + 1
+            scalars.append(ScalarVariable(element, var, i, vr,
+                                          offset + i if var.type == "Real" else -1))
+        if var.type == "Real":
+            offset += var.size
+    by_name = {s.name: s for s in scalars}
+    return _Layout(by_var, slices, scalars, by_name, offset, input_slices)
+
+
+def _unknown(name: str, known: dict) -> str:
+    close = difflib.get_close_matches(name, list(known), n=3)
+    hint = f" (did you mean {', '.join(repr(c) for c in close)}?)" if close else ""
+    return f"unknown variable '{name}'{hint}"
+
+
+def _is_number_like(value: object) -> bool:
+    if isinstance(value, (bool, str)):
+        return False
+    try:
+        arr = np.asarray(value, dtype=float)
+    except (TypeError, ValueError):
+        return False
+    return arr.ndim <= 2
+
+
+def _check_bounds(name: str, var: Variable, value: float) -> None:
+    if not math.isfinite(value):
+        raise ParameterError(f"'{name}' must be finite, got {value}")
+    if var.min is not None and value < var.min:
+        raise ParameterError(f"'{name}' = {value:g} is below its minimum {var.min:g}")
+    if var.max is not None and value > var.max:
+        raise ParameterError(f"'{name}' = {value:g} is above its maximum {var.max:g}")
+
+
+def _coerce_option(name: str, var: Variable, value: object) -> object:
+    if var.type == "String":
+        if not isinstance(value, str):
+            raise ParameterError(f"'{name}' expects a string, got {value!r}")
+        if var.choices and value not in var.choices:
+            raise ParameterError(f"'{name}' = {value!r} is not one of {', '.join(var.choices)}")
+        return value
+    if var.type == "Boolean":
+        if not isinstance(value, (bool, np.bool_)) and value not in (0, 1):
+            raise ParameterError(f"'{name}' expects true or false, got {value!r}")
+        return bool(value)
+    if isinstance(value, (bool, str)) or not float(value).is_integer():
+        raise ParameterError(f"'{name}' expects an integer, got {value!r}")
+    _check_bounds(name, var, float(value))
+    return int(value)
+
+
+def iter_outputs(component: type[Component]) -> Iterator[Variable]:
+    """Output declarations of a component class, in order."""
+    return (v for v in component.VARIABLES if v.causality == "output")

@@ -1,0 +1,1 @@
+"""Pure numerical functions shared by the components; nothing here knows of FMI."""
