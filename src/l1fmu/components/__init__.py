@@ -7,6 +7,12 @@ from importlib import import_module
 from .base import Component, ScalarVariable, Variable
 
 _REGISTRY = {
+    "rov": ("rov", "RovPlant"),
+    "single_link": ("single_link", "SingleLinkPlant"),
+    "l1_1dof": ("l1", "L1Controller1"),
+    "l1_6dof": ("l1", "L1Controller6"),
+    "blf_1dof": ("l1_blf", "BlfController1"),
+    "blf_6dof": ("l1_blf", "BlfController6"),
     "reference_1": ("signals", "Reference1"),
     "reference_6": ("signals", "Reference6"),
     "disturbance_1": ("signals", "Disturbance1"),
