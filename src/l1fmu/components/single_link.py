@@ -1,0 +1,116 @@
+"""Single-link manipulator of case study I (paper eq. 54-55, with the two print errors corrected).
+
+In state form, x = [φ, φ̇]:
+
+    ẋ = A_m x + b (ω u + τ_d + θ(t)ᵀ x + σ(t)),   A_m = [[0, 1], [−1, −1.4]],  b = [0, 1]
+
+with the paper's time-varying uncertainty
+
+    θ(t) = [sin(0.5πt) + cos(πt),  −1 + 0.1 sin(3πt)],   σ(t) = cos(φ) + 2 sin(πt) + cos(1.4πt)
+
+or, in ``constant`` mode, θ = ``theta_const`` and σ = ``sigma_const`` (no cos φ term), so that the
+plant is time-invariant and a Lyapunov function of the closed loop can be checked for decrease.
+``b = [0, 1]`` and ``D(t)φ`` (not ``D(t)φ̇``) are the corrections; see docs/paper-notes.md.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from ..math.integrators import make_rk4
+from .base import RK4_STEP, Component, Variable
+
+_TIME_VARYING, _CONSTANT = 0.0, 1.0
+_MODES = {"time_varying": _TIME_VARYING, "constant": _CONSTANT}
+
+
+@njit(cache=True)
+def _uncertainty(t, phi, p):
+    """True ``(θ1, θ2, σ)`` at time ``t`` and angle ``phi``; ``p`` as built by ``_params``."""
+    if p[0] == _CONSTANT:
+        return p[2], p[3], p[4]
+    theta1 = math.sin(0.5 * math.pi * t) + math.cos(math.pi * t)
+    theta2 = -1.0 + 0.1 * math.sin(3.0 * math.pi * t)
+    sigma = math.cos(phi) + 2.0 * math.sin(math.pi * t) + math.cos(1.4 * math.pi * t)
+    return theta1, theta2, sigma
+
+
+@njit(cache=True)
+def _rhs(t, x, u, p):
+    """``ẋ`` for ``x = [φ, φ̇]``, ``u = [τ, τ_d]``, ``p = [mode, ω, θ_c1, θ_c2, σ_c]``."""
+    theta1, theta2, sigma = _uncertainty(t, x[0], p)
+    dx = np.empty(2)
+    dx[0] = x[1]
+    dx[1] = (-x[0] - 1.4 * x[1]
+             + p[1] * u[0] + u[1] + theta1 * x[0] + theta2 * x[1] + sigma)
+    return dx
+
+
+@njit(cache=True)
+def _outputs(t, x, p):
+    """Outputs ``[φ, φ̇, θ1, θ2, σ]`` at time ``t``."""
+    theta1, theta2, sigma = _uncertainty(t, x[0], p)
+    return np.array([x[0], x[1], theta1, theta2, sigma])
+
+
+_rk4 = make_rk4(_rhs)
+
+
+class SingleLinkPlant(Component):
+    """Single-link manipulator ``ẋ = A_m x + b (ω τ + τ_d + θᵀx + σ)``, x = [φ, φ̇].
+
+    ``tau_d`` is a matched disturbance added to the effective input ``ω τ`` (it enters as the
+    paper's σ does, i.e. already divided by the inertia J). ``theta_true`` and ``sigma_true``
+    are the true uncertainties at the output time, for plotting against a controller's
+    estimates.
+    """
+
+    type_name = "single_link"
+    summary = "Single-link manipulator of case study I with time-varying or constant uncertainty"
+    VARIABLES = (
+        Variable("omega", "parameter", "", 1.5, variability="tunable",
+                 description="Input gain ω = 1/J multiplying tau"),
+        Variable("uncertainty", "parameter", start="time_varying", type="String",
+                 choices=tuple(_MODES),
+                 description="time_varying: the paper's θ(t), σ(t); constant: θ = theta_const, "
+                             "σ = sigma_const"),
+        Variable("theta_const", "parameter", ("1/s2", "1/s"), (1.0, -1.0), (2,),
+                 variability="tunable",
+                 description="θ in constant mode (default θ(0) of the time-varying profile)"),
+        Variable("sigma_const", "parameter", "rad/s2", 0.5, variability="tunable",
+                 description="σ in constant mode"),
+        Variable("phi0", "parameter", "rad", 0.0, description="Initial angle φ(t0)"),
+        Variable("phi_dot0", "parameter", "rad/s", 0.0, description="Initial rate φ̇(t0)"),
+        RK4_STEP,
+        Variable("tau", "input", "N.m", 0.0, (1,), description="Control torque u"),
+        Variable("tau_d", "input", "N.m", 0.0, (1,),
+                 description="Matched disturbance added to ω u (J-normalised, like σ)"),
+        Variable("eta", "output", "rad", 0.0, (1,), description="Angle φ"),
+        Variable("nu", "output", "rad/s", 0.0, (1,), description="Angular rate φ̇"),
+        Variable("theta_true", "output", ("1/s2", "1/s"), 0.0, (2,),
+                 description="True θ at the output time"),
+        Variable("sigma_true", "output", "rad/s2", 0.0, (1,),
+                 description="True σ at the output time"),
+    )
+
+    def __init__(self, **parameters: object) -> None:
+        super().__init__(**parameters)
+        sl = self._layout.slices
+        self._p_index = np.r_[sl["omega"], sl["theta_const"], sl["sigma_const"]]
+        self._u_index = np.r_[sl["tau"], sl["tau_d"]]
+        self._y_index = np.r_[sl["eta"], sl["nu"], sl["theta_true"], sl["sigma_true"]]
+
+    def _params(self) -> np.ndarray:
+        return np.concatenate(((_MODES[self.options["uncertainty"]],), self.values[self._p_index]))
+
+    def _initialize(self, t0: float) -> None:
+        self.x = np.array([self.v("phi0")[0], self.v("phi_dot0")[0]])
+        self.values[self._y_index] = _outputs(t0, self.x, self._params())
+
+    def _step(self, t: float, h: float) -> None:
+        p = self._params()
+        self.x = _rk4(t, self.x, h, self.substeps(h), self.values[self._u_index], p)
+        self.values[self._y_index] = _outputs(t + h, self.x, p)

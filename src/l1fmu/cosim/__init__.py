@@ -1,0 +1,1 @@
+"""Co-simulation: scenario files, the fixed-step master and its slave backends."""

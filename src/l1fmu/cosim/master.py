@@ -1,0 +1,364 @@
+"""The fixed-step co-simulation master.
+
+One algorithm for every backend. Time is an integer step counter: ``t_k = t0 + k h``, never
+``t += h``. A component with step multiple ``m`` steps at every ``k`` divisible by ``m`` with
+step ``m h`` and holds its outputs in between.
+
+Orderings (both documented in docs/architecture.md and tested):
+
+* **Gauss-Seidel** (default): components step one after another in a fixed order; each reads
+  its inputs right before its own step, so it sees the outputs at ``t_{k+1}`` of every component
+  earlier in the order and those at ``t_k`` of the later ones. The order is the scenario's
+  ``order`` if given, else a topological order of the connection graph with cycles broken by
+  the order in which the scenario lists the components. Plant and controller outputs are
+  states or held values (no direct feedthrough), so a plant → controller → plant loop needs no
+  iteration: the plant integrates over ``[t_k, t_{k+1}]`` with the control computed from
+  ``x(t_k)``, then the controller reads ``x(t_{k+1})``.
+* **Jacobi**: every component reads its inputs from the outputs at ``t_k``, then all step.
+  This is libcosim's ordering (one step of delay on every connection).
+
+Timed events are applied at the start of the macro step ``k`` whose time ``t_k`` is the first
+grid point at or after the event time (within 1e-9 of a step).
+"""
+
+from __future__ import annotations
+
+import math
+import time as _time
+from dataclasses import dataclass, field
+from typing import Callable, Literal
+
+import numpy as np
+
+from ..errors import SlaveError
+from .slave import Slave
+
+Algorithm = Literal["gauss-seidel", "jacobi"]
+
+
+@dataclass(frozen=True)
+class Connection:
+    """One scalar connection from an output to an input, by slave index and value reference."""
+
+    source: int
+    source_vr: int
+    target: int
+    target_vr: int
+
+
+@dataclass(frozen=True)
+class Event:
+    """A timed change of an input or a tunable parameter.
+
+    Attributes
+    ----------
+    step : int
+        Macro step index at whose start the event applies.
+    target : int
+        Slave index.
+    vrs : tuple of int
+        Value references of the Real elements changed.
+    action : {"override", "bias", "reset"}
+        ``override`` holds the value from now on; ``bias`` adds to the connected value of an
+        input (or once to a parameter); ``reset`` removes an override or bias of an input, and
+        returns a parameter to its value at the start of the run.
+    values : tuple of float
+        Values, one per element (unused for reset).
+    is_input : bool
+        Whether the targets are inputs (else tunable parameters).
+    """
+
+    step: int
+    target: int
+    vrs: tuple[int, ...]
+    action: str
+    values: tuple[float, ...]
+    is_input: bool
+
+
+@dataclass
+class Result:
+    """Recorded signals on the communication grid.
+
+    Attributes
+    ----------
+    columns : list of str
+        ``component.variable`` names, in column order (time excluded).
+    time : ndarray
+        Time of each row, s.
+    data : ndarray
+        One row per recorded time, one column per name.
+    """
+
+    columns: list[str]
+    time: np.ndarray
+    data: np.ndarray
+
+    def __getitem__(self, name: str) -> np.ndarray:
+        try:
+            return self.data[:, self.columns.index(name)]
+        except ValueError:
+            raise KeyError(f"'{name}' was not recorded") from None
+
+    def to_csv(self, path) -> None:
+        """Write ``time`` then one column per name, full double precision."""
+        header = ",".join(["time", *self.columns])
+        np.savetxt(path, np.column_stack([self.time, self.data]), delimiter=",",
+                   header=header, comments="", fmt="%.17g")
+
+
+@dataclass
+class Recording:
+    """What to record: per slave, value references and the column names they fill."""
+
+    vrs: dict[int, np.ndarray] = field(default_factory=dict)
+    names: list[str] = field(default_factory=list)
+    decimation: int = 1
+
+
+class SimulationFailed(Exception):
+    """A run stopped on a slave failure; ``result`` holds everything recorded until then."""
+
+    def __init__(self, error: SlaveError, result: Result):
+        self.error = error
+        self.result = result
+        super().__init__(str(error))
+
+
+@dataclass
+class Timing:
+    """Wall-clock split of a run, s: inside slave calls and the rest of the master."""
+
+    slave_calls: float = 0.0
+    total: float = 0.0
+
+
+class Master:
+    """Fixed-step master over any set of slaves.
+
+    Parameters
+    ----------
+    slaves : list of Slave
+        The instances, in the order the scenario lists them.
+    connections : list of Connection
+    start, stop, step : float
+        Experiment start and stop time and the base communication step, s.
+    algorithm : {"gauss-seidel", "jacobi"}
+    step_multiples : list of int, optional
+        Per slave, the multiple of the base step it steps with (default 1 each).
+    order : list of int, optional
+        Gauss-Seidel order (slave indices); default: see the module docstring.
+    events : list of Event, optional
+    recording : Recording, optional
+        Default: nothing recorded.
+    """
+
+    def __init__(self, slaves: list[Slave], connections: list[Connection], start: float,
+                 stop: float, step: float, algorithm: Algorithm = "gauss-seidel",
+                 step_multiples: list[int] | None = None, order: list[int] | None = None,
+                 events: list[Event] | None = None, recording: Recording | None = None):
+        if not step > 0:
+            raise ValueError("the communication step must be positive")
+        self.slaves = slaves
+        self.connections = connections
+        self.start, self.stop, self.h = float(start), float(stop), float(step)
+        self.n_steps = int(round((self.stop - self.start) / self.h))
+        if abs(self.start + self.n_steps * self.h - self.stop) > 1e-9 * max(1.0, abs(self.stop)):
+            raise ValueError(f"stop - start = {self.stop - self.start} s is not a whole number of "
+                             f"steps of {self.h} s")
+        self.algorithm = algorithm
+        self.multiples = step_multiples or [1] * len(slaves)
+        self.order = order if order is not None else dependency_order(len(slaves), connections)
+        self.events = sorted(events or [], key=lambda e: e.step)
+        self.recording = recording or Recording()
+        self.timing = Timing()
+        self._build_inputs()
+
+    def _build_inputs(self) -> None:
+        """Per target slave: its input value references and, per source, where they come from."""
+        self._in_vrs: list[np.ndarray] = []
+        self._in_vals: list[np.ndarray] = []
+        self._gathers: list[list[tuple[int, np.ndarray, np.ndarray]]] = []
+        self._start_vals: list[np.ndarray] = []
+        event_inputs: dict[int, list[int]] = {}
+        for e in self.events:
+            if e.is_input:
+                event_inputs.setdefault(e.target, []).extend(e.vrs)
+        for i, slave in enumerate(self.slaves):
+            conns = [c for c in self.connections if c.target == i]
+            vrs = [c.target_vr for c in conns]
+            vrs += sorted(set(event_inputs.get(i, [])) - set(vrs))
+            vr_arr = np.array(vrs, dtype=np.intp)
+            position = {vr: p for p, vr in enumerate(vrs)}
+            gathers = []
+            for src in sorted({c.source for c in conns}):
+                sc = [c for c in conns if c.source == src]
+                gathers.append((src, np.array([c.source_vr for c in sc], dtype=np.intp),
+                                np.array([position[c.target_vr] for c in sc], dtype=np.intp)))
+            self._in_vrs.append(vr_arr)
+            self._in_vals.append(np.zeros(len(vrs)))
+            self._gathers.append(gathers)
+        self._override = [dict() for _ in self.slaves]
+        self._bias = [dict() for _ in self.slaves]
+
+    # ------------------------------------------------------------------------------------
+    def run(self, progress: Callable[[float], None] | None = None) -> Result:
+        """Initialise, step from start to stop, and return the recorded signals.
+
+        Every slave is closed on every path (also on errors and Ctrl-C).
+
+        Raises
+        ------
+        SimulationFailed
+            When a slave fails; it carries the results recorded up to the failure.
+        """
+        wall0 = _time.perf_counter()
+        rec = self.recording
+        n_rows = self.n_steps // rec.decimation + 1
+        data = np.full((n_rows, len(rec.names)), np.nan)
+        times = self.start + np.arange(n_rows) * (rec.decimation * self.h)
+        row = 0
+        try:
+            self._initialize()
+            self._record(data, 0)
+            row = 1
+            ev = 0
+            for k in range(self.n_steps):
+                t = self.start + k * self.h
+                while ev < len(self.events) and self.events[ev].step <= k:
+                    self._apply_event(self.events[ev])
+                    ev += 1
+                if self.algorithm == "jacobi":
+                    due = [i for i in range(len(self.slaves)) if k % self.multiples[i] == 0]
+                    for i in due:
+                        self._gather(i)
+                    for i in due:
+                        self._step_slave(i, t, k)
+                else:
+                    for i in self.order:
+                        if k % self.multiples[i] == 0:
+                            self._gather(i)
+                            self._step_slave(i, t, k)
+                if (k + 1) % rec.decimation == 0:
+                    self._record(data, row)
+                    row += 1
+                if progress is not None and k % 1000 == 0:
+                    progress((k + 1) / self.n_steps)
+        except SlaveError as err:
+            raise SimulationFailed(err, Result(rec.names, times[:row], data[:row])) from err
+        finally:
+            self.close()
+            self.timing.total = _time.perf_counter() - wall0
+        if progress is not None:
+            progress(1.0)
+        return Result(rec.names, times, data)
+
+    def close(self) -> None:
+        """Close every slave; a failing close does not keep the others open."""
+        first: SlaveError | None = None
+        for slave in self.slaves:
+            try:
+                slave.close()
+            except SlaveError as err:
+                first = first or err
+        if first is not None:
+            raise first
+
+    def _initialize(self) -> None:
+        for slave in self.slaves:
+            slave.enter_initialization(self.start, self.stop)
+        for i, slave in enumerate(self.slaves):
+            self._start_vals.append(slave.get_real(self._in_vrs[i]).copy()
+                                    if len(self._in_vrs[i]) else np.zeros(0))
+        for e in self.events:
+            if e.step == 0 and e.is_input:
+                self._apply_event(e)
+        for _ in range(2):
+            for i in self.order:
+                self._gather(i)
+        for i in self.order:
+            self.slaves[i].exit_initialization()
+
+    def _gather(self, i: int) -> None:
+        vrs = self._in_vrs[i]
+        if not len(vrs):
+            return
+        vals = self._in_vals[i]
+        vals[:] = self._start_vals[i] if self._start_vals[i].size else 0.0
+        clock = _time.perf_counter
+        t0 = clock()
+        for src, src_vrs, pos in self._gathers[i]:
+            vals[pos] = self.slaves[src].get_real(src_vrs)
+        for p, value in self._override[i].items():
+            vals[p] = value
+        for p, value in self._bias[i].items():
+            vals[p] += value
+        self.slaves[i].set_real(vrs, vals)
+        self.timing.slave_calls += clock() - t0
+
+    def _step_slave(self, i: int, t: float, k: int) -> None:
+        clock = _time.perf_counter
+        t0 = clock()
+        self.slaves[i].do_step(t, self.multiples[i] * self.h)
+        self.timing.slave_calls += clock() - t0
+
+    def _record(self, data: np.ndarray, row: int) -> None:
+        col = 0
+        for i, vrs in self.recording.vrs.items():
+            data[row, col:col + len(vrs)] = self.slaves[i].get_real(vrs)
+            col += len(vrs)
+
+    def _apply_event(self, e: Event) -> None:
+        if e.is_input:
+            position = {int(vr): p for p, vr in enumerate(self._in_vrs[e.target])}
+            for vr, value in zip(e.vrs, e.values):
+                p = position[vr]
+                if e.action == "override":
+                    self._override[e.target][p] = value
+                elif e.action == "bias":
+                    self._bias[e.target][p] = value
+                else:
+                    self._override[e.target].pop(p, None)
+                    self._bias[e.target].pop(p, None)
+            return
+        slave = self.slaves[e.target]
+        vrs = np.array(e.vrs, dtype=np.intp)
+        if e.action == "override":
+            slave.set_real(vrs, np.array(e.values))
+        elif e.action == "bias":
+            slave.set_real(vrs, slave.get_real(vrs) + np.array(e.values))
+        else:
+            slave.set_real(vrs, np.array(e.values))
+
+
+def dependency_order(n: int, connections: list[Connection]) -> list[int]:
+    """Topological order of the connection graph; a cycle is broken at the first-listed slave.
+
+    Parameters
+    ----------
+    n : int
+        Number of slaves.
+    connections : list of Connection
+
+    Returns
+    -------
+    list of int
+        Every slave index once: a slave comes after all of its sources unless they form a cycle.
+    """
+    sources = [set() for _ in range(n)]
+    for c in connections:
+        if c.source != c.target:
+            sources[c.target].add(c.source)
+    placed: list[int] = []
+    remaining = list(range(n))
+    while remaining:
+        ready = [i for i in remaining if sources[i] <= set(placed)]
+        pick = ready[0] if ready else remaining[0]
+        placed.append(pick)
+        remaining.remove(pick)
+    return placed
+
+
+def event_step(t_event: float, start: float, h: float) -> int:
+    """Macro step at whose start an event at ``t_event`` (s) applies."""
+    return max(0, math.ceil((t_event - start) / h - 1e-9))

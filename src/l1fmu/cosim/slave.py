@@ -1,0 +1,194 @@
+"""The slave interface the master drives, and its in-process backend.
+
+A slave is one instance of a block in a co-simulation: an l1fmu component stepped directly
+(``DirectSlave``) or an FMU through fmpy (``l1fmu.cosim.fmu.FmuSlave``). The master only sees
+this interface, so the two backends run the same algorithm and can be compared exactly.
+"""
+
+from __future__ import annotations
+
+from abc import ABC, abstractmethod
+from dataclasses import dataclass
+
+import numpy as np
+
+from ..components import Component
+from ..errors import L1fmuError, SlaveError
+
+
+@dataclass(frozen=True)
+class Port:
+    """One scalar variable of a slave as the master sees it.
+
+    Attributes
+    ----------
+    name : str
+        Structured name (``eta[1]``).
+    value_reference : int
+        Value reference within the slave (per type).
+    type : str
+        ``Real``, ``Integer``, ``Boolean`` or ``String``.
+    causality : str
+        ``parameter``, ``input``, ``output`` (or ``local`` and others for third-party FMUs).
+    variability : str
+        ``fixed``, ``tunable``, ``continuous``, ``discrete`` or ``constant``.
+    unit : str
+        Unit symbol, empty when none is declared.
+    start : object
+        Declared start value, or None.
+    """
+
+    name: str
+    value_reference: int
+    type: str
+    causality: str
+    variability: str
+    unit: str
+    start: object
+
+
+class Slave(ABC):
+    """What the master needs from a block: named scalar ports and the FMI co-simulation calls.
+
+    Every call that fails raises ``SlaveError`` naming the slave, the call and the time.
+    """
+
+    name: str
+    ports: dict[str, Port]
+    groups: dict[str, list[str]]
+
+    def resolve(self, name: str) -> list[Port]:
+        """Ports named by an element name (``eta[2]``) or a base name (``eta``: all elements)."""
+        if name in self.ports:
+            return [self.ports[name]]
+        if name in self.groups:
+            return [self.ports[n] for n in self.groups[name]]
+        raise KeyError(name)
+
+    @abstractmethod
+    def set_start(self, values: dict[str, object]) -> None:
+        """Set parameters and start values by element name, before initialisation."""
+
+    @abstractmethod
+    def enter_initialization(self, t0: float, stop: float) -> None:
+        """Set up the experiment on ``[t0, stop]`` (s) and enter initialisation mode."""
+
+    @abstractmethod
+    def exit_initialization(self) -> None:
+        """Leave initialisation mode; the next call is ``do_step``."""
+
+    @abstractmethod
+    def set_real(self, vrs: np.ndarray, values: np.ndarray) -> None:
+        """Set Real variables by value reference."""
+
+    @abstractmethod
+    def get_real(self, vrs: np.ndarray) -> np.ndarray:
+        """Get Real variables by value reference (a new array)."""
+
+    @abstractmethod
+    def do_step(self, t: float, h: float) -> None:
+        """Advance from ``t`` by ``h`` seconds."""
+
+    @abstractmethod
+    def get_state(self) -> object:
+        """Opaque snapshot of the whole slave state."""
+
+    @abstractmethod
+    def set_state(self, state: object) -> None:
+        """Restore a snapshot from ``get_state``."""
+
+    @abstractmethod
+    def close(self) -> None:
+        """Terminate and free; safe to call more than once and after a failure."""
+
+    def log_lines(self) -> list[str]:
+        """The slave's own log messages so far (for error reports)."""
+        return []
+
+
+def ports_of(component: type[Component]) -> tuple[dict[str, Port], dict[str, list[str]]]:
+    """Ports and base-name groups of a component class, as its FMU would expose them."""
+    ports: dict[str, Port] = {}
+    groups: dict[str, list[str]] = {}
+    for s in component.scalar_variables():
+        var = s.variable
+        start = var.start_values()[s.index] if var.type == "Real" else var.start
+        ports[s.name] = Port(s.name, s.value_reference, var.type, var.causality,
+                             var.variability, s.unit, start)
+        if var.shape:
+            groups.setdefault(var.name, []).append(s.name)
+    return ports, groups
+
+
+class DirectSlave(Slave):
+    """In-process backend: an l1fmu component stepped directly.
+
+    Parameters
+    ----------
+    name : str
+        Instance name in the scenario.
+    component : Component
+        The component instance (owned by the slave from now on).
+    """
+
+    def __init__(self, name: str, component: Component):
+        self.name = name
+        self.component = component
+        self.ports, self.groups = ports_of(type(component))
+        scalars = type(component).scalar_variables()
+        self._offsets = np.array([s.offset for s in scalars if s.variable.type == "Real"], dtype=np.intp)
+        self._t0 = 0.0
+        self._in_init = False
+        self._dirty = False
+        self._time = 0.0
+
+    def _fail(self, call: str, exc: Exception) -> SlaveError:
+        return SlaveError(self.name, call, self._time, type(exc).__name__, str(exc))
+
+    def set_start(self, values: dict[str, object]) -> None:
+        try:
+            self.component.set_parameters(values)
+        except L1fmuError as exc:
+            raise self._fail("setStart", exc) from exc
+
+    def enter_initialization(self, t0: float, stop: float) -> None:
+        self._t0 = self._time = float(t0)
+        self._in_init = True
+        self._dirty = True
+
+    def exit_initialization(self) -> None:
+        try:
+            self.component.initialize(self._t0)
+        except Exception as exc:
+            raise self._fail("exitInitializationMode", exc) from exc
+        self.component.finish_initialization()
+        self._in_init = self._dirty = False
+
+    def set_real(self, vrs: np.ndarray, values: np.ndarray) -> None:
+        self.component.values[self._offsets[vrs]] = values
+        self._dirty = self._in_init
+
+    def get_real(self, vrs: np.ndarray) -> np.ndarray:
+        if self._dirty:
+            try:
+                self.component.initialize(self._t0)
+            except Exception as exc:
+                raise self._fail("getReal (initialisation)", exc) from exc
+            self._dirty = False
+        return self.component.values[self._offsets[vrs]]
+
+    def do_step(self, t: float, h: float) -> None:
+        self._time = t
+        try:
+            self.component.step(t, h)
+        except Exception as exc:
+            raise self._fail("doStep", exc) from exc
+
+    def get_state(self) -> object:
+        return self.component.get_state()
+
+    def set_state(self, state: object) -> None:
+        self.component.set_state(state)
+
+    def close(self) -> None:
+        """Nothing to free in-process."""

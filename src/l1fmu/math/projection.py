@@ -1,0 +1,75 @@
+"""The Pomet-Praly projection operator, for vectors, per-channel intervals and per-channel balls.
+
+With ``f(θ) = ((ε + 1) θᵀθ − θ_max²) / (ε θ_max²)`` the set ``f ≤ 1`` is the ball
+``‖θ‖ ≤ θ_max`` (invariant under ``θ̇ = Γ Proj(θ, y)``) and ``f ≤ 0`` the inner ball
+``‖θ‖ ≤ θ_max / √(1 + ε)``, where the operator is the identity. The paper's eq. (14) lacks the
+``+1`` and the factor ``f`` in the correction; see docs/paper-notes.md.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+
+@njit(cache=True)
+def proj(theta, y, theta_max, eps):
+    """Projection of the update direction ``y`` for the estimate ``theta`` (vectors).
+
+    Parameters
+    ----------
+    theta, y : ndarray
+        Current estimate and unprojected update direction, same shape.
+    theta_max : float
+        Radius of the admissible ball (units of ``theta``).
+    eps : float
+        Projection tolerance ε > 0: the operator acts in the shell between ``θ_max/√(1+ε)``
+        and ``θ_max``.
+
+    Returns
+    -------
+    ndarray
+        ``Proj(θ, y)``.
+    """
+    scale = eps * theta_max * theta_max
+    f = ((eps + 1.0) * np.dot(theta, theta) - theta_max * theta_max) / scale
+    grad = (2.0 * (eps + 1.0) / scale) * theta
+    g_dot_y = np.dot(grad, y)
+    if f > 0.0 and g_dot_y > 0.0:
+        return y - (f * g_dot_y / np.dot(grad, grad)) * grad
+    return y.copy()
+
+
+@njit(cache=True)
+def proj_scalar(theta, y, centre, half_width, eps):
+    """Projection of a scalar update onto the interval ``centre ± half_width``."""
+    d = theta - centre
+    scale = eps * half_width * half_width
+    f = ((eps + 1.0) * d * d - half_width * half_width) / scale
+    if f > 0.0 and d * y > 0.0:
+        return y * (1.0 - f)
+    return y
+
+
+@njit(cache=True)
+def proj_channels(theta, y, lower, upper, eps):
+    """Element-wise interval projection: channel ``i`` is kept in ``[lower[i], upper[i]]``.
+
+    Parameters
+    ----------
+    theta, y, lower, upper : ndarray
+        Estimates, update directions and interval bounds, one entry per channel.
+    eps : float
+        Projection tolerance ε > 0.
+
+    Returns
+    -------
+    ndarray
+        The projected update, per channel.
+    """
+    out = np.empty_like(y)
+    for i in range(y.shape[0]):
+        centre = 0.5 * (upper[i] + lower[i])
+        half = 0.5 * (upper[i] - lower[i])
+        out[i] = proj_scalar(theta[i], y[i], centre, half, eps)
+    return out
