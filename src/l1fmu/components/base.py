@@ -53,6 +53,9 @@ class Variable:
         Allowed values of a String parameter.
     min, max : float, optional
         Bounds of a Real or Integer value, checked when set.
+    optional : bool
+        For inputs: may stay unconnected (it then keeps its start value). Required inputs
+        left unconnected are a scenario error.
     """
 
     name: str
@@ -66,6 +69,7 @@ class Variable:
     choices: tuple[str, ...] = ()
     min: float | None = None
     max: float | None = None
+    optional: bool = False
 
     def __post_init__(self) -> None:
         if self.variability is None:

@@ -36,6 +36,9 @@ class Port:
         Unit symbol, empty when none is declared.
     start : object
         Declared start value, or None.
+    optional : bool
+        For inputs: whether it may stay unconnected. Inputs of third-party FMUs are optional
+        (the FMU declares no such thing).
     """
 
     name: str
@@ -45,6 +48,7 @@ class Port:
     variability: str
     unit: str
     start: object
+    optional: bool = True
 
 
 class Slave(ABC):
@@ -114,7 +118,7 @@ def ports_of(component: type[Component]) -> tuple[dict[str, Port], dict[str, lis
         var = s.variable
         start = var.start_values()[s.index] if var.type == "Real" else var.start
         ports[s.name] = Port(s.name, s.value_reference, var.type, var.causality,
-                             var.variability, s.unit, start)
+                             var.variability, s.unit, start, var.optional)
         if var.shape:
             groups.setdefault(var.name, []).append(s.name)
     return ports, groups

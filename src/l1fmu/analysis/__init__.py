@@ -1,0 +1,1 @@
+"""Post-processing of simulation results: performance metrics on sampled signals."""
