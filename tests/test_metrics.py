@@ -5,9 +5,9 @@ import math
 import numpy as np
 import pytest
 
-from l1fmu.analysis import metrics
-from l1fmu.analysis.metrics import (METRICS, barrier_usage, compute, control_energy, iae, ietr,
-                                    overshoot_percent, peak_abs, rmse, settling_time)
+from l1fmu.analysis.metrics import (METRICS, OPTIONS, barrier_usage, compute, control_energy, iae,
+                                    ietr, overshoot_percent, peak_abs, problems, rmse,
+                                    settling_time)
 
 T = np.linspace(0.0, 20.0, 200_001)
 
@@ -88,7 +88,7 @@ def test_peak_energy_and_barrier_usage():
     u = np.full(t.size, -3.0)
     assert peak_abs(u) == 3.0
     assert control_energy(t, u) == pytest.approx(36.0, rel=1e-12)
-    e = 0.3 * np.sin(t)
+    e = 0.3 * np.sin(np.linspace(0.0, math.pi, 401))
     assert barrier_usage(e, 0.5) == pytest.approx(0.6, rel=1e-12)
     with pytest.raises(ValueError):
         barrier_usage(e, 0.0)
@@ -111,26 +111,26 @@ def test_grid_mismatch_is_rejected():
 def test_compute_dispatches_every_metric():
     r = np.ones(T.size)
     y = _second_order_step(T, 0.5, 2.0)
-    options = {"barrier_usage": {"bound": 2.0}}
     for name in METRICS:
-        reference = None if name in ("peak_abs", "energy") else r
-        assert compute(name, T, y, reference, **options.get(name, {})) is not None
+        assert compute(name, T, y, r, bound=2.0, band=0.05) is not None
     assert compute("iae", T, y, r) == pytest.approx(iae(T, y - r))
     assert compute("ietr_signed", T, y, r) == pytest.approx(ietr(T, y - r, signed=True))
     assert compute("overshoot", T, y, r) == pytest.approx(overshoot_percent(T, y, 0.0, 1.0))
     assert compute("settling_time", T, y, 1.0, band=0.05) == settling_time(T, y, 1.0, band=0.05)
     assert compute("energy", T, y) == pytest.approx(control_energy(T, y))
+    assert compute("peak_abs", T, y, r) == pytest.approx(peak_abs(y - r))
+    assert compute("barrier_usage", T, y, r, bound=2.0) == pytest.approx(barrier_usage(y - r, 2.0))
 
 
-def test_compute_rejects_unknown_names_and_options():
+def test_compute_rejects_unknown_names_options_and_missing_inputs():
     with pytest.raises(ValueError, match="known: iae, ietr"):
         compute("iea", T, np.exp(-T))
-    with pytest.raises(ValueError, match="accepted: bound"):
-        compute("barrier_usage", T, np.exp(-T), bound=1.0, band=0.1)
+    with pytest.raises(ValueError, match="unknown metric option 'bnd'"):
+        compute("iae", T, np.exp(-T), bnd=1.0)
     with pytest.raises(ValueError, match="needs the option bound"):
         compute("barrier_usage", T, np.exp(-T))
-    with pytest.raises(ValueError, match="needs the reference"):
+    with pytest.raises(ValueError, match="needs a reference"):
         compute("overshoot", T, np.exp(-T))
-    with pytest.raises(ValueError, match="takes no reference"):
-        compute("energy", T, np.exp(-T), 1.0)
-    assert metrics.METRICS == tuple(metrics._OPTIONS)
+    assert problems("settling_time", True, ["band"]) == []
+    assert len(problems("barrier_usage", False, ["bnd"])) == 2
+    assert METRICS == tuple(OPTIONS)

@@ -6,7 +6,7 @@ and peak metrics also accept a 2-D signal of shape ``(len(t), m)`` and then retu
 column (per axis); the step metrics need a 1-D signal.
 
 ``compute`` dispatches on a metric name from ``METRICS`` so scenario files can list metrics as
-strings.
+strings; ``problems`` checks such a request before any data exist (scenario validation).
 """
 
 from __future__ import annotations
@@ -234,13 +234,45 @@ def barrier_usage(e, bound):
     return _scalar(np.max(np.abs(_samples(e)), axis=0) / bound)
 
 
-_OPTIONS = {
+OPTIONS = {
     "iae": (), "ietr": (), "ietr_signed": (), "rmse": (),
     "overshoot": ("step_time", "y0"),
     "settling_time": ("band", "step_size", "step_time"),
     "peak_abs": (), "energy": (),
     "barrier_usage": ("bound",),
 }
+"""Options each metric uses in ``compute``."""
+
+_STEP_METRICS = ("overshoot", "settling_time")
+
+
+def problems(name, has_reference, options):
+    """What prevents ``compute(name, ...)`` from running, without needing the data.
+
+    Parameters
+    ----------
+    name : str
+        Metric name.
+    has_reference : bool
+        Whether a reference will be given.
+    options : iterable of str
+        Option names that will be given.
+
+    Returns
+    -------
+    list of str
+        One message per problem; empty when the call is well-formed.
+    """
+    if name not in OPTIONS:
+        return [f"unknown metric '{name}' (known: {', '.join(METRICS)})"]
+    known = sorted({o for accepted in OPTIONS.values() for o in accepted})
+    found = [f"unknown metric option '{o}' (known: {', '.join(known)})"
+             for o in options if o not in known]
+    if name in _STEP_METRICS and not has_reference:
+        found.append(f"metric '{name}' needs a reference (the step target)")
+    if name == "barrier_usage" and "bound" not in options:
+        found.append("metric 'barrier_usage' needs the option bound (the barrier Δ)")
+    return found
 
 
 def compute(name, t, signal, reference=None, **options):
@@ -253,17 +285,17 @@ def compute(name, t, signal, reference=None, **options):
     t : array_like, shape (n,)
         Sample times, s.
     signal : array_like, shape (n,) or (n, m)
-        The signal: an output ``y`` or an error (error metrics), a response (step metrics) or a
-        control (``peak_abs``, ``energy``).
+        A response ``y`` (with a reference), an error, or a control (without one).
     reference : float or array_like, optional
-        Error metrics (``iae``, ``ietr``, ``ietr_signed``, ``rmse``, ``barrier_usage``): the
-        error is ``signal − reference`` (``signal`` itself when omitted). Step metrics
-        (``overshoot``, ``settling_time``): required, the target; an array gives its last value.
-        ``peak_abs`` and ``energy`` take no reference.
+        Step metrics (``overshoot``, ``settling_time``): required, the target (an array gives
+        its last value) and ``signal`` is the response. Every other metric is evaluated on
+        ``e = signal − reference``, or on ``signal`` itself without a reference (so ``energy``
+        of a tracking error is its integral squared error, and of a control its energy).
     **options
         ``overshoot``: ``step_time`` (s, default ``t[0]``), ``y0`` (default ``signal`` at
         ``step_time``). ``settling_time``: ``band``, ``step_size``, ``step_time`` as in
-        ``settling_time``. ``barrier_usage``: ``bound`` (required). No other metric takes options.
+        ``settling_time``. ``barrier_usage``: ``bound`` (required). Options known to another
+        metric are ignored, so that one option set can serve a list of metrics.
 
     Returns
     -------
@@ -273,38 +305,30 @@ def compute(name, t, signal, reference=None, **options):
     Raises
     ------
     ValueError
-        For an unknown metric name (the message lists the known ones), an option the metric
-        does not take, or a missing reference or bound.
+        With every message of ``problems``: an unknown metric (the message lists the known
+        ones) or option, a missing reference or bound; or for ill-shaped data.
     """
-    if name not in _OPTIONS:
-        raise ValueError(f"unknown metric '{name}' (known: {', '.join(METRICS)})")
-    unknown = sorted(set(options) - set(_OPTIONS[name]))
-    if unknown:
-        accepted = ", ".join(_OPTIONS[name]) or "none"
-        raise ValueError(f"metric '{name}' does not take option(s) {', '.join(unknown)} "
-                         f"(accepted: {accepted})")
-    t, signal = _grid(t, signal)
-    if name in ("peak_abs", "energy"):
-        if reference is not None:
-            raise ValueError(f"metric '{name}' takes no reference")
-        return peak_abs(signal) if name == "peak_abs" else control_energy(t, signal)
-    if name in ("overshoot", "settling_time"):
-        if reference is None:
-            raise ValueError(f"metric '{name}' needs the reference (the step target)")
-        t, signal = _grid(t, signal, one_d=True)
+    found = problems(name, reference is not None, options)
+    if found:
+        raise ValueError("; ".join(found))
+    used = {k: v for k, v in options.items() if k in OPTIONS[name]}
+    t, signal = _grid(t, signal, one_d=name in _STEP_METRICS)
+    if name in _STEP_METRICS:
         target = float(np.ravel(np.asarray(reference, dtype=float))[-1])
         if name == "settling_time":
-            return settling_time(t, signal, target, **options)
-        t_step = _step_time(t, options.get("step_time"))
-        y0 = options["y0"] if "y0" in options else float(np.interp(t_step, t, signal))
+            return settling_time(t, signal, target, **used)
+        t_step = _step_time(t, used.get("step_time"))
+        y0 = used["y0"] if "y0" in used else float(np.interp(t_step, t, signal))
         return overshoot_percent(t, signal, y0, target, step_time=t_step)
     e = signal if reference is None else signal - np.asarray(reference, dtype=float)
     if name == "barrier_usage":
-        if "bound" not in options:
-            raise ValueError("metric 'barrier_usage' needs the option bound (the barrier Δ)")
-        return barrier_usage(e, options["bound"])
+        return barrier_usage(e, used["bound"])
     if name == "rmse":
         return rmse(e)
+    if name == "peak_abs":
+        return peak_abs(e)
+    if name == "energy":
+        return control_energy(t, e)
     if name == "iae":
         return iae(t, e)
     return ietr(t, e, signed=name == "ietr_signed")

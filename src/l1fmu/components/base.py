@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import difflib
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import ClassVar, Iterator, Literal
 
 import numpy as np
@@ -143,7 +143,7 @@ class _Layout:
     scalars: list[ScalarVariable]
     by_name: dict[str, ScalarVariable]
     n_real: int
-    inputs_slices: list[slice] = field(default_factory=list)
+    input_offsets: np.ndarray
 
 
 class Component:
@@ -301,13 +301,12 @@ class Component:
         """
         if not (h > 0.0 and math.isfinite(h)):
             raise ValueError(f"communication step h = {h!r} must be positive and finite")
-        for sl in self._layout.inputs_slices:
-            seg = self.values[sl]
-            if not np.all(np.isfinite(seg)):
-                bad = [s.name for s in self._layout.scalars
-                       if s.offset >= 0 and sl.start <= s.offset < sl.stop
-                       and not math.isfinite(self.values[s.offset])]
-                raise ValueError(f"input {', '.join(bad)} is not finite")
+        inputs = self.values[self._layout.input_offsets]
+        if not math.isfinite(float(inputs.sum())):
+            bad = [s.name for s in self._layout.scalars
+                   if s.variable.causality == "input" and s.offset >= 0
+                   and not math.isfinite(self.values[s.offset])]
+            raise ValueError(f"input {', '.join(bad)} is not finite")
         self._step(float(t), float(h))
         self.time = float(t) + float(h)
 
@@ -348,15 +347,12 @@ def _build_layout(variables: tuple[Variable, ...]) -> _Layout:
     scalars: list[ScalarVariable] = []
     vr_next: dict[str, int] = {}
     offset = 0
-    input_slices = []
     for var in variables:
         if var.name in by_var:
             raise TypeError(f"variable '{var.name}' declared twice")
         by_var[var.name] = var
         if var.type == "Real":
             slices[var.name] = slice(offset, offset + var.size)
-            if var.causality == "input":
-                input_slices.append(slices[var.name])
         for i, element in enumerate(var.element_names()):
             vr = vr_next.get(var.type, 0)
             vr_next[var.type] = vr + 1
@@ -365,7 +361,9 @@ def _build_layout(variables: tuple[Variable, ...]) -> _Layout:
         if var.type == "Real":
             offset += var.size
     by_name = {s.name: s for s in scalars}
-    return _Layout(by_var, slices, scalars, by_name, offset, input_slices)
+    inputs = np.array([s.offset for s in scalars if s.variable.causality == "input" and s.offset >= 0],
+                      dtype=np.intp)
+    return _Layout(by_var, slices, scalars, by_name, offset, inputs)
 
 
 def _unknown(name: str, known: dict) -> str:

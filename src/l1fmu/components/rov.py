@@ -212,13 +212,13 @@ def rhs(t, x, u, p):
     net = p[P_NET]
     m0, m1, m2 = p[P_MOM], p[P_MOM + 1], p[P_MOM + 2]
     gain = p[P_GAIN]
-    # f = omega tau + tau_d - C(nu) nu - g(eta), C nu = [w x a, v x a + w x b], g = -[net k, mom x k]
-    f[0] = wq * a2 - wr * a1 - net * r20 * (-1.0)
-    f[1] = wr * a0 - wp * a2 - net * r21 * (-1.0)
-    f[2] = wp * a1 - wq * a0 - net * r22 * (-1.0)
-    f[3] = vv * a2 - vw * a1 + wq * b2 - wr * b1 - (m1 * r22 - m2 * r21) * (-1.0)
-    f[4] = vw * a0 - vu * a2 + wr * b0 - wp * b2 - (m2 * r20 - m0 * r22) * (-1.0)
-    f[5] = vu * a1 - vv * a0 + wp * b1 - wq * b0 - (m0 * r21 - m1 * r20) * (-1.0)
+    # f = C(nu) nu + g(eta) with C nu = [w x a, v x a + w x b], g = -[net k, mom x k], k = R' e3
+    f[0] = wq * a2 - wr * a1 - net * r20
+    f[1] = wr * a0 - wp * a2 - net * r21
+    f[2] = wp * a1 - wq * a0 - net * r22
+    f[3] = vv * a2 - vw * a1 + wq * b2 - wr * b1 - (m1 * r22 - m2 * r21)
+    f[4] = vw * a0 - vu * a2 + wr * b0 - wp * b2 - (m2 * r20 - m0 * r22)
+    f[5] = vu * a1 - vv * a0 + wp * b1 - wq * b0 - (m0 * r21 - m1 * r20)
     for i in range(6):
         nu_i = x[7 + i]
         f[i] = gain * u[i] + u[6 + i] - f[i] - (p[P_DL + i] + p[P_DQ + i] * abs(nu_i)) * nu_i

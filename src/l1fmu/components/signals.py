@@ -10,6 +10,8 @@ import numpy as np
 
 from .base import Component, Variable
 
+GENERALISED_FORCE_UNITS = ("N", "N", "N", "N.m", "N.m", "N.m")
+
 
 class ReferenceGenerator(Component):
     """Per-channel reference ``r_i(t) = offset_i + step_i(t) + amplitude_i sin(frequency_i t + phase_i)``.
@@ -78,12 +80,16 @@ class DisturbanceGenerator(Component):
 
     @classmethod
     def declare(cls, channels: int, terms: int) -> tuple[Variable, ...]:
-        """Variable list for a given number of channels and sine terms per channel."""
+        """Variable list for a given number of channels and sine terms per channel.
+
+        Six channels carry a generalised force (N, N, N, N.m, N.m, N.m), one a torque (N.m).
+        """
         n, k = channels, terms
+        unit = GENERALISED_FORCE_UNITS if n == 6 else "N.m"
         return (
             Variable("amplitude", "parameter", "", 1.0, variability="tunable",
                      description="Overall scale of the disturbance (1 = as tabulated)"),
-            Variable("bias", "parameter", "", 0.0, (n,), variability="tunable",
+            Variable("bias", "parameter", unit, 0.0, (n,), variability="tunable",
                      description="Constant part per channel (N or N m)"),
             Variable("amplitudes", "parameter", "", 0.0, (n, k), variability="tunable",
                      description="Sine amplitudes [channel, term] (N or N m)"),
@@ -91,7 +97,7 @@ class DisturbanceGenerator(Component):
                      description="Sine angular frequencies [channel, term]"),
             Variable("phases", "parameter", "rad", 0.0, (n, k), variability="tunable",
                      description="Sine phases [channel, term]"),
-            Variable("tau_d", "output", "", 0.0, (n,),
+            Variable("tau_d", "output", unit, 0.0, (n,),
                      description="Disturbance force/torque per channel (N or N m)"),
         )
 

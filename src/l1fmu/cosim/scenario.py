@@ -470,7 +470,7 @@ class _Validator:
             return out
         if not metrics:
             return out
-        from ..analysis.metrics import METRICS
+        from ..analysis.metrics import METRICS, problems
 
         for i, m in enumerate(metrics):
             place = f"metrics[{i + 1}]"
@@ -493,13 +493,15 @@ class _Validator:
                 self.problem(f"{place}.reference", f"must be a variable or a number, got {ref!r}")
                 ok = False
             names = m.get("metrics", list(METRICS))
-            unknown = [n for n in names if n not in METRICS]
-            if unknown:
-                self.problem(f"{place}.metrics", f"unknown metric(s) {', '.join(map(str, unknown))} "
-                             f"(known: {', '.join(METRICS)})")
-                ok = False
+            options = {k: v for k, v in m.items() if k not in ("name", "signal", "reference", "metrics")}
+            if not isinstance(names, list):
+                self.problem(f"{place}.metrics", "must be a list of metric names")
+                continue
+            for metric in names:
+                for text in problems(str(metric), ref is not None, options):
+                    self.problem(f"{place}.metrics", text)
+                    ok = False
             if ok:
-                options = {k: v for k, v in m.items() if k not in ("name", "signal", "reference", "metrics")}
                 for sig in [signal] + ([ref] if isinstance(ref, str) else []):
                     full = _canonical(sig, comps)
                     if full not in record:

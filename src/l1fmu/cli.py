@@ -1,0 +1,107 @@
+"""The ``l1fmu`` command line.
+
+Mistakes of the user (bad scenario, unknown names, failing runs) end in a clear message and a
+non-zero exit code, never a traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+from . import components
+from .errors import L1fmuError
+
+
+class Progress:
+    """A progress bar on stderr, shown only once a run has taken more than ``delay`` seconds."""
+
+    def __init__(self, label: str, delay: float = 2.0, stream=sys.stderr):
+        self.label, self.delay, self.stream = label, delay, stream
+        self.t0 = time.perf_counter()
+        self.shown = False
+
+    def __call__(self, fraction: float) -> None:
+        elapsed = time.perf_counter() - self.t0
+        if elapsed < self.delay and not self.shown:
+            return
+        self.shown = True
+        width = 30
+        filled = int(width * fraction)
+        eta = elapsed / fraction - elapsed if fraction > 0 else 0.0
+        self.stream.write(f"\r{self.label} [{'#' * filled}{'.' * (width - filled)}] "
+                          f"{100 * fraction:5.1f}%  {elapsed:6.1f} s elapsed, {eta:6.1f} s left")
+        if fraction >= 1.0:
+            self.stream.write("\n")
+        self.stream.flush()
+
+
+def _cmd_run(args: argparse.Namespace) -> int:
+    from .analysis.evaluate import format_summary
+    from .runner import run_to_folder
+
+    out = Path(args.out)
+    report = run_to_folder(args.scenario, out, engine=args.engine, fmu_dir=Path(args.fmu_dir),
+                           progress=Progress(Path(args.scenario).stem))
+    print(format_summary(report.metrics))
+    print(f"\n{report.scenario.title or Path(args.scenario).stem}: {report.steps} steps in "
+          f"{report.wall_time:.2f} s wall ({report.real_time_factor:.1f}x real time), "
+          f"engine {args.engine}")
+    print(f"wrote {out / 'results.csv'} and {out / 'metrics.json'}")
+    if report.failure is not None:
+        print(f"error: {report.failure}", file=sys.stderr)
+        print(f"results up to t = {report.result.time[-1] if len(report.result.time) else 0:.6g} s "
+              "are in results.csv", file=sys.stderr)
+        return 1
+    return 0
+
+
+def _cmd_components(args: argparse.Namespace) -> int:
+    for name in components.names():
+        cls = components.get(name)
+        print(f"{name:16s} {cls.summary}")
+        if args.verbose:
+            for var in cls.variables():
+                shape = "x".join(map(str, var.shape)) or "scalar"
+                unit = var.unit if isinstance(var.unit, str) else ",".join(var.unit)
+                print(f"    {var.causality:9s} {var.name:18s} {shape:7s} [{unit}] {var.description}")
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The argument parser of the ``l1fmu`` command."""
+    parser = argparse.ArgumentParser(prog="l1fmu", description=__doc__.splitlines()[0])
+    sub = parser.add_subparsers(dest="command", required=True)
+
+    run = sub.add_parser("run", help="simulate a scenario file; write results.csv and metrics.json")
+    run.add_argument("scenario", help="path to a scenarios/*.toml file")
+    run.add_argument("--out", default="out", help="output folder (default: out)")
+    run.add_argument("--engine", choices=("direct", "fmi"), default="direct",
+                     help="direct: components in-process; fmi: FMUs through fmpy")
+    run.add_argument("--fmu-dir", default="fmus", help="folder of the exported FMUs (default: fmus)")
+    run.set_defaults(func=_cmd_run)
+
+    comps = sub.add_parser("components", help="list the component types")
+    comps.add_argument("-v", "--verbose", action="store_true", help="also list every variable")
+    comps.set_defaults(func=_cmd_components)
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of the ``l1fmu`` console script; returns the exit code."""
+    args = build_parser().parse_args(argv)
+    try:
+        return int(args.func(args) or 0)
+    except L1fmuError as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print("interrupted", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())
