@@ -17,8 +17,8 @@ NU0 = np.array([0.4, -0.3, 0.2, 0.3, -0.25, 0.35])
 
 def run(plant: RovPlant, seconds: float, h: float = 1e-3, record=None) -> list:
     """Initialise and step ``plant``; returns ``record(plant)`` after every step."""
-    plant.initialize(0.0)
-    plant.finish_initialization()
+    plant.enter_initialization(0.0)
+    plant.exit_initialization()
     out = []
     for k in range(int(round(seconds / h))):
         plant.step(k * h, h)

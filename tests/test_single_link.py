@@ -35,8 +35,8 @@ def _reference(t0, x0, times, omega, u, tau_d):
 def _simulate(plant, t0, h, n, u=0.0, tau_d=0.0):
     plant.v("tau")[0] = u
     plant.v("tau_d")[0] = tau_d
-    plant.initialize(t0)
-    plant.finish_initialization()
+    plant.enter_initialization(t0)
+    plant.exit_initialization()
     rows = [plant.values.copy()]
     for k in range(n):
         plant.step(t0 + k * h, h)

@@ -117,7 +117,7 @@ class ScalarVariable:
     index : int
         Element index within the declaration (row-major).
     value_reference : int
-        FMI value reference, unique per type.
+        FMI value reference: the element's position in declaration order, unique across types.
     offset : int
         Position in the component's ``values`` array (Real only, else -1).
     """
@@ -144,6 +144,7 @@ class _Layout:
     by_name: dict[str, ScalarVariable]
     n_real: int
     input_offsets: np.ndarray
+    offset_by_vr: np.ndarray
 
 
 class Component:
@@ -175,6 +176,8 @@ class Component:
         self.x = np.zeros(0)
         self.time = 0.0
         self.initialized = False
+        self._in_init = False
+        self._dirty = False
         self._set_starts()
         self._construction_parameters = dict(parameters)
         self.set_parameters(parameters)
@@ -265,7 +268,7 @@ class Component:
 
     def reset(self) -> None:
         """Return to the state right after construction (start values and given parameters)."""
-        self.initialized = False
+        self.initialized = self._in_init = self._dirty = False
         self._set_starts()
         self.x = np.zeros(0)
         self.set_parameters(self._construction_parameters)
@@ -281,15 +284,40 @@ class Component:
     def initialize(self, t0: float) -> None:
         """Compute the internal state and the outputs at ``t0`` from parameters and inputs.
 
-        May be called several times before the first step (as the master propagates outputs
-        to inputs); each call starts again from the parameters.
+        Starts again from the parameters on every call, so it may be repeated while the
+        master propagates outputs to inputs.
         """
         self.time = float(t0)
         self._initialize(self.time)
 
-    def finish_initialization(self) -> None:
-        """Leave initialisation: fixed parameters are frozen from now on."""
+    def enter_initialization(self, t0: float) -> None:
+        """Enter initialisation mode at ``t0`` (s): outputs follow inputs until it is left."""
+        self.time = float(t0)
+        self._in_init = True
+        self._dirty = True
+
+    def exit_initialization(self) -> None:
+        """Leave initialisation mode; fixed parameters are frozen from now on."""
+        self.initialize(self.time)
+        self._in_init = self._dirty = False
         self.initialized = True
+
+    def real_offsets(self, vrs: np.ndarray) -> np.ndarray:
+        """Positions in ``values`` of Real value references."""
+        return self._layout.offset_by_vr[vrs]
+
+    def set_values(self, offsets: np.ndarray, values: np.ndarray) -> None:
+        """Set Real values by position in ``values`` (one vectorised assignment)."""
+        self.values[offsets] = values
+        if self._in_init:
+            self._dirty = True
+
+    def get_values(self, offsets: np.ndarray) -> np.ndarray:
+        """Real values by position; during initialisation the outputs are brought up to date first."""
+        if self._dirty:
+            self.initialize(self.time)
+            self._dirty = False
+        return self.values[offsets]
 
     def step(self, t: float, h: float) -> None:
         """Advance from ``t`` to ``t + h`` (s) with inputs held constant.
@@ -345,7 +373,6 @@ def _build_layout(variables: tuple[Variable, ...]) -> _Layout:
     by_var: dict[str, Variable] = {}
     slices: dict[str, slice] = {}
     scalars: list[ScalarVariable] = []
-    vr_next: dict[str, int] = {}
     offset = 0
     for var in variables:
         if var.name in by_var:
@@ -354,16 +381,15 @@ def _build_layout(variables: tuple[Variable, ...]) -> _Layout:
         if var.type == "Real":
             slices[var.name] = slice(offset, offset + var.size)
         for i, element in enumerate(var.element_names()):
-            vr = vr_next.get(var.type, 0)
-            vr_next[var.type] = vr + 1
-            scalars.append(ScalarVariable(element, var, i, vr,
+            scalars.append(ScalarVariable(element, var, i, len(scalars),
                                           offset + i if var.type == "Real" else -1))
         if var.type == "Real":
             offset += var.size
     by_name = {s.name: s for s in scalars}
     inputs = np.array([s.offset for s in scalars if s.variable.causality == "input" and s.offset >= 0],
                       dtype=np.intp)
-    return _Layout(by_var, slices, scalars, by_name, offset, inputs)
+    offsets = np.array([s.offset for s in scalars], dtype=np.intp)
+    return _Layout(by_var, slices, scalars, by_name, offset, inputs, offsets)
 
 
 def _unknown(name: str, known: dict) -> str:

@@ -314,9 +314,9 @@ class RovPlant(Component):
         Variable("nu0", "parameter", _RATE, 0.0, (6,),
                  description="Initial body velocity [u, v, w, p, q, r]"),
         RK4_STEP,
-        Variable("tau", "input", _FORCE, 0.0, (6,),
+        Variable("tau", "input", _FORCE, 0.0, (6,), optional=True,
                  description="Generalised control force in body axes [X, Y, Z, K, M, N]"),
-        Variable("tau_d", "input", _FORCE, 0.0, (6,),
+        Variable("tau_d", "input", _FORCE, 0.0, (6,), optional=True,
                  description="External disturbance force in body axes, added to omega * tau"),
         Variable("eta", "output", _POSE, 0.0, (6,),
                  description="NED position and zyx Euler angles [x, y, z, phi, theta, psi] "

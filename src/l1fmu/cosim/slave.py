@@ -139,11 +139,6 @@ class DirectSlave(Slave):
         self.name = name
         self.component = component
         self.ports, self.groups = ports_of(type(component))
-        scalars = type(component).scalar_variables()
-        self._offsets = np.array([s.offset for s in scalars if s.variable.type == "Real"], dtype=np.intp)
-        self._t0 = 0.0
-        self._in_init = False
-        self._dirty = False
         self._time = 0.0
 
     def _fail(self, call: str, exc: Exception) -> SlaveError:
@@ -156,30 +151,23 @@ class DirectSlave(Slave):
             raise self._fail("setStart", exc) from exc
 
     def enter_initialization(self, t0: float, stop: float) -> None:
-        self._t0 = self._time = float(t0)
-        self._in_init = True
-        self._dirty = True
+        self._time = float(t0)
+        self.component.enter_initialization(t0)
 
     def exit_initialization(self) -> None:
         try:
-            self.component.initialize(self._t0)
+            self.component.exit_initialization()
         except Exception as exc:
             raise self._fail("exitInitializationMode", exc) from exc
-        self.component.finish_initialization()
-        self._in_init = self._dirty = False
 
     def set_real(self, vrs: np.ndarray, values: np.ndarray) -> None:
-        self.component.values[self._offsets[vrs]] = values
-        self._dirty = self._in_init
+        self.component.set_values(self.component.real_offsets(vrs), values)
 
     def get_real(self, vrs: np.ndarray) -> np.ndarray:
-        if self._dirty:
-            try:
-                self.component.initialize(self._t0)
-            except Exception as exc:
-                raise self._fail("getReal (initialisation)", exc) from exc
-            self._dirty = False
-        return self.component.values[self._offsets[vrs]]
+        try:
+            return self.component.get_values(self.component.real_offsets(vrs))
+        except Exception as exc:
+            raise self._fail("getReal", exc) from exc
 
     def do_step(self, t: float, h: float) -> None:
         self._time = t
