@@ -17,14 +17,19 @@ from .errors import L1fmuError
 
 
 class Progress:
-    """A progress bar on stderr, shown only once a run has taken more than ``delay`` seconds."""
+    """A progress bar on a terminal's stderr, shown once a run has taken ``delay`` seconds."""
 
     def __init__(self, label: str, delay: float = 2.0, stream=sys.stderr):
         self.label, self.delay, self.stream = label, delay, stream
-        self.t0 = time.perf_counter()
+        self.t0: float | None = None
         self.shown = False
+        self.enabled = stream.isatty()
 
     def __call__(self, fraction: float) -> None:
+        if not self.enabled:
+            return
+        if self.t0 is None:
+            self.t0 = time.perf_counter()
         elapsed = time.perf_counter() - self.t0
         if elapsed < self.delay and not self.shown:
             return

@@ -151,7 +151,9 @@ class Component:
     """Base class of every l1fmu block.
 
     Subclasses set ``type_name``, ``summary`` and ``VARIABLES`` and implement ``_initialize`` and
-    ``_step``. All Real variables live in one float64 array ``values`` (views by name through
+    ``_step``; ``initial_feedthrough`` says whether outputs at the start time depend on the
+    inputs (a controller's first command does; a plant's initial state does not). Outputs never
+    depend directly on inputs between steps: they are states or values held from the last step. All Real variables live in one float64 array ``values`` (views by name through
     ``v(name)``), Integer/Boolean/String parameters in ``options``, and all internal numeric state
     (integrator states, estimates, filters, flags) in ``x``. That is the whole state: copying
     ``values``, ``options`` and ``x`` is an exact snapshot.
@@ -167,6 +169,7 @@ class Component:
     summary: ClassVar[str] = ""
     VARIABLES: ClassVar[tuple[Variable, ...]] = ()
     default_step: ClassVar[float] = 1e-3
+    initial_feedthrough: ClassVar[bool] = False
     _layouts: ClassVar[dict[type, _Layout]] = {}
 
     def __init__(self, **parameters: object) -> None:
@@ -319,14 +322,9 @@ class Component:
             self._dirty = False
         return self.values[offsets]
 
-    def step(self, t: float, h: float) -> None:
-        """Advance from ``t`` to ``t + h`` (s) with inputs held constant.
-
-        Raises
-        ------
-        ValueError
-            If ``h`` is not positive and finite, or an input is not finite.
-        """
+    def check_step(self, h: float) -> None:
+        """Raise ``ValueError`` if a step of ``h`` s cannot start: h not positive and finite,
+        or an input not finite. Nothing changes."""
         if not (h > 0.0 and math.isfinite(h)):
             raise ValueError(f"communication step h = {h!r} must be positive and finite")
         inputs = self.values[self._layout.input_offsets]
@@ -335,6 +333,16 @@ class Component:
                    if s.variable.causality == "input" and s.offset >= 0
                    and not math.isfinite(self.values[s.offset])]
             raise ValueError(f"input {', '.join(bad)} is not finite")
+
+    def step(self, t: float, h: float) -> None:
+        """Advance from ``t`` to ``t + h`` (s) with inputs held constant.
+
+        Raises
+        ------
+        ValueError
+            If ``check_step`` refuses the step (nothing changes then).
+        """
+        self.check_step(h)
         self._step(float(t), float(h))
         self.time = float(t) + float(h)
 

@@ -1,0 +1,679 @@
+"""Standard L1 adaptive controller (state feedback, unknown input gain), control-spec section 2.
+
+The plant is written as ``ẋ = A_m x + B (ω u_ad + θᵀφ(x) + σ)`` (paper eq. 11) and the controller is
+
+* predictor ``x̂̇ = A_m x̂ + B (ω̂ u_ad + θ̂ᵀφ(x) + σ̂)``, ``x̂(t0) = x(t0)`` (eq. 12);
+* adaptation, per input channel ``i`` and with ``g = (x̃ᵀ P B)ᵀ``, ``x̃ = x̂ − x``,
+  ``A_mᵀP + PA_m = −Q`` (eq. 13, Pomet-Praly projection of control-spec 2)::
+
+      θ̂̇_i = Γ_θ Proj(θ̂_i, −g_i φ)       ball ‖θ̂_i‖ ≤ θ_max,i
+      σ̂̇_i = Γ_σ Proj(σ̂_i, −g_i)         interval |σ̂_i| ≤ σ_max,i
+      ω̂̇_i = Γ_ω Proj(ω̂_i, −g_i u_ad,i)  interval [ω_l,i, ω_u,i]
+
+* control law with ``D(s) = 1/s`` (eq. 15-16): ``u̇_ad = −K (ω̂ u_ad + θ̂ᵀφ + σ̂ − K_g r)``, i.e. the
+  filter ``C(s) = ωk/(s + ωk)`` per channel, ``K_g = −diag(k_c) (C A_m⁻¹ B)⁻¹`` (eq. 16, 57).
+
+The applied control is ``tau = u_m + u_ad`` with a known state feedback ``u_m = −K_m x`` that
+places the nominal plant at ``A_m`` (zero for case study I, whose plant is already in A_m form).
+The regressor is ``φ(x) = x`` (``regressor = "state"``) or ``φ = ‖x‖∞`` (``"norm"``, eq. 11).
+
+Designs
+-------
+``L1Controller1`` (``l1_1dof``), case study I: ``x = [φ, φ̇]`` (inputs ``eta``, ``nu``),
+``A_m = [[0, 1], [−1, −1.4]]``, ``B = [0, 1]``, ``C = [1, 0]``, ``K_g = 1``; ``r`` is the angle
+reference.
+
+``L1Controller6`` (``l1_6dof``), the ROV comparison of the paper (eq. 56-58): velocity-level design
+``x = ν``, ``A_m = diag(a_m)`` (Table 2: −2 I), ``B = M_nom⁻¹``, ``C = I``,
+``K_m = −D_L,nom − M_nom A_m`` (so ``A − B K_m = A_m`` for the nominal ``A = −M_nom⁻¹ D_L,nom``),
+``Q = diag(q ⊙ M_nom²)`` and the filter bandwidths from the time constants of eq. 58,
+``k_i = 1 / (ω̂_i(0) τ_i)``. ``task = "velocity"``: ``r`` is the body-velocity reference.
+``task = "position"``: an outer kinematic loop turns the position reference into a velocity
+reference, ``ν_ref = J(η)⁻¹ K_p (r − η)`` (angle errors wrapped to (−π, π]), tracked by the
+velocity-level L1 loop; with ``A_m = −2 I`` and ``K_p = 0.5 I`` each axis is a critically damped
+second-order loop ``s² + 2s + 1``. See docs/paper-notes-l1.md.
+
+Piecewise-constant adaptation (``adaptation = "piecewise_constant"``, control-spec 2, sampled
+variant): with sample time ``T_s`` = the communication step ``h``, predictor
+``x̂̇ = A_m x̂ + B ω₀ u_ad + σ̂`` (``σ̂ ∈ R^N``), ``σ̂(iT_s) = −Φ(T_s)⁻¹ e^{A_m T_s} x̃(iT_s)``,
+``Φ(T_s) = A_m⁻¹(e^{A_m T_s} − I)``, control ``u̇_ad = −k (ω₀ u_ad + B⁺σ̂ − K_g r)``. Every update
+is the exact discretisation (matrix exponentials, computed with scipy for the step ``h`` in use),
+so with the zero-order hold of co-simulation the prediction error at the sample instants is
+exactly ``x̃((i+1)T_s) = −∫₀^{T_s} e^{A_m(T_s−s)} σ_true ds`` (zero for a perfect model). θ̂ and ω̂
+stay at their initial values in this mode.
+
+Timing: ``initialize(t0)`` reads ``eta``, ``nu``, ``r`` at ``t0``; ``step(t, h)`` integrates the
+continuous law over ``[t, t + h]`` with the inputs held (RK4 sub-steps from ``rk4_step``), the
+predictor and the ω̂ law driven by the control applied over the step (``u_ad(t)``, which the plant
+holds), and sets ``tau(t + h)``. The piecewise-constant law needs to know which instant the held
+measurement belongs to: ``sample_timing = "end"`` (Gauss-Seidel, plant stepped first: the inputs
+are ``x(t + h)``) or ``"start"`` (Jacobi: the inputs are ``x(t)``).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import scipy.linalg
+from numba import njit
+
+from ..errors import ParameterError
+from ..math.integrators import make_rk4
+from ..math.projection import proj, proj_channels
+from .base import RK4_STEP, Component, Variable
+
+_FORCE = ("N", "N", "N", "N.m", "N.m", "N.m")
+_POSE = ("m", "m", "m", "rad", "rad", "rad")
+_RATE = ("m/s", "m/s", "m/s", "rad/s", "rad/s", "rad/s")
+
+#: ROV time constants of the paper's eq. 58 (s), per channel [u, v, w, p, q, r].
+EQ58_TAU = (0.0025, 0.005, 0.005, 0.0025, 0.0014, 0.002)
+#: Minerva nominal model used by default (control-spec 3): M_RB + 0.7 M_A and 0.7 D_L, diagonal.
+MINERVA_M_NOM = (460.0 + 0.7 * 293.0, 460.0 + 0.7 * 302.0, 460.0 + 0.7 * 326.0,
+                 105.26 + 0.7 * 52.0, 104.02 + 0.7 * 52.0, 50.31 + 0.7 * 57.0)
+MINERVA_D_NOM = (0.7 * 29.0, 0.7 * 41.0, 0.7 * 254.0, 0.7 * 34.0, 0.7 * 59.0, 0.7 * 45.0)
+
+_REGRESSORS = {"state": 0, "norm": 1}
+_HEADER = 8  # p = [N, m, pd, mode, Γθ, Γσ, Γω, ε, A, B, PB, k, θmax, σmax, ωl, ωu]
+
+
+# ---- compiled kernels ----------------------------------------------------------------------
+@njit(cache=True)
+def _regressor(xm, mode):
+    if mode == 0:
+        return xm.copy()
+    phi = np.empty(1)
+    phi[0] = np.max(np.abs(xm))
+    return phi
+
+
+@njit(cache=True)
+def _rhs(t, x, u, p):
+    """Continuous L1 law. ``x = [x̂ (N), θ̂ (m·pd), σ̂ (m), ω̂ (m), u_ad (m)]``,
+    ``u = [x measured (N), K_g r (m), u_ad applied over the step (m)]``."""
+    n_x, m, pd, mode = int(p[0]), int(p[1]), int(p[2]), int(p[3])
+    g_th, g_sg, g_om, eps = p[4], p[5], p[6], p[7]
+    o_a = _HEADER
+    o_b = o_a + n_x * n_x
+    o_pb = o_b + n_x * m
+    o_k = o_pb + n_x * m
+    o_tm = o_k + m
+    o_sm = o_tm + m
+    o_wl = o_sm + m
+    o_wu = o_wl + m
+    xm = u[:n_x]
+    rg = u[n_x:n_x + m]
+    ua = u[n_x + m:n_x + 2 * m]
+    o_th = n_x
+    o_sg = o_th + m * pd
+    o_om = o_sg + m
+    o_u = o_om + m
+    phi = _regressor(xm, mode)
+    dx = np.zeros_like(x)
+    # estimated lumped input per channel: θ̂ᵀφ + σ̂ (without the ω̂ u term)
+    est = np.empty(m)
+    for i in range(m):
+        s = x[o_sg + i]
+        for j in range(pd):
+            s += x[o_th + i * pd + j] * phi[j]
+        est[i] = s
+    # predictor
+    for r in range(n_x):
+        s = 0.0
+        for c in range(n_x):
+            s += p[o_a + r * n_x + c] * x[c]
+        for i in range(m):
+            s += p[o_b + r * m + i] * (x[o_om + i] * ua[i] + est[i])
+        dx[r] = s
+    # g = (x̃ᵀ P B)ᵀ
+    g = np.zeros(m)
+    for i in range(m):
+        s = 0.0
+        for r in range(n_x):
+            s += (x[r] - xm[r]) * p[o_pb + r * m + i]
+        g[i] = s
+    # θ̂: ball per channel
+    for i in range(m):
+        th_i = x[o_th + i * pd:o_th + (i + 1) * pd].copy()
+        y = -g[i] * phi
+        d = proj(th_i, y, p[o_tm + i], eps)
+        for j in range(pd):
+            dx[o_th + i * pd + j] = g_th * d[j]
+    sig = x[o_sg:o_sg + m].copy()
+    om = x[o_om:o_om + m].copy()
+    sm = p[o_sm:o_sm + m]
+    dsg = proj_channels(sig, -g, -sm, sm, eps)
+    dom = proj_channels(om, -g * ua, p[o_wl:o_wl + m].copy(), p[o_wu:o_wu + m].copy(), eps)
+    for i in range(m):
+        dx[o_sg + i] = g_sg * dsg[i]
+        dx[o_om + i] = g_om * dom[i]
+        uf = x[o_u + i]
+        dx[o_u + i] = -p[o_k + i] * (om[i] * uf + est[i] - rg[i])
+    return dx
+
+
+_rk4 = make_rk4(_rhs)
+
+
+@njit(cache=True)
+def _measure_and_reference(inp, q):
+    """Measured design state and the (possibly outer-loop) reference of the L1 loop.
+
+    ``inp = [eta (n), nu (n), r (n)]``; ``q = [n, xsel, task, kp (n), K_m (m·N), K_g (m·m)]``.
+    ``xsel``: 0 → x = [eta, nu]; 1 → x = nu. ``task``: 0 → r as is; 1 → ROV outer loop
+    ``ν_ref = J(η)⁻¹ K_p (r − η)``.
+    """
+    n = int(q[0])
+    xsel, task = int(q[1]), int(q[2])
+    eta = inp[:n]
+    nu = inp[n:2 * n]
+    r = inp[2 * n:3 * n]
+    if xsel == 0:
+        xm = np.concatenate((eta, nu))
+    else:
+        xm = nu.copy()
+    if task == 0:
+        return xm, r.copy()
+    kp = q[3:3 + n]
+    e = np.empty(6)
+    for i in range(6):
+        e[i] = r[i] - eta[i]
+    for i in range(3, 6):
+        e[i] = math.atan2(math.sin(e[i]), math.cos(e[i]))
+    for i in range(6):
+        e[i] *= kp[i]
+    cf, sf = math.cos(eta[3]), math.sin(eta[3])
+    ct, st = math.cos(eta[4]), math.sin(eta[4])
+    cp, sp = math.cos(eta[5]), math.sin(eta[5])
+    R = np.array([[cp * ct, -sp * cf + cp * st * sf, sp * sf + cp * cf * st],
+                  [sp * ct, cp * cf + sf * st * sp, -cp * sf + st * sp * cf],
+                  [-st, ct * sf, ct * cf]])
+    ref = np.empty(6)
+    for i in range(3):
+        ref[i] = R[0, i] * e[0] + R[1, i] * e[1] + R[2, i] * e[2]   # Rᵀ e_lin
+    ref[3] = e[3] - st * e[5]                                      # T⁻¹ e_ang
+    ref[4] = cf * e[4] + ct * sf * e[5]
+    ref[5] = -sf * e[4] + ct * cf * e[5]
+    return xm, ref
+
+
+@njit(cache=True)
+def _write_outputs(xm, x, xt, ref, q, n_x, m, pd, out):
+    """``out = [tau (m), x_hat (N), x_tilde (N), theta_hat (m·N), sigma_hat (m), omega_hat (m),
+    r_inner (m)]``; θ̂_i fills the first ``pd`` columns of row ``i``; ``xt`` is x̃."""
+    n = int(q[0])
+    o_km = 3 + n
+    o_th = n_x
+    o_sg = o_th + m * pd
+    o_om = o_sg + m
+    o_u = o_om + m
+    k = 0
+    for i in range(m):
+        s = x[o_u + i]
+        for c in range(n_x):
+            s -= q[o_km + i * n_x + c] * xm[c]
+        out[k] = s
+        k += 1
+    for r in range(n_x):
+        out[k] = x[r]
+        k += 1
+    for r in range(n_x):
+        out[k] = xt[r]
+        k += 1
+    for i in range(m):
+        for c in range(n_x):
+            out[k] = x[o_th + i * pd + c] if c < pd else 0.0
+            k += 1
+    for i in range(m):
+        out[k] = x[o_sg + i]
+        k += 1
+    for i in range(m):
+        out[k] = x[o_om + i]
+        k += 1
+    for i in range(m):
+        out[k] = ref[i]
+        k += 1
+
+
+@njit(cache=True)
+def _reference_gain(ref, q, n_x, m):
+    n = int(q[0])
+    o_kg = 3 + n + m * n_x
+    rg = np.empty(m)
+    for i in range(m):
+        s = 0.0
+        for j in range(m):
+            s += q[o_kg + i * m + j] * ref[j]
+        rg[i] = s
+    return rg
+
+
+@njit(cache=True)
+def _advance(t, x, h, nsub, inp, p, q, out):
+    """One communication step of the continuous law: RK4 over ``h`` then the outputs."""
+    n_x, m, pd = int(p[0]), int(p[1]), int(p[2])
+    xm, ref = _measure_and_reference(inp, q)
+    rg = _reference_gain(ref, q, n_x, m)
+    o_u = n_x + m * pd + 2 * m
+    u_in = np.concatenate((xm, rg, x[o_u:o_u + m].copy()))
+    x = _rk4(t, x, h, nsub, u_in, p)
+    _write_outputs(xm, x, x[:n_x] - xm, ref, q, n_x, m, pd, out)
+    return x
+
+
+@njit(cache=True)
+def _advance_pwc(x, inp, p, q, mats, at_end, out):
+    """One sample of the piecewise-constant law (exact discretisation).
+
+    ``x = [x̂ (N), θ̂ (m·pd), σ̂_m (m), ω̂ (m), u_ad (m), σ̂ (N)]``;
+    ``mats = [E (N·N), Φ (N·N), Φ⁻¹E (N·N), B (N·m), B⁺ (m·N), decay (m), ω₀ (m)]``.
+    """
+    n_x, m, pd = int(p[0]), int(p[1]), int(p[2])
+    o_e = 0
+    o_phi = o_e + n_x * n_x
+    o_g = o_phi + n_x * n_x
+    o_b = o_g + n_x * n_x
+    o_bp = o_b + n_x * m
+    o_dec = o_bp + m * n_x
+    o_w0 = o_dec + m
+    o_sg = n_x + m * pd
+    o_u = o_sg + 2 * m
+    o_sf = o_u + m
+    xm, ref = _measure_and_reference(inp, q)
+    rg = _reference_gain(ref, q, n_x, m)
+    x = x.copy()
+    xt = x[:n_x] - xm
+    if not at_end:
+        # the measurement belongs to the start of the step: update σ̂ first
+        for r in range(n_x):
+            s = 0.0
+            for c in range(n_x):
+                s -= mats[o_g + r * n_x + c] * (x[c] - xm[c])
+            x[o_sf + r] = s
+    # filter over the step, driven by the σ̂ held over it
+    for i in range(m):
+        sm = 0.0
+        for r in range(n_x):
+            sm += mats[o_bp + i * n_x + r] * x[o_sf + r]
+        x[o_sg + i] = sm
+    xh = x[:n_x].copy()
+    # x̂ ← E x̂ + Φ (B ω₀ u + σ̂)
+    drive = np.empty(n_x)
+    for r in range(n_x):
+        s = x[o_sf + r]
+        for i in range(m):
+            s += mats[o_b + r * m + i] * mats[o_w0 + i] * x[o_u + i]
+        drive[r] = s
+    for r in range(n_x):
+        s = 0.0
+        for c in range(n_x):
+            s += mats[o_e + r * n_x + c] * xh[c] + mats[o_phi + r * n_x + c] * drive[c]
+        x[r] = s
+    for i in range(m):
+        dec = mats[o_dec + i]
+        w0 = mats[o_w0 + i]
+        x[o_u + i] = dec * x[o_u + i] + (1.0 - dec) * (rg[i] - x[o_sg + i]) / w0
+    if at_end:
+        # the measurement belongs to the end of the step: new σ̂ from x̃(t + h)
+        xt = x[:n_x] - xm
+        for r in range(n_x):
+            s = 0.0
+            for c in range(n_x):
+                s -= mats[o_g + r * n_x + c] * (x[c] - xm[c])
+            x[o_sf + r] = s
+        for i in range(m):
+            sm = 0.0
+            for r in range(n_x):
+                sm += mats[o_bp + i * n_x + r] * x[o_sf + r]
+            x[o_sg + i] = sm
+    _write_outputs(xm, x, xt, ref, q, n_x, m, pd, out)
+    return x
+
+
+# ---- L1 norm and the design condition ---------------------------------------------------------
+def l1_norm(a, b, c, d=None, points=200, decades=40.0):
+    """L1 (peak-to-peak) norm ``max_i Σ_j ∫₀^∞ |g_ij(t)| dt (+ |d_ij|)`` of a stable system.
+
+    The impulse response ``C e^{At} B`` is propagated exactly (matrix exponential steps) on a
+    piecewise-uniform grid: on each segment the step is ``1/(points · max|λ|)`` over the modes
+    still alive there (a mode counts as dead once ``e^{Re λ t} < e^{-decades}``), up to the time
+    the slowest mode is dead; ``|g|`` is integrated by the trapezoidal rule. The relative error
+    is about ``points⁻²`` per zero crossing of ``g`` plus ``e^{-decades}`` of truncated tail.
+
+    Parameters
+    ----------
+    a, b, c : array_like
+        State-space matrices (n×n, n×m, p×n); ``a`` must be Hurwitz.
+    d : array_like, optional
+        Feedthrough (p×m).
+    points : int
+        Grid points per time constant ``1/|λ|`` of the fastest live mode.
+    decades : float
+        Horizon as ``e``-foldings of the slowest mode.
+
+    Returns
+    -------
+    float
+    """
+    a, b, c = (np.atleast_2d(np.asarray(v, dtype=float)) for v in (a, b, c))
+    lam = np.linalg.eigvals(a)
+    if np.any(lam.real >= 0.0):
+        raise ValueError(f"l1_norm needs a Hurwitz matrix, eigenvalues {lam}")
+    dead = decades / -lam.real
+    bounds = np.unique(np.concatenate(([0.0], dead)))
+    state = b.copy()
+    prev = c @ state
+    total = np.zeros((c.shape[0], b.shape[1]))
+    for t0, t1 in zip(bounds[:-1], bounds[1:]):
+        alive = dead >= t1 - 1e-12 * t1
+        rate = np.max(np.abs(lam[alive]))
+        steps = max(1, int(math.ceil((t1 - t0) * points * rate)))
+        dt = (t1 - t0) / steps
+        step = scipy.linalg.expm(a * dt)
+        for _ in range(steps):
+            state = step @ state
+            cur = c @ state
+            total += 0.5 * dt * (np.abs(prev) + np.abs(cur))
+            prev = cur
+    if d is not None:
+        total += np.abs(np.atleast_2d(np.asarray(d, dtype=float)))
+    return float(np.max(total.sum(axis=1)))
+
+
+def l1_norm_condition(a_m, b, k, omega=1.0, lipschitz=1.0, points=200):
+    """The L1 design condition ``‖H(s)(I − C(s))‖_L1 · L`` (must be < 1), control-spec 2.4.
+
+    ``H(s) = (sI − A_m)⁻¹B`` and ``C(s) = diag(ω_i k_i / (s + ω_i k_i))`` (the filter that
+    ``D(s) = 1/s`` gives). The L1 norm is computed by ``l1_norm`` on the realisation
+    ``[[A_m, −B], [0, −Ω]], [[B], [Ω]], [I, 0]`` with ``Ω = diag(ω k)``.
+
+    Parameters
+    ----------
+    a_m : array_like, shape (N, N)
+        Hurwitz design matrix.
+    b : array_like, shape (N, m) or (N,)
+    k : float or array_like, shape (m,)
+        Filter gains of ``D(s) = 1/s`` (1/s per unit of ω).
+    omega : float or array_like, shape (m,)
+        Input gain at which to evaluate (the worst case is usually the lower bound ω_l).
+    lipschitz : float
+        ``L`` with ``‖θᵀφ(x)‖∞ ≤ L ‖x‖∞`` over the projection set.
+
+    Returns
+    -------
+    float
+    """
+    a_m = np.atleast_2d(np.asarray(a_m, dtype=float))
+    b = np.asarray(b, dtype=float)
+    b = b.reshape(-1, 1) if b.ndim == 1 else b
+    n_x, m = b.shape
+    w = np.broadcast_to(np.asarray(omega, dtype=float) * np.asarray(k, dtype=float), (m,))
+    a = np.block([[a_m, -b], [np.zeros((m, n_x)), -np.diag(w)]])
+    bb = np.vstack([b, np.diag(w)])
+    cc = np.hstack([np.eye(n_x), np.zeros((n_x, m))])
+    return l1_norm(a, bb, cc, points=points) * float(lipschitz)
+
+
+# ---- components -------------------------------------------------------------------------------
+def _common_variables(n, n_x, x_units, sigma_unit, theta_shape, tau_unit, eta_unit, nu_unit,
+                      defaults):
+    """Variables shared by both designs (``n`` channels, ``n_x`` design states)."""
+    return (
+        Variable("regressor", "parameter", start=defaults["regressor"], type="String",
+                 choices=tuple(_REGRESSORS),
+                 description="φ(x): state (φ = x, θ̂ has N entries per channel) or norm "
+                             "(φ = ‖x‖∞, one θ̂ per channel)"),
+        Variable("adaptation", "parameter", start="continuous", type="String",
+                 choices=("continuous", "piecewise_constant"),
+                 description="continuous: projection laws of eq. 13; piecewise_constant: "
+                             "sampled law with T_s = communication step"),
+        Variable("sample_timing", "parameter", start="end", type="String",
+                 choices=("end", "start"),
+                 description="piecewise_constant only: the held measurement is x(t+h) (end, "
+                             "Gauss-Seidel plant first) or x(t) (start, Jacobi)"),
+        Variable("gamma_theta", "parameter", "", defaults["gamma"][0], min=0.0,
+                 description="Adaptation gain Γ_θ of the θ̂ law"),
+        Variable("gamma_sigma", "parameter", "", defaults["gamma"][1], min=0.0,
+                 description="Adaptation gain Γ_σ of the σ̂ law"),
+        Variable("gamma_omega", "parameter", "", defaults["gamma"][2], min=0.0,
+                 description="Adaptation gain Γ_ω of the ω̂ law"),
+        Variable("theta_max", "parameter", "", defaults["theta_max"], (n,), min=1e-12,
+                 description="Projection radius of θ̂_i (ball per channel)"),
+        Variable("sigma_max", "parameter", sigma_unit, defaults["sigma_max"], (n,), min=1e-12,
+                 description="Projection bound |σ̂_i| ≤ sigma_max_i"),
+        Variable("omega_min", "parameter", "", 0.5, (n,), min=1e-9,
+                 description="Lower bound ω_l of ω̂_i"),
+        Variable("omega_max", "parameter", "", 2.0, (n,), min=1e-9,
+                 description="Upper bound ω_u of ω̂_i"),
+        Variable("eps", "parameter", "", 0.1, min=1e-9, max=1e3,
+                 description="Projection tolerance ε"),
+        Variable("theta0", "parameter", "", 0.0, description="θ̂(t0), every element"),
+        Variable("sigma0", "parameter", sigma_unit, 0.0, (n,), description="σ̂(t0)"),
+        Variable("omega0", "parameter", "", 1.0, (n,),
+                 description="ω̂(t0); also ω₀ of the piecewise-constant law"),
+        Variable("kc", "parameter", "", 1.0, (n,),
+                 description="Scaling of K_g per channel (eq. 57); 1 gives unit DC gain"),
+        RK4_STEP,
+        Variable("eta", "input", eta_unit, 0.0, (n,), description="Position η"),
+        Variable("nu", "input", nu_unit, 0.0, (n,), description="Velocity ν (body frame)"),
+        Variable("r", "input", "", 0.0, (n,),
+                 description="Reference: position or velocity per the task"),
+        Variable("tau", "output", tau_unit, 0.0, (n,),
+                 description="Control u_m + u_ad (generalised force)"),
+        Variable("x_hat", "output", x_units, 0.0, (n_x,), description="Predictor state x̂"),
+        Variable("x_tilde", "output", x_units, 0.0, (n_x,),
+                 description="Prediction error x̃ = x̂ − x"),
+        Variable("theta_hat", "output", "", 0.0, theta_shape,
+                 description="θ̂ (row i: channel i; only the first column with the norm "
+                             "regressor)"),
+        Variable("sigma_hat", "output", sigma_unit, 0.0, (n,),
+                 description="σ̂ (matched part B⁺σ̂ in piecewise_constant mode)"),
+        Variable("omega_hat", "output", "", 1.0, (n,), description="ω̂"),
+    )
+
+
+class _L1Controller(Component):
+    """Shared machinery; subclasses define ``_design``."""
+
+    n = 1
+    default_step = 1e-3
+
+    def _design(self) -> dict:
+        raise NotImplementedError
+
+    # ---- design ---------------------------------------------------------------------------
+    def design(self) -> dict:
+        """Design matrices for the current parameters.
+
+        Returns
+        -------
+        dict
+            ``A`` (N×N), ``B`` (N×m), ``C`` (m×N, output of the K_g definition), ``Q``, ``P``,
+            ``K_m`` (m×N), ``K_g`` (m×m), ``k`` (m,), ``xsel``, ``task``, ``kp`` (n,).
+
+        Raises
+        ------
+        ParameterError
+            If A_m is not Hurwitz, ω bounds are inconsistent or ``C A_m⁻¹ B`` is singular.
+        """
+        d = self._design()
+        A, B, C = d["A"], d["B"], d["C"]
+        lam = np.linalg.eigvals(A)
+        if np.any(lam.real >= 0.0):
+            raise ParameterError(f"{self.type_name}: A_m is not Hurwitz (eigenvalues {lam})")
+        lo, hi, w0 = self.v("omega_min"), self.v("omega_max"), self.v("omega0")
+        if np.any(lo >= hi):
+            raise ParameterError(f"{self.type_name}: omega_min must be below omega_max")
+        if self.options["adaptation"] == "continuous" and np.any((w0 < lo) | (w0 > hi)):
+            raise ParameterError(f"{self.type_name}: omega0 must lie in [omega_min, omega_max]")
+        dc = C @ np.linalg.solve(A, B)
+        if abs(np.linalg.det(dc)) < 1e-300:
+            raise ParameterError(f"{self.type_name}: C A_m⁻¹ B is singular, K_g undefined")
+        d["K_g"] = np.diag(self.v("kc")) @ -np.linalg.inv(dc)
+        d["P"] = scipy.linalg.solve_continuous_lyapunov(A.T, -d["Q"])
+        return d
+
+    def lipschitz(self) -> float:
+        """``L = max_i max_{‖θ_i‖₂ ≤ θ_max,i} ‖θ_i‖₁`` (``‖θᵀφ(x)‖∞ ≤ L ‖x‖∞`` over the set)."""
+        n_x = self._design()["A"].shape[0]
+        pd = n_x if self.options["regressor"] == "state" else 1
+        return float(np.max(self.v("theta_max")) * math.sqrt(pd))
+
+    def l1_condition(self, points: int = 5) -> float:
+        """``max over ω ∈ [ω_l, ω_u] of ‖H(s)(I − C(s))‖_L1 · L`` for the current parameters.
+
+        ``ω`` is swept over ``points`` values, every channel at the same fraction of its
+        interval; ``L`` from ``lipschitz()``. Below 1 the L1 stability condition holds.
+        """
+        d = self.design()
+        lo, hi = self.v("omega_min"), self.v("omega_max")
+        L = self.lipschitz()
+        return max(l1_norm_condition(d["A"], d["B"], d["k"], lo + f * (hi - lo), L)
+                   for f in np.linspace(0.0, 1.0, points))
+
+    # ---- life cycle -------------------------------------------------------------------------
+    def _pack(self, d) -> None:
+        A, B = d["A"], d["B"]
+        n_x, m = B.shape
+        pd = n_x if self.options["regressor"] == "state" else 1
+        self._dims = (n_x, m, pd)
+        header = [n_x, m, pd, _REGRESSORS[self.options["regressor"]],
+                  self.v("gamma_theta")[0], self.v("gamma_sigma")[0], self.v("gamma_omega")[0],
+                  self.v("eps")[0]]
+        sm = self.v("sigma_max")
+        self._p = np.concatenate([header, A.ravel(), B.ravel(), (d["P"] @ B).ravel(), d["k"],
+                                  self.v("theta_max"), sm, self.v("omega_min"),
+                                  self.v("omega_max")]).astype(float)
+        self._q = np.concatenate([[self.n, d["xsel"], d["task"]], d["kp"], d["K_m"].ravel(),
+                                  d["K_g"].ravel()]).astype(float)
+        sl = self._layout.slices
+        self._in_idx = np.r_[sl["eta"], sl["nu"], sl["r"]]
+        names = ["tau", "x_hat", "x_tilde", "theta_hat", "sigma_hat", "omega_hat"]
+        if "nu_ref" in sl:
+            names.append("nu_ref")
+        self._out_idx = np.concatenate([np.arange(sl[nm].start, sl[nm].stop) for nm in names])
+        self._out = np.empty(len(self._out_idx) + (0 if "nu_ref" in sl else m))
+
+    def _initialize(self, t0: float) -> None:
+        d = self.design()
+        self._design_cache = d
+        self._pack(d)
+        n_x, m, pd = self._dims
+        inp = self.values[self._in_idx]
+        xm, ref = _measure_and_reference(inp, self._q)
+        x = np.concatenate([xm, np.full(m * pd, self.v("theta0")[0]), self.v("sigma0"),
+                            self.v("omega0"), np.zeros(m)])
+        self._pwc = self.options["adaptation"] == "piecewise_constant"
+        if self._pwc:
+            x = np.concatenate([x, d["B"] @ self.v("sigma0")])
+        self._mats_h = None
+        self.x = x
+        _write_outputs(xm, self.x, self.x[:n_x] - xm, ref, self._q, n_x, m, pd, self._out)
+        self._publish()
+
+    def _publish(self) -> None:
+        self.values[self._out_idx] = self._out[:len(self._out_idx)]
+
+    def _pwc_matrices(self, h: float) -> np.ndarray:
+        if self._mats_h != h:
+            d = self._design_cache
+            A, B = d["A"], d["B"]
+            E = scipy.linalg.expm(A * h)
+            Phi = np.linalg.solve(A, E - np.eye(A.shape[0]))
+            G = np.linalg.solve(Phi, E)
+            w0 = self.v("omega0").copy()
+            decay = np.exp(-d["k"] * w0 * h)
+            self._mats = np.concatenate([E.ravel(), Phi.ravel(), G.ravel(), B.ravel(),
+                                         np.linalg.pinv(B).ravel(), decay, w0])
+            self._mats_h = h
+        return self._mats
+
+    def _step(self, t: float, h: float) -> None:
+        inp = self.values[self._in_idx]
+        if self._pwc:
+            self.x = _advance_pwc(self.x, inp, self._p, self._q, self._pwc_matrices(h),
+                                  self.options["sample_timing"] == "end", self._out)
+        else:
+            self.x = _advance(t, self.x, h, self.substeps(h), inp, self._p, self._q, self._out)
+        self._publish()
+
+
+class L1Controller1(_L1Controller):
+    """Standard L1 controller of case study I (single link), ``x = [φ, φ̇]``; see the module
+    docstring. ``a_m`` must be in companion form with ``B = [0, 1]``."""
+
+    type_name = "l1_1dof"
+    summary = "Standard L1 adaptive controller, single link (case study I)"
+    n = 1
+    VARIABLES = (
+        Variable("task", "parameter", start="position", type="String", choices=("position",),
+                 description="position: r is the angle reference, design state x = [φ, φ̇]"),
+        Variable("a_m", "parameter", "", ((0.0, 1.0), (-1.0, -1.4)), (2, 2),
+                 description="Design matrix A_m (companion form, B = [0, 1])"),
+        Variable("k", "parameter", "", 60.0, (1,), min=1e-9,
+                 description="Filter gain K of D(s) = 1/s: C(s) = ωk/(s + ωk)"),
+        Variable("q", "parameter", "", 1.0, (2,), min=1e-12,
+                 description="Diagonal of Q in A_mᵀP + PA_m = −Q"),
+    ) + _common_variables(
+        1, 2, ("rad", "rad/s"), "rad/s2", (2,), "N.m", "rad", "rad/s",
+        {"regressor": "state", "gamma": (1e4, 1e4, 1e4), "theta_max": 5.0, "sigma_max": 10.0})
+
+    def _design(self) -> dict:
+        A = self.v("a_m").copy()
+        if A[0, 0] != 0.0 or A[0, 1] != 1.0:
+            raise ParameterError("l1_1dof: a_m must be in companion form [[0, 1], [a21, a22]] "
+                                 "(x = [φ, φ̇], B = [0, 1])")
+        return {"A": A, "B": np.array([[0.0], [1.0]]), "C": np.array([[1.0, 0.0]]),
+                "Q": np.diag(self.v("q")), "K_m": np.zeros((1, 2)), "k": self.v("k").copy(),
+                "xsel": 0, "task": 0, "kp": np.zeros(1)}
+
+
+class L1Controller6(_L1Controller):
+    """Standard L1 controller for the 6-DOF ROV, velocity-level design ``x = ν`` with the filter
+    time constants of eq. 58 and an outer kinematic loop for the position task; see the module
+    docstring."""
+
+    type_name = "l1_6dof"
+    summary = "Standard L1 adaptive controller, 6-DOF ROV (velocity-level design, eq. 56-58)"
+    n = 6
+    VARIABLES = (
+        Variable("task", "parameter", start="velocity", type="String",
+                 choices=("velocity", "position"),
+                 description="velocity: r = ν reference; position: r = η reference through "
+                             "ν_ref = J(η)⁻¹ K_p (r − η)"),
+        Variable("a_m", "parameter", "1/s", -2.0, (6,), max=-1e-9,
+                 description="Diagonal of A_m = A'_m (Table 2: −2)"),
+        Variable("filter_tau", "parameter", "s", EQ58_TAU, (6,), min=1e-9,
+                 description="Filter time constants τ_i of eq. 58: k_i = 1/(omega0_i τ_i)"),
+        Variable("m_nom", "parameter", ("kg", "kg", "kg", "kg.m2", "kg.m2", "kg.m2"),
+                 MINERVA_M_NOM, (6,), min=1e-9,
+                 description="Nominal diagonal inertia M_nom (B = M_nom⁻¹); default Minerva "
+                             "M_RB + 0.7 M_A"),
+        Variable("d_nom", "parameter", ("N.s/m", "N.s/m", "N.s/m", "N.m.s", "N.m.s", "N.m.s"),
+                 MINERVA_D_NOM, (6,),
+                 description="Nominal diagonal linear damping (u_m); default 0.7 D_L (Minerva)"),
+        Variable("nominal_feedback", "parameter", start=True, type="Boolean",
+                 description="Apply u_m = −K_m ν, K_m = −D_nom − M_nom A_m (else u_m = 0)"),
+        Variable("q", "parameter", "", 1.0, (6,), min=1e-12,
+                 description="Q = diag(q ⊙ M_nom²) (force-scaled Lyapunov weight)"),
+        Variable("k_p", "parameter", "1/s", 0.5, (6,), min=0.0,
+                 description="Outer-loop gain of the position task"),
+    ) + _common_variables(
+        6, 6, _RATE, _FORCE, (6, 6), _FORCE, _POSE, _RATE,
+        {"regressor": "norm", "gamma": (5e5, 5e5, 0.5), "theta_max": 2000.0,
+         "sigma_max": 5000.0}) + (
+        Variable("nu_ref", "output", _RATE, 0.0, (6,),
+                 description="Velocity reference of the L1 loop (r, or the outer-loop ν_ref)"),
+    )
+
+    def _design(self) -> dict:
+        a = self.v("a_m").copy()
+        M = self.v("m_nom").copy()
+        D = self.v("d_nom").copy()
+        K_m = np.diag(-D - M * a) if self.options["nominal_feedback"] else np.zeros((6, 6))
+        k = 1.0 / (self.v("omega0") * self.v("filter_tau"))
+        return {"A": np.diag(a), "B": np.diag(1.0 / M), "C": np.eye(6),
+                "Q": np.diag(self.v("q") * M ** 2), "K_m": K_m, "k": k,
+                "xsel": 1, "task": 1 if self.options["task"] == "position" else 0,
+                "kp": self.v("k_p").copy()}

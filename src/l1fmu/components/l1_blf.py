@@ -1,0 +1,602 @@
+"""L1 adaptive back-stepping controller with barrier Lyapunov functions (the paper's eq. 18-53).
+
+Implemented as control-spec section 3 reads it (see docs/paper-notes-blf.md for every erratum):
+the paper's "predictor" x̂ is the *ideal* predictor, i.e. a reference model driven by ``r``,
+which the plant tracks by BLF back-stepping; adaptation is driven by the velocity error. Per
+axis ``i`` (diagonal μ):
+
+1. Reference model. Position task (``task = "position"``)::
+
+       η̈_d = −K_p (η_d − r) + A'_m η̇_d          (case I: K_p = 1, A'_m = −1.4)
+
+   Velocity task (``task = "velocity"``; ``r`` is a body-velocity reference)::
+
+       ν̇_ref = A'_m (ν_ref − r),   η̇_d = J(η) ν_ref
+
+2. ``e_x = η_d − η``; ``ν_d = J(η)⁻¹(η̇_d + k_x e_x)``; ``e_v = ν_d − ν``, so that
+   ``ė_x = −k_x e_x + J e_v``.
+3. ``ν̇_d`` analytically, with ``d/dt J⁻¹ = diag(−S(ω) Rᵀ, ∂T⁻¹/∂φ φ̇ + ∂T⁻¹/∂θ θ̇)``;
+   ``ξ_a = ν̇_d − A'_m ν`` (the paper's ``A'₁ξ``).
+4. ``S_x = sec²(Λ e_x²)``, ``S_v = sec²(F e_v²)``, ``Λ = π/(2Δe_x²)``, ``F = π/(2Δe_v²)``; the tan
+   argument is clamped at 0.9999·π/2 and a communication point with ``|e| ≥ Δ`` is counted.
+5. ``u_ad = −θ̂ φ − σ̂ + μ̂ ξ_a + S_v⁻¹ Jᵀ S_x e_x + k_v e_v [+ K_g r]``, ``u_m = −K_m ν``,
+   ``τ = ω̄ (u_m + u_ad)``.
+6. ``θ̂̇ = Γ_θ Proj(θ̂, −S_v e_v φ)``, ``σ̂̇ = Γ_σ Proj(σ̂, −S_v e_v)``,
+   ``μ̂̇ = Γ_μ Proj(μ̂, S_v e_v ξ_a)`` (Pomet-Praly, ``l1fmu.math.projection``).
+
+With ``μ = M/(ω ω̄)`` per axis and the lumped uncertainty ``d = θᵀφ + σ`` defined by
+``μ(ν̇ − A'_m ν) = u_ad + d``, the function
+
+    V = Σ tan(Λe_x²)/(2Λ) + Σ μ tan(F e_v²)/(2F) + ‖θ̃‖²/2Γ_θ + ‖σ̃‖²/2Γ_σ + ‖μ̃‖²/2Γ_μ
+
+has ``V̇ ≤ −Σ k_x S_x e_x² − Σ k_v S_v e_v² ≤ 0`` for constant θ, σ, μ. The controller outputs
+the computable part ``V_blf`` (with μ̂ in place of μ); the tests build the full V from the
+known true parameters.
+
+``blf_1dof`` (single link, J = 1, regressor ``φ = [φ, φ̇]`` so θ̂ has two entries) and
+``blf_6dof`` (ROV, J-aware, regressor ``φ = ‖ν‖∞`` or the paper's ``‖[η; ν]‖∞``, one θ̂ per
+axis) share one compiled kernel.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit
+
+from ..errors import ConstraintViolation, ParameterError
+from ..math.integrators import make_rk4
+from ..math.projection import proj, proj_scalar
+from .base import RK4_STEP, Component, Variable
+
+TAN_CLAMP = 0.9999 * 0.5 * math.pi
+"""Largest tan argument Λe² (or Fe²) used; a crossing of the barrier is counted, not computed."""
+
+_TASKS = {"position": 0.0, "velocity": 1.0}
+_REGRESSORS = {"nu_inf": 0.0, "x_inf": 1.0, "state": 2.0}
+
+# ---- layout of the flat parameter vector p -------------------------------------------------
+P_N, P_TASK, P_REG, P_KG, P_WBAR, P_GTH, P_GSI, P_GMU, P_EPS, P_THMAX, P_KIN, P_M = range(12)
+P_ARR = 16
+"""Per-axis arrays start here, each n long, in the order of ``_ARRAYS``."""
+_ARRAYS = ("k_x", "k_v", "A_m", "K_p", "Lam", "F", "K_m", "K_g", "sig_max", "mu_lo", "mu_hi",
+           "d_ex", "d_ev")
+A_KX, A_KV, A_AM, A_KP, A_LAM, A_F, A_KM, A_KG, A_SMAX, A_MULO, A_MUHI, A_DEX, A_DEV = range(13)
+
+# ---- outputs written by the kernel, in this order (each n long unless noted) -----------------
+_OUT_VECTORS = ("tau", "e_x", "e_v", "barrier_usage_x", "barrier_usage_v", "theta_hat",
+                "sigma_hat", "mu_hat", "x_ref", "v_ref", "v_d", "u_ad",
+                "position_error_coefficient")
+
+
+@njit(cache=True)
+def _arr(p, k, i):
+    """Element ``i`` of per-axis array ``k`` of ``p``."""
+    n = int(p[P_N])
+    return p[P_ARR + k * n + i]
+
+
+@njit(cache=True)
+def _kinematics(eta, nu, J, Jinv, dJinv):
+    """Fill ``J(η)``, ``J(η)⁻¹`` and ``d/dt J⁻¹`` (6x6, zyx Euler) for body velocity ``ν``.
+
+    ``J = diag(R, T)``, ``J⁻¹ = diag(Rᵀ, T⁻¹)``; ``d/dt Rᵀ = −S(ω) Rᵀ`` and
+    ``d/dt T⁻¹ = ∂T⁻¹/∂φ φ̇ + ∂T⁻¹/∂θ θ̇`` with ``[φ̇, θ̇, ψ̇] = T ω``. ``cos θ`` is kept away
+    from zero (|cos θ| ≥ 1e-6) so that T stays finite at the Euler singularity.
+    """
+    phi, th, psi = eta[3], eta[4], eta[5]
+    cf, sf = math.cos(phi), math.sin(phi)
+    ct, st = math.cos(th), math.sin(th)
+    cp, sp = math.cos(psi), math.sin(psi)
+    if abs(ct) < 1e-6:
+        ct = 1e-6 if ct >= 0.0 else -1e-6
+    J[:, :] = 0.0
+    Jinv[:, :] = 0.0
+    dJinv[:, :] = 0.0
+    R = np.empty((3, 3))
+    R[0, 0] = cp * ct
+    R[0, 1] = -sp * cf + cp * st * sf
+    R[0, 2] = sp * sf + cp * cf * st
+    R[1, 0] = sp * ct
+    R[1, 1] = cp * cf + sf * st * sp
+    R[1, 2] = -cp * sf + st * sp * cf
+    R[2, 0] = -st
+    R[2, 1] = ct * sf
+    R[2, 2] = ct * cf
+    tt = st / ct
+    T = np.array([[1.0, sf * tt, cf * tt],
+                  [0.0, cf, -sf],
+                  [0.0, sf / ct, cf / ct]])
+    Ti = np.array([[1.0, 0.0, -st],
+                   [0.0, cf, sf * ct],
+                   [0.0, -sf, cf * ct]])
+    w0, w1, w2 = nu[3], nu[4], nu[5]
+    S = np.array([[0.0, -w2, w1], [w2, 0.0, -w0], [-w1, w0, 0.0]])
+    phid = T[0, 0] * w0 + T[0, 1] * w1 + T[0, 2] * w2
+    thd = T[1, 1] * w1 + T[1, 2] * w2
+    dTi = np.array([[0.0, 0.0, -ct * thd],
+                    [0.0, -sf * phid, cf * ct * phid - sf * st * thd],
+                    [0.0, -cf * phid, -sf * ct * phid - cf * st * thd]])
+    for a in range(3):
+        for b in range(3):
+            J[a, b] = R[a, b]
+            J[3 + a, 3 + b] = T[a, b]
+            Jinv[a, b] = R[b, a]
+            Jinv[3 + a, 3 + b] = Ti[a, b]
+            dJinv[3 + a, 3 + b] = dTi[a, b]
+            s = 0.0
+            for c in range(3):
+                s -= S[a, c] * R[b, c]
+            dJinv[a, b] = s
+
+
+@njit(cache=True)
+def _evaluate(x, u, p, dx, out):
+    """The controller at one instant: state derivative into ``dx``, outputs into ``out``.
+
+    ``x = [x_ref (n), v_ref (n), θ̂ (n m), σ̂ (n), μ̂ (n), violations, flag]``,
+    ``u = [η (n), ν (n), r (n)]``. Returns True if a tan argument had to be clamped.
+    ``out`` layout: the vectors of ``_OUT_VECTORS`` (θ̂ n m long), then ``V_blf``.
+    """
+    n = int(p[P_N])
+    m = int(p[P_M])
+    task = p[P_TASK]
+    eta = u[0:n]
+    nu = u[n:2 * n]
+    r = u[2 * n:3 * n]
+    xr = x[0:n]
+    vr = x[n:2 * n]
+    o_th = 2 * n
+    o_si = o_th + n * m
+    o_mu = o_si + n
+    J = np.eye(n)
+    Jinv = np.eye(n)
+    dJinv = np.zeros((n, n))
+    if p[P_KIN] > 0.0:
+        _kinematics(eta, nu, J, Jinv, dJinv)
+    e_x = xr - eta
+    etadot = J @ nu
+    kx = np.empty(n)
+    Am = np.empty(n)
+    for i in range(n):
+        kx[i] = _arr(p, A_KX, i)
+        Am[i] = _arr(p, A_AM, i)
+    if task == 0.0:
+        a = np.empty(n)
+        for i in range(n):
+            a[i] = -_arr(p, A_KP, i) * (xr[i] - r[i]) + Am[i] * vr[i]
+        dxr = vr.copy()
+        dvr = a
+        w = vr + kx * e_x
+        nu_d = Jinv @ w
+        edot_x = vr - etadot
+        nu_d_dot = dJinv @ w + Jinv @ (a + kx * edot_x)
+        v_ref_body = Jinv @ vr
+    else:
+        dvr = Am * (vr - r)
+        dxr = J @ vr
+        kxe = kx * e_x
+        nu_d = vr + Jinv @ kxe
+        edot_x = dxr - etadot
+        nu_d_dot = dvr + dJinv @ kxe + Jinv @ (kx * edot_x)
+        v_ref_body = vr.copy()
+    e_v = nu_d - nu
+    xi = nu_d_dot - Am * nu
+    # barrier factors
+    Sx = np.empty(n)
+    Sv = np.empty(n)
+    tx = np.empty(n)
+    tv = np.empty(n)
+    clamped = False
+    for i in range(n):
+        ax = _arr(p, A_LAM, i) * e_x[i] * e_x[i]
+        av = _arr(p, A_F, i) * e_v[i] * e_v[i]
+        if ax > TAN_CLAMP:
+            ax = TAN_CLAMP
+            clamped = True
+        if av > TAN_CLAMP:
+            av = TAN_CLAMP
+            clamped = True
+        tx[i] = math.tan(ax)
+        tv[i] = math.tan(av)
+        Sx[i] = 1.0 + tx[i] * tx[i]
+        Sv[i] = 1.0 + tv[i] * tv[i]
+    # regressor
+    phi = np.empty(m)
+    if p[P_REG] == 2.0:
+        phi[0] = eta[0]
+        phi[1] = nu[0]
+    else:
+        big = 0.0
+        for i in range(n):
+            big = max(big, abs(nu[i]))
+            if p[P_REG] == 1.0:
+                big = max(big, abs(eta[i]))
+        phi[0] = big
+    coupling = np.empty(n)
+    for i in range(n):
+        c = 0.0
+        for j in range(n):
+            c += J[j, i] * Sx[j] * e_x[j]
+        coupling[i] = c / Sv[i]
+    wbar = p[P_WBAR]
+    u_ad = np.empty(n)
+    tau = np.empty(n)
+    g_th, g_si, g_mu, eps = p[P_GTH], p[P_GSI], p[P_GMU], p[P_EPS]
+    for i in range(n):
+        th_phi = 0.0
+        for j in range(m):
+            th_phi += x[o_th + i * m + j] * phi[j]
+        ua = (-th_phi - x[o_si + i] + x[o_mu + i] * xi[i] + coupling[i]
+              + _arr(p, A_KV, i) * e_v[i])
+        if p[P_KG] > 0.0:
+            ua += _arr(p, A_KG, i) * r[i]
+        u_ad[i] = ua
+        tau[i] = wbar * (-_arr(p, A_KM, i) * nu[i] + ua)
+    # state derivative
+    dx[0:n] = dxr
+    dx[n:2 * n] = dvr
+    for i in range(n):
+        s = Sv[i] * e_v[i]
+        row = x[o_th + i * m:o_th + (i + 1) * m]
+        dth = proj(row, -s * phi, p[P_THMAX], eps)
+        for j in range(m):
+            dx[o_th + i * m + j] = g_th * dth[j]
+        dx[o_si + i] = g_si * proj_scalar(x[o_si + i], -s, 0.0, _arr(p, A_SMAX, i), eps)
+        lo, hi = _arr(p, A_MULO, i), _arr(p, A_MUHI, i)
+        dx[o_mu + i] = g_mu * proj_scalar(x[o_mu + i], s * xi[i], 0.5 * (lo + hi),
+                                           0.5 * (hi - lo), eps)
+    dx[o_mu + n] = 0.0
+    dx[o_mu + n + 1] = 0.0
+    # outputs
+    k = 0
+    out[k:k + n] = tau
+    k += n
+    out[k:k + n] = e_x
+    k += n
+    out[k:k + n] = e_v
+    k += n
+    V = 0.0
+    for i in range(n):
+        out[k + i] = abs(e_x[i]) / _arr(p, A_DEX, i)
+        out[k + n + i] = abs(e_v[i]) / _arr(p, A_DEV, i)
+        V += tx[i] / (2.0 * _arr(p, A_LAM, i)) + x[o_mu + i] * tv[i] / (2.0 * _arr(p, A_F, i))
+    k += 2 * n
+    out[k:k + n * m] = x[o_th:o_th + n * m]
+    k += n * m
+    out[k:k + n] = x[o_si:o_si + n]
+    k += n
+    out[k:k + n] = x[o_mu:o_mu + n]
+    k += n
+    out[k:k + n] = xr
+    k += n
+    out[k:k + n] = v_ref_body
+    k += n
+    out[k:k + n] = nu_d
+    k += n
+    out[k:k + n] = u_ad
+    k += n
+    out[k:k + n] = Sx / Sv
+    k += n
+    out[k] = V
+    out[k + 1] = x[o_mu + n]
+    return clamped
+
+
+@njit(cache=True)
+def _rhs(t, x, u, p):
+    """``ẋ`` of the controller's internal ODE (inputs ``u`` held)."""
+    dx = np.empty(x.shape[0])
+    out = np.empty(_out_size(p))
+    _evaluate(x, u, p, dx, out)
+    return dx
+
+
+@njit(cache=True)
+def _out_size(p):
+    n = int(p[P_N])
+    return 12 * n + n * int(p[P_M]) + 2
+
+
+_rk4 = make_rk4(_rhs)
+
+
+@njit(cache=True)
+def _bounds_exceeded(out, p):
+    """Whether any ``|e_x,i| ≥ Δe_x,i`` or ``|e_v,i| ≥ Δe_v,i`` (from the usage outputs)."""
+    n = int(p[P_N])
+    for i in range(2 * n):
+        if out[3 * n + i] >= 1.0:
+            return True
+    return False
+
+
+@njit(cache=True)
+def _clip(x, p):
+    """Put the estimates back into their admissible sets after an RK4 sub-step.
+
+    In continuous time the projection keeps θ̂, σ̂, μ̂ inside ‖θ̂_i‖ ≤ θ_max, |σ̂_i| ≤ σ_max,i,
+    μ̂_i ∈ [lo_i, hi_i]; a fixed-step integrator can overshoot the thin boundary layer when
+    Γ|y| h is comparable with the set's width. Clipping onto a closed convex set that contains
+    the true value never increases the distance to it, so it cannot increase V.
+    """
+    n = int(p[P_N])
+    m = int(p[P_M])
+    o_th = 2 * n
+    o_si = o_th + n * m
+    o_mu = o_si + n
+    thmax = p[P_THMAX]
+    for i in range(n):
+        s = 0.0
+        for j in range(m):
+            s += x[o_th + i * m + j] ** 2
+        if s > thmax * thmax:
+            scale = thmax / math.sqrt(s)
+            for j in range(m):
+                x[o_th + i * m + j] *= scale
+        smax = _arr(p, A_SMAX, i)
+        x[o_si + i] = min(smax, max(-smax, x[o_si + i]))
+        x[o_mu + i] = min(_arr(p, A_MUHI, i), max(_arr(p, A_MULO, i), x[o_mu + i]))
+
+
+@njit(cache=True)
+def advance(t, x, h, steps, u, p, out):
+    """RK4 over ``[t, t + h]`` with ``u`` held, then the outputs at ``t + h`` into ``out``.
+
+    ``steps`` RK4 sub-steps, each followed by ``_clip``.
+
+    The barrier check at ``t + h`` increments the violation count ``x[-2]`` and sets the flag
+    ``x[-1]``. Returns the new state.
+    """
+    dt = h / steps
+    for k in range(steps):
+        x = _rk4(t + k * dt, x, dt, 1, u, p)
+        _clip(x, p)
+    dx = np.empty(x.shape[0])
+    _evaluate(x, u, p, dx, out)
+    if _bounds_exceeded(out, p):
+        x[-2] += 1.0
+        x[-1] = 1.0
+        out[out.shape[0] - 1] = x[-2]
+    return x
+
+
+def _declare(n: int, pose_unit, rate_unit, force_unit, mass_unit, defaults: dict,
+             theta_names: int) -> tuple[Variable, ...]:
+    """Variable list of a controller with ``n`` axes and ``theta_names`` θ̂ entries."""
+    d = defaults
+    vec = (n,) if n > 1 else (1,)
+    return (
+        Variable("task", "parameter", start="position", type="String", choices=tuple(_TASKS),
+                 description="position: r is a position set-point; velocity: r is a body-velocity "
+                             "reference"),
+        Variable("regressor", "parameter", start=d["regressor"], type="String",
+                 choices=d["regressor_choices"],
+                 description="θ̂ regressor φ: nu_inf = ‖ν‖∞, x_inf = ‖[η; ν]‖∞ (the paper's), "
+                             "state = [φ, φ̇] (single link)"),
+        Variable("use_kg_r", "parameter", start=False, type="Boolean",
+                 description="Add the paper's feed-forward K_g r to u_ad (eq. 44); breaks V̇ ≤ 0, "
+                             "off by default"),
+        Variable("stop_on_violation", "parameter", start=False, type="Boolean",
+                 description="Raise ConstraintViolation at the first communication point with "
+                             "|e| ≥ Δ (default: count it in 'violation' and go on)"),
+        Variable("gamma_theta", "parameter", "", d["gamma"], min=0.0,
+                 description="Adaptation gain Γ of the θ̂ law"),
+        Variable("gamma_sigma", "parameter", "", d["gamma"], min=0.0,
+                 description="Adaptation gain Γ of the σ̂ law"),
+        Variable("gamma_mu", "parameter", "", d["gamma"], min=0.0,
+                 description="Adaptation gain Γ of the μ̂ law"),
+        Variable("A_m", "parameter", "1/s", d["A_m"], vec,
+                 description="Diagonal of A'_m (< 0): desired velocity dynamics, reference-model "
+                             "damping (position task) or pole (velocity task)", max=-1e-9),
+        Variable("K_p", "parameter", "1/s2", d["K_p"], vec, min=1e-9,
+                 description="Reference-model stiffness of the position task, "
+                             "η̈_d = −K_p(η_d − r) + A'_m η̇_d"),
+        Variable("omega_bar", "parameter", "", d["omega_bar"], min=1e-9,
+                 description="Known input gain ω̄: τ = ω̄ (u_m + u_ad)"),
+        Variable("delta_ex", "parameter", pose_unit, d["delta_ex"], vec, min=1e-9,
+                 description="Position-error barrier Δe_x per axis"),
+        Variable("delta_ev", "parameter", rate_unit, d["delta_ev"], vec, min=1e-9,
+                 description="Velocity-error barrier Δe_v per axis"),
+        Variable("k_x", "parameter", "1/s", d["k_x"], vec, min=1e-9,
+                 description="Back-stepping gain k_x: ν_d = J⁻¹(η̇_d + k_x e_x)"),
+        Variable("k_v", "parameter", "", d["k_v"], vec, min=0.0,
+                 description="Velocity-error gain k_v (units of μ per s)"),
+        Variable("M_nom", "parameter", mass_unit, d["M_nom"], vec, min=1e-12,
+                 description="Nominal inertia per axis: μ̂(0) = M_nom/ω̄, bounds and K_m"),
+        Variable("D_nom", "parameter", "", d["D_nom"], vec,
+                 description="Nominal linear damping per axis, for K_m = −(M_nom A'_m + D_nom)/ω̄"),
+        Variable("mu_bounds", "parameter", "", (0.3, 3.0), (2,), min=1e-9,
+                 description="μ̂ kept in [lower, upper]·M_nom/ω̄"),
+        Variable("theta_max", "parameter", "", d["theta_max"], min=1e-12,
+                 description="Projection bound on θ̂ (per-axis ball radius)"),
+        Variable("sigma_max", "parameter", force_unit, d["sigma_max"], vec, min=1e-12,
+                 description="Projection bound |σ̂_i| ≤ sigma_max_i"),
+        Variable("proj_eps", "parameter", "", 0.1, min=1e-6,
+                 description="Projection tolerance ε"),
+        Variable("e_x0", "parameter", pose_unit, 0.0, vec,
+                 description="Initial position error: the reference starts at η(t0) + e_x0"),
+        Variable("dv0", "parameter", rate_unit, 0.0, vec,
+                 description="Initial reference-velocity offset (η̇_d(0) − η̇(0), or "
+                             "ν_ref(0) − ν(0) in the velocity task); 0 gives e_v(0) = k_x J⁻¹ e_x(0)"),
+        RK4_STEP,
+        Variable("eta", "input", pose_unit, 0.0, vec, description="Measured position/attitude η"),
+        Variable("nu", "input", rate_unit, 0.0, vec, description="Measured body velocity ν"),
+        Variable("r", "input", "", 0.0, vec,
+                 description="Reference: position set-point or body-velocity reference (task)"),
+        Variable("tau", "output", force_unit, 0.0, vec, description="Control force/torque τ"),
+        Variable("e_x", "output", pose_unit, 0.0, vec, description="Position error η_d − η"),
+        Variable("e_v", "output", rate_unit, 0.0, vec, description="Velocity error ν_d − ν"),
+        Variable("barrier_usage_x", "output", "", 0.0, vec, description="|e_x| / Δe_x"),
+        Variable("barrier_usage_v", "output", "", 0.0, vec, description="|e_v| / Δe_v"),
+        Variable("theta_hat", "output", "", 0.0, (theta_names,),
+                 description="Estimate θ̂ (per axis; single link: [θ̂_φ, θ̂_φ̇])"),
+        Variable("sigma_hat", "output", force_unit, 0.0, vec, description="Estimate σ̂"),
+        Variable("mu_hat", "output", mass_unit, 0.0, vec, description="Estimate μ̂ (≈ M/(ω ω̄))"),
+        Variable("x_ref", "output", pose_unit, 0.0, vec, description="Reference-model position η_d"),
+        Variable("v_ref", "output", rate_unit, 0.0, vec,
+                 description="Reference-model velocity in body axes (J⁻¹η̇_d or ν_ref)"),
+        Variable("v_d", "output", rate_unit, 0.0, vec,
+                 description="Desired (virtual) velocity ν_d = J⁻¹(η̇_d + k_x e_x)"),
+        Variable("u_ad", "output", force_unit, 0.0, vec, description="Adaptive control part u_ad"),
+        Variable("position_error_coefficient", "output", "", 1.0, vec,
+                 description="The paper's Fig. 4 coefficient S_x/S_v = sec²(Λe_x²)/sec²(Fe_v²) of "
+                             "e_x in u_ad, per axis"),
+        Variable("V_blf", "output", "", 0.0,
+                 description="Σ tan(Λe_x²)/(2Λ) + Σ μ̂ tan(Fe_v²)/(2F): the barrier part of V"),
+        Variable("violation", "output", "", 0.0,
+                 description="Number of communication points with some |e| ≥ Δ (0 = never)"),
+    )
+
+
+class _BlfController(Component):
+    """Shared implementation; see the module docstring."""
+
+    n = 1
+    m = 2
+    kinematics = 0.0
+
+    def __init__(self, **parameters: object) -> None:
+        super().__init__(**parameters)
+        sl = self._layout.slices
+        self._u_index = np.r_[sl["eta"], sl["nu"], sl["r"]]
+        self._out_slice = slice(sl["tau"].start, sl["violation"].stop)
+        assert self._out_slice.stop - self._out_slice.start == 12 * self.n + self.n * self.m + 2
+
+    # ---- parameters ---------------------------------------------------------------------
+    def _params(self) -> np.ndarray:
+        n, m = self.n, self.m
+        v = self.v
+        wbar = float(v("omega_bar")[0])
+        am = v("A_m").copy()
+        mnom = v("M_nom").copy()
+        mu_nom = mnom / wbar
+        lo, hi = v("mu_bounds")
+        if not lo < hi:
+            raise ParameterError(f"{self.type_name}: mu_bounds must be increasing, got "
+                                 f"[{lo:g}, {hi:g}]")
+        k_m = -(mnom * am + v("D_nom")) / wbar
+        if self.options["task"] == "position":
+            k_g = v("K_p") * mnom
+        else:
+            k_g = -am * mnom
+        arrays = {
+            "k_x": v("k_x"), "k_v": v("k_v"), "A_m": am, "K_p": v("K_p"),
+            "Lam": math.pi / (2.0 * v("delta_ex") ** 2), "F": math.pi / (2.0 * v("delta_ev") ** 2),
+            "K_m": k_m, "K_g": k_g, "sig_max": v("sigma_max"),
+            "mu_lo": lo * mu_nom, "mu_hi": hi * mu_nom, "d_ex": v("delta_ex"), "d_ev": v("delta_ev"),
+        }
+        p = np.zeros(P_ARR + len(_ARRAYS) * n)
+        p[P_N], p[P_M], p[P_KIN] = n, m, self.kinematics
+        p[P_TASK] = _TASKS[self.options["task"]]
+        p[P_REG] = _REGRESSORS[self.options["regressor"]]
+        p[P_KG] = 1.0 if self.options["use_kg_r"] else 0.0
+        p[P_WBAR] = wbar
+        p[P_GTH], p[P_GSI], p[P_GMU] = (float(v(g)[0]) for g in
+                                         ("gamma_theta", "gamma_sigma", "gamma_mu"))
+        p[P_EPS] = float(v("proj_eps")[0])
+        p[P_THMAX] = float(v("theta_max")[0])
+        for k, name in enumerate(_ARRAYS):
+            p[P_ARR + k * n:P_ARR + (k + 1) * n] = arrays[name]
+        return p
+
+    def model_constants(self) -> dict[str, np.ndarray]:
+        """Derived constants (for tests and documentation): K_m, K_g, Λ, F, μ bounds."""
+        p = self._params()
+        n = self.n
+        get = {name: p[P_ARR + k * n:P_ARR + (k + 1) * n].copy() for k, name in enumerate(_ARRAYS)}
+        return {"K_m": get["K_m"], "K_g": get["K_g"], "Lambda": get["Lam"], "F": get["F"],
+                "mu_lower": get["mu_lo"], "mu_upper": get["mu_hi"]}
+
+    # ---- life cycle ---------------------------------------------------------------------
+    def _initialize(self, t0: float) -> None:
+        n, m = self.n, self.m
+        self._p = self._params()
+        u = self.values[self._u_index]
+        eta, nu = u[:n], u[n:2 * n]
+        J = np.eye(n)
+        if self.kinematics:
+            Ji, dJi = np.eye(n), np.zeros((n, n))
+            _kinematics(eta, nu, J, Ji, dJi)
+        xr = eta + self.v("e_x0")
+        if self.options["task"] == "position":
+            vr = J @ nu + self.v("dv0")
+        else:
+            vr = nu + self.v("dv0")
+        mu0 = self.v("M_nom") / float(self.v("omega_bar")[0])
+        self.x = np.concatenate([xr, vr, np.zeros(n * m), np.zeros(n), mu0, [0.0, 0.0]])
+        out = self.values[self._out_slice]
+        _evaluate(self.x, u, self._p, np.empty(self.x.size), out)
+        self._check_start(out)
+
+    def _check_start(self, out: np.ndarray) -> None:
+        n = self.n
+        e_x, e_v = out[n:2 * n], out[2 * n:3 * n]
+        dex, dev = self.v("delta_ex"), self.v("delta_ev")
+        bad = []
+        for i in range(n):
+            if not abs(e_x[i]) < dex[i]:
+                bad.append(f"|e_x[{i + 1}]| = {abs(e_x[i]):.6g} >= delta_ex = {dex[i]:.6g}")
+            if not abs(e_v[i]) < dev[i]:
+                bad.append(f"|e_v[{i + 1}]| = {abs(e_v[i]):.6g} >= delta_ev = {dev[i]:.6g}")
+        if bad:
+            raise ConstraintViolation(
+                f"{self.type_name}: the start is outside the barrier constraints (Theorem 1 "
+                f"needs |e_x(0)| < delta_ex and |e_v(0)| < delta_ev on every axis): "
+                + "; ".join(bad) + ". Reduce e_x0/dv0 (e_v(0) = k_x J^-1 e_x0 + dv0) or widen "
+                "the barriers.")
+
+    def _step(self, t: float, h: float) -> None:
+        out = self.values[self._out_slice]
+        before = self.x[-2]
+        self.x = advance(t, self.x, h, self.substeps(h), self.values[self._u_index], self._p, out)
+        if self.x[-2] > before and self.options["stop_on_violation"]:
+            n = self.n
+            worst = np.max(out[3 * n:5 * n])
+            raise ConstraintViolation(
+                f"{self.type_name}: barrier constraint violated at t = {t + h:.6g} s "
+                f"(max |e|/Δ = {worst:.6g})")
+
+
+_M_NOM_MINERVA = (460.0 + 0.7 * 293.0, 460.0 + 0.7 * 302.0, 460.0 + 0.7 * 326.0,
+                  105.26 + 0.7 * 52.0, 104.02 + 0.7 * 52.0, 50.31 + 0.7 * 57.0)
+_D_NOM_MINERVA = tuple(0.7 * d for d in (29.0, 41.0, 254.0, 34.0, 59.0, 45.0))
+_POSE = ("m", "m", "m", "rad", "rad", "rad")
+_RATE = ("m/s", "m/s", "m/s", "rad/s", "rad/s", "rad/s")
+_FORCE = ("N", "N", "N", "N.m", "N.m", "N.m")
+_MASS = ("kg", "kg", "kg", "kg.m2", "kg.m2", "kg.m2")
+
+
+class BlfController1(_BlfController):
+    """L1 adaptive back-stepping BLF controller for the single link (case study I), J = 1.
+
+    Defaults: the case-I gains of control-spec 3 (k_x = 1, k_v = 10, Δe_x = 0.5, Δe_v = 1.5,
+    Γ = 1e4), the reference model of A_m (K_p = 1, A'_m = −1.4), J_nom = 1, D_nom = 1.4 (so
+    K_m = 0), ω̄ = 1, ‖θ̂‖ ≤ 5, |σ̂| ≤ 10, regressor φ = [φ, φ̇].
+    """
+
+    type_name = "blf_1dof"
+    summary = "L1 adaptive back-stepping controller with barrier Lyapunov functions, single link"
+    n, m, kinematics = 1, 2, 0.0
+    VARIABLES = _declare(1, "rad", "rad/s", "N.m", "kg.m2", dict(
+        regressor="state", regressor_choices=("state",), gamma=1e4, A_m=-1.4, K_p=1.0,
+        omega_bar=1.0, delta_ex=0.5, delta_ev=1.5, k_x=1.0, k_v=10.0, M_nom=1.0, D_nom=1.4,
+        theta_max=5.0, sigma_max=10.0), theta_names=2)
+
+
+class BlfController6(_BlfController):
+    """L1 adaptive back-stepping BLF controller for the 6-DOF ROV, J(η)-aware.
+
+    Defaults: Table 2 (Γ = 5e5, A'_m = −2I, ω̄ = 1.1, Δe_x = 1.1, Δe_v = 0.9, k_x = 0.5,
+    k_v = 850), K_p = I; nominal model M_nom = M_RB + 0.7 M_A, D_nom = 0.7 D_L of Minerva;
+    |θ̂_i| ≤ 2000, |σ̂_i| ≤ 5000, μ̂_i ∈ [0.3, 3]·M_nom,i/ω̄; regressor ‖ν‖∞.
+    """
+
+    type_name = "blf_6dof"
+    summary = "L1 adaptive back-stepping controller with barrier Lyapunov functions, 6-DOF ROV"
+    n, m, kinematics = 6, 1, 1.0
+    VARIABLES = _declare(6, _POSE, _RATE, _FORCE, _MASS, dict(
+        regressor="nu_inf", regressor_choices=("nu_inf", "x_inf"), gamma=5e5, A_m=-2.0, K_p=1.0,
+        omega_bar=1.1, delta_ex=1.1, delta_ev=0.9, k_x=0.5, k_v=850.0, M_nom=_M_NOM_MINERVA,
+        D_nom=_D_NOM_MINERVA, theta_max=2000.0, sigma_max=5000.0), theta_names=6)

@@ -1,0 +1,257 @@
+"""The FMU backend of the master: any FMI 2.0 co-simulation FMU through fmpy.
+
+Variables are resolved by name once, from ``modelDescription.xml``. The step loop calls the
+FMU's C functions directly (fmpy's ctypes prototypes, preallocated value-reference and value
+arrays per call site), which is several times cheaper than fmpy's list-building wrappers.
+Every status worse than fmi2Warning raises ``SlaveError`` with the component, the call, the
+time, the status and the FMU's own log lines.
+"""
+
+from __future__ import annotations
+
+import ctypes
+import re
+import shutil
+import sys
+from pathlib import Path
+
+import numpy as np
+from fmpy import extract, read_model_description
+from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
+                       fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
+
+from ..errors import L1fmuError, SlaveError
+from .slave import Port, Slave
+
+_STATUS = ("OK", "Warning", "Discard", "Error", "Fatal", "Pending")
+_ELEMENT = re.compile(r"^(.*)\[(\d+)(?:,(\d+))?\]$")
+_MAX_LOG_LINES = 200
+
+
+def read_ports(path: Path) -> tuple[dict[str, Port], dict[str, list[str]]]:
+    """Ports of an FMU's scalar variables, and structured-name groups (``eta`` → ``eta[1..6]``).
+
+    Raises
+    ------
+    L1fmuError
+        If the file is not a readable FMI 2.0 co-simulation FMU.
+    """
+    try:
+        md = read_model_description(str(path))
+    except Exception as exc:
+        raise L1fmuError(f"cannot read {path}: {exc}") from None
+    if md.fmiVersion != "2.0" or md.coSimulation is None:
+        raise L1fmuError(f"{path} is not an FMI 2.0 co-simulation FMU "
+                         f"(fmiVersion {md.fmiVersion})")
+    ports: dict[str, Port] = {}
+    members: dict[str, list[tuple[tuple[int, int], str]]] = {}
+    for v in md.modelVariables:
+        unit = v.unit or (v.declaredType.unit if v.declaredType is not None else None) or ""
+        ports[v.name] = Port(v.name, v.valueReference, v.type, v.causality,
+                             v.variability or "continuous", unit, v.start)
+        match = _ELEMENT.match(v.name)
+        if match:
+            key = (int(match.group(2)), int(match.group(3) or 0))
+            members.setdefault(match.group(1), []).append((key, v.name))
+    groups = {base: [name for _, name in sorted(items)] for base, items in members.items()}
+    return ports, groups
+
+
+class FmuSlave(Slave):
+    """An FMU instance driven through its C API.
+
+    Parameters
+    ----------
+    name : str
+        Instance name in the scenario.
+    path : path
+        The ``.fmu`` file; it is extracted to a temporary folder removed by ``close``.
+    """
+
+    def __init__(self, name: str, path: Path):
+        self.name = name
+        self.path = Path(path)
+        self.ports, self.groups = read_ports(self.path)
+        self.md = read_model_description(str(self.path))
+        self._time = 0.0
+        self._log: list[str] = []
+        self._unzipped: str | None = extract(str(self.path))
+        self._fmu: FMU2Slave | None = None
+        self._instantiated = False
+        self._initialized = False
+        self._fatal = False
+        self._buffers: dict[bytes, tuple] = {}
+        try:
+            self._fmu = FMU2Slave(guid=self.md.guid, unzipDirectory=self._unzipped,
+                                  modelIdentifier=self.md.coSimulation.modelIdentifier,
+                                  instanceName=name)
+            self._callbacks = self._make_callbacks()
+            f = self._fmu._functions
+            self._component = f["fmi2Instantiate"](
+                name.encode(), 1, self.md.guid.encode(),
+                Path(self._unzipped, "resources").as_uri().encode(),
+                ctypes.byref(self._callbacks), 0, 1)
+            if not self._component:
+                raise SlaveError(name, "fmi2Instantiate", 0.0, "failed", self._log_text())
+            self._instantiated = True
+            self._fmu.component = self._component
+            self._set_real_c = f["fmi2SetReal"]
+            self._get_real_c = f["fmi2GetReal"]
+            self._do_step_c = f["fmi2DoStep"]
+        except BaseException:
+            self.close()
+            raise
+
+    # ---- logging ----------------------------------------------------------------------
+    def _make_callbacks(self) -> fmi2CallbackFunctions:
+        from fmpy import calloc, free
+        from fmpy.logging import addLoggerProxy
+
+        def logger(env, instance, status, category, message):
+            if len(self._log) < _MAX_LOG_LINES:
+                label = _STATUS[status] if 0 <= status < len(_STATUS) else str(status)
+                cat = category.decode(errors="replace") if category else ""
+                text = message.decode(errors="replace") if message else ""
+                self._log.append(f"[{label}] {cat}: {text}")
+
+        callbacks = fmi2CallbackFunctions()
+        callbacks.logger = fmi2CallbackLoggerTYPE(logger)
+        callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
+        callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
+        addLoggerProxy(ctypes.byref(callbacks))
+        return callbacks
+
+    def log_lines(self) -> list[str]:
+        return list(self._log)
+
+    def _log_text(self) -> str:
+        return "\n".join(f"  FMU log: {line}" for line in self._log[-20:])
+
+    def _check(self, status: int, call: str) -> None:
+        if status > 1:
+            if status >= 4:
+                self._fatal = True
+            label = _STATUS[status] if status < len(_STATUS) else str(status)
+            raise SlaveError(self.name, call, self._time, f"fmi2{label}", self._log_text())
+
+    # ---- calls ----------------------------------------------------------------------------
+    def set_start(self, values: dict[str, object]) -> None:
+        f = self._fmu._functions
+        for name, value in values.items():
+            ports = self.resolve(name)
+            arr = np.broadcast_to(np.asarray(value, dtype=object).ravel(), (len(ports),)) \
+                if ports[0].type != "String" else [value] * len(ports)
+            for port, v in zip(ports, arr):
+                vr = (ctypes.c_uint * 1)(port.value_reference)
+                if port.type == "Real":
+                    status = f["fmi2SetReal"](self._component, vr, 1, (ctypes.c_double * 1)(float(v)))
+                elif port.type in ("Integer", "Enumeration"):
+                    status = f["fmi2SetInteger"](self._component, vr, 1, (ctypes.c_int * 1)(int(v)))
+                elif port.type == "Boolean":
+                    status = f["fmi2SetBoolean"](self._component, vr, 1, (ctypes.c_int * 1)(int(bool(v))))
+                else:
+                    status = f["fmi2SetString"](self._component, vr, 1,
+                                                (ctypes.c_char_p * 1)(str(v).encode()))
+                self._check(status, f"fmi2Set{port.type} {port.name}")
+
+    def enter_initialization(self, t0: float, stop: float) -> None:
+        self._time = float(t0)
+        f = self._fmu._functions
+        self._check(f["fmi2SetupExperiment"](self._component, 0, 0.0, float(t0), 1, float(stop)),
+                    "fmi2SetupExperiment")
+        self._check(f["fmi2EnterInitializationMode"](self._component), "fmi2EnterInitializationMode")
+
+    def exit_initialization(self) -> None:
+        self._check(self._fmu._functions["fmi2ExitInitializationMode"](self._component),
+                    "fmi2ExitInitializationMode")
+        self._initialized = True
+
+    def _buffer(self, vrs: np.ndarray) -> tuple:
+        key = vrs.tobytes()
+        entry = self._buffers.get(key)
+        if entry is None:
+            vr_c = np.ascontiguousarray(vrs, dtype=np.uint32)
+            values = np.zeros(len(vrs))
+            entry = (vr_c, values, vr_c.ctypes.data_as(ctypes.POINTER(ctypes.c_uint)),
+                     values.ctypes.data_as(ctypes.POINTER(ctypes.c_double)), len(vrs))
+            self._buffers[key] = entry
+        return entry
+
+    def set_real(self, vrs: np.ndarray, values: np.ndarray) -> None:
+        _, buf, vr_p, val_p, n = self._buffer(vrs)
+        buf[:] = values
+        status = self._set_real_c(self._component, vr_p, n, val_p)
+        if status > 1:
+            self._check(status, "fmi2SetReal")
+
+    def get_real(self, vrs: np.ndarray) -> np.ndarray:
+        """Values of Real variables; the array is reused by the next call with the same vrs."""
+        _, buf, vr_p, val_p, n = self._buffer(vrs)
+        status = self._get_real_c(self._component, vr_p, n, val_p)
+        if status > 1:
+            self._check(status, "fmi2GetReal")
+        if not np.isfinite(buf).all():
+            bad = [p.name for p in self.ports.values() if p.value_reference in set(vrs[~np.isfinite(buf)])]
+            raise SlaveError(self.name, "fmi2GetReal", self._time, "non-finite value",
+                             f"  {', '.join(bad)} is not finite\n{self._log_text()}")
+        return buf
+
+    def do_step(self, t: float, h: float) -> None:
+        self._time = t
+        status = self._do_step_c(self._component, t, h, 1)
+        if status > 1:
+            self._check(status, "fmi2DoStep")
+
+    def get_state(self) -> object:
+        state = ctypes.c_void_p()
+        self._check(self._fmu._functions["fmi2GetFMUstate"](self._component, ctypes.byref(state)),
+                    "fmi2GetFMUstate")
+        return state
+
+    def set_state(self, state: object) -> None:
+        self._check(self._fmu._functions["fmi2SetFMUstate"](self._component, state),
+                    "fmi2SetFMUstate")
+
+    def close(self) -> None:
+        """Terminate (if initialised), free the instance, unload and remove the extraction."""
+        try:
+            if self._instantiated and self._fmu is not None:
+                f = self._fmu._functions
+                if self._initialized and not self._fatal:
+                    f["fmi2Terminate"](self._component)
+                f["fmi2FreeInstance"](self._component)
+                self._instantiated = False
+            if self._fmu is not None:
+                self._fmu.freeLibrary()
+                self._fmu = None
+        finally:
+            if self._unzipped is not None:
+                shutil.rmtree(self._unzipped, ignore_errors=True)
+                self._unzipped = None
+
+
+def fmu_for_type(component_type: str, fmu_dir: Path | None) -> Path:
+    """The FMU of an l1fmu component type in ``fmu_dir``, exported first if missing or stale.
+
+    Stale means its GUID differs from the interface the installed l1fmu describes.
+    """
+    from ..fmi.export import export, fmu_path, model_identifier
+    from ..fmi.model_description import interface_guid
+    from .. import components
+
+    folder = Path(fmu_dir) if fmu_dir is not None else Path("fmus")
+    path = fmu_path(component_type, folder)
+    expected = interface_guid(model_identifier(component_type), components.get(component_type))
+    reason = None
+    if not path.is_file():
+        reason = "missing"
+    else:
+        try:
+            if read_model_description(str(path)).guid != expected:
+                reason = "stale (its interface differs from the installed l1fmu)"
+        except Exception:
+            reason = "unreadable"
+    if reason is not None:
+        print(f"building {path} ({reason}) ...", file=sys.stderr)
+        export([component_type], folder)
+    return path

@@ -1,0 +1,1 @@
+"""FMI: the generic pythonfmu adapter, FMU export, and conformance checks."""
