@@ -64,6 +64,28 @@ def _cmd_run(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_export(args: argparse.Namespace) -> int:
+    from .fmi.export import export
+
+    for fmu in export(args.names or None, Path(args.out), native=not args.no_native):
+        loader = "" if fmu.native else "  (no native-host loader)"
+        print(f"{fmu.path}  {fmu.guid}{loader}")
+    return 0
+
+
+def _cmd_check(args: argparse.Namespace) -> int:
+    from .fmi.check import check_fmu
+
+    failed = 0
+    for path in args.fmus:
+        problems = check_fmu(path)
+        print(f"{path}: {'ok' if not problems else f'{len(problems)} problem(s)'}")
+        for problem in problems:
+            print(f"  {problem}")
+        failed += bool(problems)
+    return 1 if failed else 0
+
+
 def _cmd_components(args: argparse.Namespace) -> int:
     for name in components.names():
         cls = components.get(name)
@@ -88,6 +110,17 @@ def build_parser() -> argparse.ArgumentParser:
                      help="direct: components in-process; fmi: FMUs through fmpy")
     run.add_argument("--fmu-dir", default="fmus", help="folder of the exported FMUs (default: fmus)")
     run.set_defaults(func=_cmd_run)
+
+    exp = sub.add_parser("export", help="build FMI 2.0 co-simulation FMUs of the components")
+    exp.add_argument("names", nargs="*", help="component types (default: all; see `l1fmu components`)")
+    exp.add_argument("--out", default="fmus", help="destination folder (default: fmus)")
+    exp.add_argument("--no-native", action="store_true",
+                     help="skip the loader that lets native (non-Python) hosts run the FMUs")
+    exp.set_defaults(func=_cmd_export)
+
+    chk = sub.add_parser("check", help="run conformance checks on FMU files (any FMI 2.0 FMU)")
+    chk.add_argument("fmus", nargs="+", help="FMU files")
+    chk.set_defaults(func=_cmd_check)
 
     comps = sub.add_parser("components", help="list the component types")
     comps.add_argument("-v", "--verbose", action="store_true", help="also list every variable")

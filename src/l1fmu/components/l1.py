@@ -89,6 +89,38 @@ def _regressor(xm, mode):
 
 
 @njit(cache=True)
+def _clamp(x, p):
+    """Put estimates beyond their projection set back on its boundary, in place (θ̂_i
+    radially, σ̂ and ω̂ by clipping).
+
+    The continuous projection keeps the sets invariant; in discrete time a large ``Γ·y`` at the
+    boundary makes the correction ``Γ y (1 − f)`` stiff (rate ``Γ|y| ∂f/∂θ``, e.g. 6e4 1/s for
+    case I), and explicit RK4 then overshoots and chatters across the set. Clamping the RK4
+    stages and the sub-step results turns that into the intended saturation; it is inactive
+    while the estimates are inside their sets."""
+    n_x, m, pd = int(p[0]), int(p[1]), int(p[2])
+    o_k = _HEADER + n_x * n_x + 2 * n_x * m
+    o_tm = o_k + m
+    o_sm = o_tm + m
+    o_wl = o_sm + m
+    o_wu = o_wl + m
+    o_th = n_x
+    o_sg = o_th + m * pd
+    o_om = o_sg + m
+    for i in range(m):
+        s = 0.0
+        for j in range(pd):
+            s += x[o_th + i * pd + j] ** 2
+        rad = math.sqrt(s)
+        if rad > p[o_tm + i]:
+            f = p[o_tm + i] / rad
+            for j in range(pd):
+                x[o_th + i * pd + j] *= f
+        x[o_sg + i] = min(max(x[o_sg + i], -p[o_sm + i]), p[o_sm + i])
+        x[o_om + i] = min(max(x[o_om + i], p[o_wl + i]), p[o_wu + i])
+
+
+@njit(cache=True)
 def _rhs(t, x, u, p):
     """Continuous L1 law. ``x = [x̂ (N), θ̂ (m·pd), σ̂ (m), ω̂ (m), u_ad (m)]``,
     ``u = [x measured (N), K_g r (m), u_ad applied over the step (m)]``."""
@@ -111,6 +143,10 @@ def _rhs(t, x, u, p):
     o_u = o_om + m
     phi = _regressor(xm, mode)
     dx = np.zeros_like(x)
+    # an RK4 stage may leave the projection sets: evaluate the law at the nearest admissible
+    # estimates, so that the boundary acts as saturation instead of a stiff inward kick
+    x = x.copy()
+    _clamp(x, p)
     # estimated lumped input per channel: θ̂ᵀφ + σ̂ (without the ω̂ u term)
     est = np.empty(m)
     for i in range(m):
@@ -257,7 +293,10 @@ def _advance(t, x, h, nsub, inp, p, q, out):
     rg = _reference_gain(ref, q, n_x, m)
     o_u = n_x + m * pd + 2 * m
     u_in = np.concatenate((xm, rg, x[o_u:o_u + m].copy()))
-    x = _rk4(t, x, h, nsub, u_in, p)
+    dt = h / nsub
+    for i in range(nsub):
+        x = _rk4(t + i * dt, x, dt, 1, u_in, p)
+        _clamp(x, p)
     _write_outputs(xm, x, x[:n_x] - xm, ref, q, n_x, m, pd, out)
     return x
 

@@ -50,6 +50,8 @@ from ..math.integrators import make_rk4
 from ..math.projection import proj, proj_scalar
 from .base import RK4_STEP, Component, Variable
 
+_ACC = ("m/s2", "m/s2", "m/s2", "rad/s2", "rad/s2", "rad/s2")
+
 TAN_CLAMP = 0.9999 * 0.5 * math.pi
 """Largest tan argument Λe² (or Fe²) used; a crossing of the barrier is counted, not computed."""
 
@@ -66,7 +68,7 @@ A_KX, A_KV, A_AM, A_KP, A_LAM, A_F, A_KM, A_KG, A_SMAX, A_MULO, A_MUHI, A_DEX, A
 
 # ---- outputs written by the kernel, in this order (each n long unless noted) -----------------
 _OUT_VECTORS = ("tau", "e_x", "e_v", "barrier_usage_x", "barrier_usage_v", "theta_hat",
-                "sigma_hat", "mu_hat", "x_ref", "v_ref", "v_d", "u_ad",
+                "sigma_hat", "mu_hat", "x_ref", "v_ref", "v_d", "u_ad", "v_d_dot",
                 "position_error_coefficient")
 
 
@@ -156,6 +158,10 @@ def _evaluate(x, u, p, dx, out):
     if p[P_KIN] > 0.0:
         _kinematics(eta, nu, J, Jinv, dJinv)
     e_x = xr - eta
+    if p[P_KIN] > 0.0:
+        # Euler angles are reported in (-pi, pi]: the attitude error is the wrapped difference
+        for i in range(3, 6):
+            e_x[i] = (e_x[i] + math.pi) % (2.0 * math.pi) - math.pi
     etadot = J @ nu
     kx = np.empty(n)
     Am = np.empty(n)
@@ -277,6 +283,8 @@ def _evaluate(x, u, p, dx, out):
     k += n
     out[k:k + n] = u_ad
     k += n
+    out[k:k + n] = nu_d_dot
+    k += n
     out[k:k + n] = Sx / Sv
     k += n
     out[k] = V
@@ -296,7 +304,7 @@ def _rhs(t, x, u, p):
 @njit(cache=True)
 def _out_size(p):
     n = int(p[P_N])
-    return 12 * n + n * int(p[P_M]) + 2
+    return 13 * n + n * int(p[P_M]) + 2
 
 
 _rk4 = make_rk4(_rhs)
@@ -440,6 +448,8 @@ def _declare(n: int, pose_unit, rate_unit, force_unit, mass_unit, defaults: dict
         Variable("v_d", "output", rate_unit, 0.0, vec,
                  description="Desired (virtual) velocity ν_d = J⁻¹(η̇_d + k_x e_x)"),
         Variable("u_ad", "output", force_unit, 0.0, vec, description="Adaptive control part u_ad"),
+        Variable("v_d_dot", "output", _ACC if n > 1 else "rad/s2",
+                 0.0, vec, description="Analytic dν_d/dt (includes d/dt J⁻¹); ξ_a = v_d_dot − A'_m ν"),
         Variable("position_error_coefficient", "output", "", 1.0, vec,
                  description="The paper's Fig. 4 coefficient S_x/S_v = sec²(Λe_x²)/sec²(Fe_v²) of "
                              "e_x in u_ad, per axis"),
@@ -462,7 +472,7 @@ class _BlfController(Component):
         sl = self._layout.slices
         self._u_index = np.r_[sl["eta"], sl["nu"], sl["r"]]
         self._out_slice = slice(sl["tau"].start, sl["violation"].stop)
-        assert self._out_slice.stop - self._out_slice.start == 12 * self.n + self.n * self.m + 2
+        assert self._out_slice.stop - self._out_slice.start == 13 * self.n + self.n * self.m + 2
 
     # ---- parameters ---------------------------------------------------------------------
     def _params(self) -> np.ndarray:
@@ -548,6 +558,8 @@ class _BlfController(Component):
                 "the barriers.")
 
     def _step(self, t: float, h: float) -> None:
+        if getattr(self, "_p", None) is None:
+            self._p = self._params()
         out = self.values[self._out_slice]
         before = self.x[-2]
         self.x = advance(t, self.x, h, self.substeps(h), self.values[self._u_index], self._p, out)

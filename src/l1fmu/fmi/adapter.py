@@ -36,6 +36,20 @@ from .model_description import LOG_CATEGORIES, interface_guid, model_description
 
 PYLOAD_LIBRARY = "libl1fmu_pyload.so"
 _TIME_EPS = 1e-9
+_HELD_NAMESPACES: list[dict] = []
+
+
+def hold_namespace(namespace: dict) -> None:
+    """Keep one more reference to an FMU module's globals; the generated module calls this.
+
+    pythonfmu 0.7.0's native ``findClass`` re-executes the FMU module's code in the module's
+    dict on every fmi2Instantiate and then releases that dict once although it only borrowed it
+    (``Py_DECREF`` after ``PyModule_GetDict``). Without a compensating reference the dict is
+    freed after a few instantiations and the process later crashes in the garbage collector or
+    at exit. The module calls this at import and again on each re-execution, so every extra
+    release is balanced before it happens.
+    """
+    _HELD_NAMESPACES.append(namespace)
 
 
 def _arm_native_exit_fix() -> None:

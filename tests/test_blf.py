@@ -1,0 +1,348 @@
+"""L1 adaptive back-stepping BLF controller (blf_1dof, blf_6dof): Lyapunov function, barriers,
+refusal of starts outside the barriers, tracking, swapping blocks by scenario edits, and the
+kernel's analytic derivatives.
+
+The Lyapunov function of control-spec 3.7 needs the true θ, σ, μ, which only the test knows:
+
+* single link, ``uncertainty = "constant"``: with ``τ = ω̄ u_ad`` (K_m = 0) and
+  ``μ = 1/(ω ω̄)``, ``μ(φ̈ − A'_m φ̇) = u_ad + θᵀ[φ, φ̇] + σ`` exactly, with
+  ``θ = μ (θ_c1 − 1, θ_c2 − 1.4 − A'_m)``, ``σ = μ σ_c`` (constants), so V must not increase;
+* ROV: its lumped uncertainty ``d = μ(ν̇ − A'_m ν) − u_ad`` (Coriolis, damping, restoring
+  forces, the off-diagonal inertia) is state-dependent. Taking ``θ = 0``, ``σ = d(t)``,
+  ``μ = diag(M)/(ω ω̄)``, the same algebra gives ``V̇ = −Σ k_x S_x e_x² − Σ k_v S_v e_v² +
+  (d − σ̂)ᵀ ḋ / Γ_σ`` (minus the projection's contribution, ≤ 0): V may rise only by the
+  last term, which the test evaluates from the recorded trajectory.
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from l1fmu import components
+from l1fmu.cosim.master import SimulationFailed
+from l1fmu.cosim.scenario import load_scenario, parse_scenario
+from l1fmu.errors import ConstraintViolation, SlaveError
+from l1fmu.runner import simulate
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover
+    import tomli as tomllib
+
+SCENARIOS = Path(__file__).resolve().parents[1] / "scenarios"
+ROV_SCENARIOS = ["rov_position_blf", "rov_position_blf_disturbed", "rov_velocity_blf",
+                 "rov_velocity_blf_disturbed", "rov_xy_sequence_blf"]
+TABLE2_EX0 = np.array([0.5, 0.5, 0.4, 0.0, 0.36, 0.4])
+TABLE2_EV0 = np.array([0.25, 0.25, 0.2, 0.0, 0.18, 0.2])
+
+
+def _load_dict(name: str) -> dict:
+    with open(SCENARIOS / f"{name}.toml", "rb") as fh:
+        return tomllib.load(fh)
+
+
+def _cols(res, name: str, n: int) -> np.ndarray:
+    return np.column_stack([res[f"{name}[{i + 1}]"] for i in range(n)])
+
+
+_RESULTS: dict[str, object] = {}
+
+
+def _scenario_result(name: str):
+    """Run a scenario file once per test session (several tests read the same run)."""
+    if name not in _RESULTS:
+        _RESULTS[name] = simulate(load_scenario(SCENARIOS / f"{name}.toml"))
+    return _RESULTS[name]
+
+
+# ---- Lyapunov function ---------------------------------------------------------------------
+def _single_link_constant(h: float, stop: float, e_x0: float, dv0: float):
+    sc = {
+        "experiment": {"start": 0.0, "stop": stop, "step": h},
+        "algorithm": {"order": ["ref", "link", "ctrl"]},
+        "components": {
+            "ref": {"type": "reference_1", "parameters": {"offset": [1.0]}},
+            "link": {"type": "single_link",
+                     "parameters": {"uncertainty": "constant", "omega": 1.5,
+                                    "theta_const": [1.0, -1.0], "sigma_const": 0.5,
+                                    "rk4_step": h}},
+            "ctrl": {"type": "blf_1dof",
+                     "parameters": {"e_x0": [e_x0], "dv0": [dv0], "rk4_step": h}},
+        },
+        "connections": ["ref.r -> ctrl.r", "link.eta -> ctrl.eta", "link.nu -> ctrl.nu",
+                        "ctrl.tau -> link.tau"],
+    }
+    return simulate(parse_scenario(sc))
+
+
+def _single_link_V(res):
+    omega, wbar, am, gamma = 1.5, 1.0, -1.4, 1e4
+    mu = 1.0 / (omega * wbar)
+    theta = mu * np.array([1.0 - 1.0, -1.0 - 1.4 - am])
+    sigma = mu * 0.5
+    lam, F = math.pi / (2 * 0.5 ** 2), math.pi / (2 * 1.5 ** 2)
+    ex, ev = res["ctrl.e_x[1]"], res["ctrl.e_v[1]"]
+    blf = np.tan(lam * ex ** 2) / (2 * lam) + mu * np.tan(F * ev ** 2) / (2 * F)
+    adapt = ((res["ctrl.theta_hat[1]"] - theta[0]) ** 2 + (res["ctrl.theta_hat[2]"] - theta[1]) ** 2
+             + (res["ctrl.sigma_hat[1]"] - sigma) ** 2 + (res["ctrl.mu_hat[1]"] - mu) ** 2) / (2 * gamma)
+    return blf + adapt
+
+
+def test_single_link_constant_uncertainty_V_never_increases():
+    """Case I plant with constant θ, σ: V of control-spec 3.7 is non-increasing.
+
+    Start with e_x(0) = 0.3 rad and e_v(0) = k_x e_x(0) + 0.5 = 0.8 rad/s (inside 0.5 and 1.5).
+    Tolerance 1e-9 V(0): at a 0.5 ms communication step the largest rise measured is at
+    round-off level (< 1e-15 V(0)); the zero-order-hold coupling of plant and controller is the
+    only discretisation error left and is far below that tolerance here. (At 1 ms the same
+    start gives rises of ~2e-3 V(0) during the first 60 ms, while the σ̂ adaptation mode of
+    ≈ 136 rad/s settles; see docs/paper-notes-blf.md.)
+    """
+    res = _single_link_constant(5e-4, 10.0, 0.3, 0.5)
+    V = _single_link_V(res)
+    assert res["ctrl.e_v[1]"][0] == pytest.approx(0.8)
+    rises = np.diff(V)
+    assert rises.max() <= 1e-9 * V[0], (rises.max(), res.time[np.argmax(rises)])
+    assert V[-1] < 0.01 * V[0]
+    # the controller's own barrier part uses μ̂ for μ: check the output against its definition
+    lam, F = math.pi / (2 * 0.5 ** 2), math.pi / (2 * 1.5 ** 2)
+    ex, ev = res["ctrl.e_x[1]"], res["ctrl.e_v[1]"]
+    v_blf = np.tan(lam * ex ** 2) / (2 * lam) + res["ctrl.mu_hat[1]"] * np.tan(F * ev ** 2) / (2 * F)
+    np.testing.assert_allclose(res["ctrl.V_blf"], v_blf, rtol=1e-12, atol=1e-15)
+    coef = (1 + np.tan(lam * ex ** 2) ** 2) / (1 + np.tan(F * ev ** 2) ** 2)
+    np.testing.assert_allclose(res["ctrl.position_error_coefficient[1]"], coef, rtol=1e-12)
+
+
+def test_rov_V_rises_only_by_the_uncertainty_rate_term():
+    """ROV, position task, no disturbance, Table 2 gains, 1 ms: ΔV_k ≤ R_k at every step.
+
+    ``R_k = (d − σ̂)ᵀ Δd / Γ_σ`` (trapezoid over the step) is the only term of V̇ that is not
+    ≤ 0 for a plant whose lumped uncertainty varies with the state. Tolerance 1e-6 V(0):
+    the measured maximum of ΔV_k − R_k is −2e-8 (the dissipation always dominates the
+    discretisation error of the trapezoid and of the zero-order hold).
+    """
+    from l1fmu.components import rov as rov_mod
+    from l1fmu.math.gnc import euler2q
+
+    data = _load_dict("rov_position_blf")
+    data["experiment"]["stop"] = 5.0
+    data["metrics"] = []
+    data["record"] = {"decimation": 1, "variables": [
+        "rov.eta", "rov.nu", "ctrl.tau", "ctrl.e_x", "ctrl.e_v", "ctrl.theta_hat",
+        "ctrl.sigma_hat", "ctrl.mu_hat", "ctrl.u_ad"]}
+    res = simulate(parse_scenario(data))
+    pars = data["components"]["ctrl"]["parameters"]
+    wbar, am, gamma = pars["omega_bar"], np.array(pars["A_m"]), pars["gamma_sigma"]
+    assert pars["gamma_theta"] == pars["gamma_mu"] == gamma
+    k_x, k_v = np.array(pars["k_x"]), np.array(pars["k_v"])
+    lam = math.pi / (2 * np.array(pars["delta_ex"]) ** 2)
+    F = math.pi / (2 * np.array(pars["delta_ev"]) ** 2)
+    eta, nu, tau = _cols(res, "rov.eta", 6), _cols(res, "rov.nu", 6), _cols(res, "ctrl.tau", 6)
+    ex, ev = _cols(res, "ctrl.e_x", 6), _cols(res, "ctrl.e_v", 6)
+    th, sg = _cols(res, "ctrl.theta_hat", 6), _cols(res, "ctrl.sigma_hat", 6)
+    mu_hat, u_ad = _cols(res, "ctrl.mu_hat", 6), _cols(res, "ctrl.u_ad", 6)
+
+    p = rov_mod.pack_parameters(rov_mod.vehicle("minerva"))
+    mu = np.diag(p[rov_mod.P_M:rov_mod.P_DL].reshape(6, 6)) / (1.0 * wbar)
+    d = np.empty_like(nu)
+    for k in range(len(res.time)):
+        x = np.concatenate([eta[k, :3], euler2q(*eta[k, 3:]), nu[k]])
+        nu_dot = rov_mod.rhs(0.0, x, np.concatenate([tau[k], np.zeros(6)]), p)[7:]
+        d[k] = mu * (nu_dot - am * nu[k]) - u_ad[k]
+    V = (np.sum(np.tan(lam * ex ** 2) / (2 * lam) + mu * np.tan(F * ev ** 2) / (2 * F), axis=1)
+         + (np.sum(th ** 2, 1) + np.sum((d - sg) ** 2, 1) + np.sum((mu - mu_hat) ** 2, 1))
+         / (2 * gamma))
+    s_tilde = 0.5 * ((d - sg)[1:] + (d - sg)[:-1])
+    R = np.sum(s_tilde * np.diff(d, axis=0), axis=1) / gamma
+    excess = np.diff(V) - R
+    assert excess.max() <= 1e-6 * V[0], (excess.max(), res.time[np.argmax(excess)])
+    assert V[-1] < 0.3 * V[0]
+    # the dissipation is what makes V fall: it must account for most of the decrease
+    Sx, Sv = 1 + np.tan(lam * ex ** 2) ** 2, 1 + np.tan(F * ev ** 2) ** 2
+    diss = np.sum(k_x * Sx * ex ** 2 + k_v * Sv * ev ** 2, axis=1)
+    assert np.trapezoid(diss, res.time) > 0.5 * (V[0] - V[-1])
+
+
+# ---- barriers --------------------------------------------------------------------------------
+@pytest.mark.parametrize("name", ROV_SCENARIOS)
+def test_rov_scenarios_respect_the_barriers_from_table2_errors(name):
+    res = _scenario_result(name)
+    data = _load_dict(name)
+    pars = data["components"]["ctrl"]["parameters"]
+    np.testing.assert_allclose(_cols(res, "ctrl.e_x", 6)[0], TABLE2_EX0, atol=1e-12)
+    np.testing.assert_allclose(_cols(res, "ctrl.e_v", 6)[0], TABLE2_EV0, atol=1e-12)
+    ex, ev = np.abs(_cols(res, "ctrl.e_x", 6)), np.abs(_cols(res, "ctrl.e_v", 6))
+    assert np.all(ex < np.array(pars["delta_ex"])), ex.max(axis=0)
+    assert np.all(ev < np.array(pars["delta_ev"])), ev.max(axis=0)
+    # the controller checks every communication point (recording is decimated)
+    assert res["ctrl.violation"][-1] == 0.0
+    assert np.max(_cols(res, "ctrl.barrier_usage_x", 6)) < 1.0
+    assert np.max(_cols(res, "ctrl.barrier_usage_v", 6)) < 1.0
+
+
+def test_case_I_respects_the_barriers():
+    res = _scenario_result("single_link_blf")
+    assert np.all(np.abs(res["ctrl.e_x[1]"]) < 0.5)
+    assert np.all(np.abs(res["ctrl.e_v[1]"]) < 1.5)
+    assert res["ctrl.violation"][-1] == 0.0
+    # and it tracks the unit step: 2 % band by 10 s, the reference model's ~4.6 % overshoot
+    t, y = res.time, res["link.eta[1]"]
+    assert np.all(np.abs(y[t >= 10.0] - 1.0) < 0.02)
+    assert y.max() < 1.07
+
+
+# ---- refusal of starts outside the barriers ---------------------------------------------------
+@pytest.mark.parametrize("change, expected", [
+    ({"e_x0": [1.2, 0.5, 0.4, 0.0, 0.36, 0.4]}, "e_x[1]"),
+    ({"dv0": [0.0, 0.0, 0.0, 0.0, 0.0, 0.8]}, "e_v[6]"),   # e_v,6(0) = 0.2 + 0.8 ≥ 0.9
+])
+def test_start_outside_the_barriers_is_refused(change, expected):
+    data = _load_dict("rov_position_blf")
+    data["experiment"]["stop"] = 0.01
+    data["components"]["ctrl"]["parameters"].update(change)
+    with pytest.raises(SimulationFailed) as info:
+        simulate(parse_scenario(data))
+    err = info.value.error
+    assert isinstance(err, SlaveError)
+    assert err.component == "ctrl" and err.status == "ConstraintViolation"
+    assert "outside the barrier constraints" in str(info.value)
+    assert expected in str(info.value)
+    # directly, the component raises the typed error
+    ctrl = components.create("blf_6dof", **data["components"]["ctrl"]["parameters"])
+    with pytest.raises(ConstraintViolation, match=r"outside the barrier"):
+        ctrl.initialize(0.0)
+
+
+def test_case_I_start_outside_is_refused():
+    ctrl = components.create("blf_1dof", e_x0=[0.5])          # |e_x(0)| = Δe_x: not inside
+    with pytest.raises(ConstraintViolation, match=r"e_x\[1\]"):
+        ctrl.initialize(0.0)
+    components.create("blf_1dof", e_x0=[0.49]).initialize(0.0)  # just inside: accepted
+
+
+def test_crossing_is_counted_and_can_stop_the_run():
+    ctrl = components.create("blf_1dof")
+    ctrl.initialize(0.0)
+    ctrl.exit_initialization()
+    ctrl.step(0.0, 1e-3)
+    assert ctrl.v("violation")[0] == 0.0
+    ctrl.v("eta")[0] = 0.7                                      # e_x ≈ −0.7, beyond Δe_x = 0.5
+    ctrl.step(1e-3, 1e-3)
+    assert ctrl.v("violation")[0] == 1.0 and ctrl.x[-1] == 1.0
+    assert np.all(np.isfinite(ctrl.v("tau")))                  # tan argument clamped
+    strict = components.create("blf_1dof", stop_on_violation=True)
+    strict.initialize(0.0)
+    strict.exit_initialization()
+    strict.v("eta")[0] = 0.7
+    with pytest.raises(ConstraintViolation, match="violated"):
+        strict.step(0.0, 1e-3)
+
+
+# ---- tracking and scenario edits ---------------------------------------------------------------
+def test_rov_position_task_within_2_percent_by_20_s():
+    res = _scenario_result("rov_position_blf")
+    t = res.time
+    late = t >= 20.0 - 1e-9
+    eta = _cols(res, "rov.eta", 6)
+    target = np.array([1.0, 1.0, 0.0, 0.0, 0.0, 0.0])
+    assert np.all(np.abs(eta[late] - target) <= 0.02)            # 2 % of the 1 m step
+    # settled for good well before 20 s, and no overshoot (over-damped reference model)
+    for i in (0, 1):
+        outside = np.flatnonzero(np.abs(eta[:, i] - 1.0) > 0.02)
+        assert t[outside[-1]] < 10.0
+        assert eta[:, i].max() <= 1.0 + 1e-3
+
+
+def test_swapping_controller_or_parameter_set_is_a_scenario_edit():
+    base = _load_dict("rov_position_blf")
+    base["experiment"]["stop"] = 8.0
+    base["metrics"] = []
+    base["record"] = {"decimation": 100, "variables": ["rov.eta"]}
+
+    swapped = copy.deepcopy(base)
+    swapped["components"]["ctrl"] = {"type": "l1_6dof", "parameters": {"task": "position"}}
+    res = simulate(parse_scenario(swapped))
+    assert abs(res["rov.eta[1]"][-1] - 1.0) < 0.05 and abs(res["rov.eta[2]"][-1] - 1.0) < 0.05
+
+    heavier = copy.deepcopy(base)
+    heavier["components"]["rov"]["parameters"]["parameter_set"] = "minerva_405"
+    heavier["record"]["variables"] += ["ctrl.violation"]
+    res = simulate(parse_scenario(heavier))
+    assert res["ctrl.violation"][-1] == 0.0
+    assert abs(res["rov.eta[1]"][-1] - 1.0) < 0.05
+
+    back = copy.deepcopy(swapped)                                  # and back again
+    back["components"]["ctrl"] = copy.deepcopy(base["components"]["ctrl"])
+    assert parse_scenario(back).components["ctrl"].type == "blf_6dof"
+
+
+# ---- kernel --------------------------------------------------------------------------------------
+def test_kinematics_derivative_of_J_inverse_matches_finite_differences():
+    from l1fmu.components.l1_blf import _kinematics
+    from l1fmu.math.gnc import Jzyx
+
+    rng = np.random.default_rng(3)
+    for _ in range(5):
+        eta = np.r_[rng.normal(size=3), rng.uniform(-1.2, 1.2, 3)]
+        nu = rng.normal(size=6)
+        J, Ji, dJi = np.empty((6, 6)), np.empty((6, 6)), np.empty((6, 6))
+        _kinematics(eta, nu, J, Ji, dJi)
+        np.testing.assert_allclose(J, Jzyx(eta), atol=1e-12)
+        np.testing.assert_allclose(Ji @ J, np.eye(6), atol=1e-10)
+        eps = 1e-6
+        etadot = Jzyx(eta) @ nu
+        num = (np.linalg.inv(Jzyx(eta + eps * etadot)) - np.linalg.inv(Jzyx(eta - eps * etadot))) / (2 * eps)
+        np.testing.assert_allclose(dJi, num, atol=1e-7)
+
+
+@pytest.mark.parametrize("task", ["position", "velocity"])
+def test_analytic_desired_velocity_rate_matches_finite_differences(task):
+    """v_d_dot (used in ξ_a) equals d/dt ν_d along η̇ = J(η)ν and the reference-model flow."""
+    from l1fmu.components.l1_blf import _evaluate
+
+    ctrl = components.create("blf_6dof", task=task, e_x0=list(TABLE2_EX0))
+    ctrl.v("eta")[:] = [0.3, -0.2, 0.1, 0.2, -0.4, 1.0]
+    ctrl.v("nu")[:] = [0.5, -0.3, 0.2, 0.3, -0.2, 0.4]
+    ctrl.v("r")[:] = [1.0, 1.0, 0.5, 0.2, 0.1, 1.0]
+    ctrl.initialize(0.0)
+    x, p = ctrl.x.copy(), ctrl._p
+    u = ctrl.values[ctrl._u_index].copy()
+    sl = ctrl._layout.slices
+    off = sl["tau"].start
+
+    def evaluate(x, u):
+        dx, out = np.empty(x.size), np.empty(sl["violation"].stop - off)
+        _evaluate(x, u, p, dx, out)
+        return dx, out
+
+    dx, out = evaluate(x, u)
+    v_d_dot = out[sl["v_d_dot"].start - off:sl["v_d_dot"].stop - off]
+    from l1fmu.math.gnc import Jzyx
+    etadot = Jzyx(u[:6]) @ u[6:12]
+    eps = 1e-6
+    du = np.r_[etadot, np.zeros(12)]
+    vd = lambda s: evaluate(x + s * dx, u + s * du)[1][sl["v_d"].start - off:sl["v_d"].stop - off]
+    np.testing.assert_allclose(v_d_dot, (vd(eps) - vd(-eps)) / (2 * eps), rtol=1e-6, atol=1e-7)
+
+
+def test_snapshot_restores_the_trajectory_exactly():
+    ctrl = components.create("blf_6dof", e_x0=list(TABLE2_EX0))
+    ctrl.v("r")[:] = [1.0, 1.0, 0, 0, 0, 0]
+    ctrl.initialize(0.0)
+    ctrl.exit_initialization()
+    for k in range(5):
+        ctrl.step(k * 1e-3, 1e-3)
+    snap = ctrl.get_state()
+    for k in range(5, 10):
+        ctrl.step(k * 1e-3, 1e-3)
+    first = ctrl.values.copy()
+    ctrl.set_state(snap)
+    for k in range(5, 10):
+        ctrl.step(k * 1e-3, 1e-3)
+    np.testing.assert_array_equal(ctrl.values, first)
