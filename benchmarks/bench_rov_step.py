@@ -26,8 +26,8 @@ def plant(rk4_step: float) -> RovPlant:
     """A Minerva plant in motion, compiled and warmed up."""
     rov = RovPlant(rk4_step=rk4_step, eta0=[0, 0, 0, 0.1, 0.2, 0.3],
                    nu0=[0.5, -0.2, 0.1, 0.05, -0.04, 0.1])
-    rov.initialize(0.0)
-    rov.finish_initialization()
+    rov.enter_initialization(0.0)
+    rov.exit_initialization()
     rov.v("tau")[:] = [100.0, -50.0, 20.0, 5.0, -3.0, 8.0]
     rov.step(0.0, H)
     return rov

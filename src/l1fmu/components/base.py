@@ -143,7 +143,7 @@ class _Layout:
     scalars: list[ScalarVariable]
     by_name: dict[str, ScalarVariable]
     n_real: int
-    input_offsets: np.ndarray
+    input_offsets: np.ndarray | slice
     offset_by_vr: np.ndarray
 
 
@@ -343,6 +343,10 @@ class Component:
             If ``check_step`` refuses the step (nothing changes then).
         """
         self.check_step(h)
+        self.advance(t, h)
+
+    def advance(self, t: float, h: float) -> None:
+        """``step`` without ``check_step``, for callers that have checked already."""
         self._step(float(t), float(h))
         self.time = float(t) + float(h)
 
@@ -394,8 +398,10 @@ def _build_layout(variables: tuple[Variable, ...]) -> _Layout:
         if var.type == "Real":
             offset += var.size
     by_name = {s.name: s for s in scalars}
-    inputs = np.array([s.offset for s in scalars if s.variable.causality == "input" and s.offset >= 0],
-                      dtype=np.intp)
+    inputs: np.ndarray | slice = np.array(
+        [s.offset for s in scalars if s.variable.causality == "input" and s.offset >= 0], dtype=np.intp)
+    if len(inputs) and np.array_equal(inputs, np.arange(inputs[0], inputs[0] + len(inputs))):
+        inputs = slice(int(inputs[0]), int(inputs[0]) + len(inputs))
     offsets = np.array([s.offset for s in scalars], dtype=np.intp)
     return _Layout(by_var, slices, scalars, by_name, offset, inputs, offsets)
 

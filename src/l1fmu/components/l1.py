@@ -10,12 +10,15 @@ The plant is written as ``ẋ = A_m x + B (ω u_ad + θᵀφ(x) + σ)`` (paper e
       σ̂̇_i = Γ_σ Proj(σ̂_i, −g_i)         interval |σ̂_i| ≤ σ_max,i
       ω̂̇_i = Γ_ω Proj(ω̂_i, −g_i u_ad,i)  interval [ω_l,i, ω_u,i]
 
-* control law with ``D(s) = 1/s`` (eq. 15-16): ``u̇_ad = −K (ω̂ u_ad + θ̂ᵀφ + σ̂ − K_g r)``, i.e. the
-  filter ``C(s) = ωk/(s + ωk)`` per channel, ``K_g = −diag(k_c) (C A_m⁻¹ B)⁻¹`` (eq. 16, 57).
+* control law with ``D(s) = 1/s`` (eq. 15-16): ``u̇_ad = −K (ω̂ u_ad + θ̂ᵀφ + σ̂ − K_g r)``, i.e.
+  the filter ``C(s) = ωk/(s + ωk)`` per channel, ``K_g = −diag(k_c) (C A_m⁻¹ B)⁻¹`` (eq. 16, 57).
 
 The applied control is ``tau = u_m + u_ad`` with a known state feedback ``u_m = −K_m x`` that
 places the nominal plant at ``A_m`` (zero for case study I, whose plant is already in A_m form).
 The regressor is ``φ(x) = x`` (``regressor = "state"``) or ``φ = ‖x‖∞`` (``"norm"``, eq. 11).
+The estimates are clamped to their projection sets after every RK4 sub-step and inside the
+stages (``_clamp``): a discrete-time safeguard against the stiff boundary correction of the
+projection under large gains, inactive while the estimates are inside their sets.
 
 Designs
 -------
@@ -489,7 +492,7 @@ def _common_variables(n, n_x, x_units, sigma_unit, theta_shape, tau_unit, eta_un
                  description="Projection tolerance ε"),
         Variable("theta0", "parameter", "", 0.0, description="θ̂(t0), every element"),
         Variable("sigma0", "parameter", sigma_unit, 0.0, (n,), description="σ̂(t0)"),
-        Variable("omega0", "parameter", "", 1.0, (n,),
+        Variable("omega0", "parameter", "", 1.0, (n,), min=1e-9,
                  description="ω̂(t0); also ω₀ of the piecewise-constant law"),
         Variable("kc", "parameter", "", 1.0, (n,),
                  description="Scaling of K_g per channel (eq. 57); 1 gives unit DC gain"),

@@ -89,10 +89,14 @@ class ComponentSlave(Fmi2Slave):
         self._offsets = np.array([s.offset for s in scalars], dtype=np.intp)
         self._names = [s.name for s in scalars]
         self._option_of = {s.value_reference: s.variable for s in scalars if s.variable.type != "Real"}
-        causality = np.array([s.variable.causality for s in scalars])
-        fixed = np.array([s.variable.variability == "fixed" for s in scalars])
-        self._is_output = causality == "output"
-        self._is_fixed = (causality == "parameter") & fixed
+        self._outputs = frozenset(s.value_reference for s in scalars
+                                  if s.variable.causality == "output")
+        self._fixed = frozenset(s.value_reference for s in scalars
+                                if s.variable.causality == "parameter"
+                                and s.variable.variability == "fixed")
+        self._output_offsets = np.array([s.offset for s in scalars if s.variable.causality == "output"
+                                         and s.offset >= 0], dtype=np.intp)
+        self._positions: dict[tuple, np.ndarray] = {}
         self._t0 = 0.0
         self._stop = math.inf
         self._failure: str | None = None
@@ -113,12 +117,20 @@ class ComponentSlave(Fmi2Slave):
         self.log(message, status=Fmi2Status.error, category="logStatusError")
         return False
 
-    def _refuse_set(self, vrs, mask: np.ndarray, what: str) -> bool:
-        bad = [self._names[vr] for vr in vrs if mask[vr]]
-        if bad:
-            self._refused = f"setting {', '.join(bad)} refused: {what}"
-            self.log(self._refused, status=Fmi2Status.error, category="logStatusError")
-        return bool(bad)
+    def _refuse_set(self, vrs) -> bool:
+        """Whether ``vrs`` include an output, or a fixed parameter after initialisation (logged)."""
+        if self._outputs.isdisjoint(vrs) and not (self.component.initialized
+                                                   and not self._fixed.isdisjoint(vrs)):
+            return False
+        outputs = [self._names[vr] for vr in vrs if vr in self._outputs]
+        if outputs:
+            self._refused = f"setting {', '.join(outputs)} refused: outputs cannot be set"
+        else:
+            fixed = [self._names[vr] for vr in vrs if vr in self._fixed]
+            self._refused = (f"setting {', '.join(fixed)} refused: fixed parameters cannot change "
+                             "after initialisation")
+        self.log(self._refused, status=Fmi2Status.error, category="logStatusError")
+        return True
 
     # ---- life cycle -------------------------------------------------------------------------
     def setup_experiment(self, start_time, stop_time, tolerance):
@@ -155,12 +167,11 @@ class ComponentSlave(Fmi2Slave):
         except ValueError as exc:
             return self._refuse_call(f"doStep at t = {current_time!r} refused: {exc}")
         try:
-            self.component.step(current_time, step_size)
+            self.component.advance(current_time, step_size)
         except Exception as exc:
             self._fail(f"doStep at t = {current_time!r} failed: {type(exc).__name__}: {exc}")
             return False
-        outputs = self.component.values[self._offsets[self._is_output & (self._offsets >= 0)]]
-        if not np.all(np.isfinite(outputs)):
+        if not math.isfinite(float(self.component.values[self._output_offsets].sum())):
             self._fail(f"doStep at t = {current_time!r}: an output became non-finite")
             return False
         return True
@@ -169,29 +180,30 @@ class ComponentSlave(Fmi2Slave):
         """Nothing to release."""
 
     # ---- values ---------------------------------------------------------------------------
+    def _positions_of(self, vrs) -> np.ndarray:
+        """Positions in the component's ``values`` of value references (cached per list)."""
+        key = tuple(vrs)
+        positions = self._positions.get(key)
+        if positions is None:
+            positions = self._positions[key] = self._offsets[list(key)]
+        return positions
+
     def get_real(self, vrs):
         try:
-            return self.component.get_values(self._offsets[vrs]).tolist()
+            return self.component.get_values(self._positions_of(vrs)).tolist()
         except Exception as exc:
             self._fail(f"getReal failed: {type(exc).__name__}: {exc}")
             return [math.nan] * len(vrs)
 
     def set_real(self, vrs, values):
-        if self._refuse_set(vrs, self._is_output, "outputs cannot be set"):
-            return
-        if self.component.initialized and self._refuse_set(vrs, self._is_fixed,
-                                                       "fixed parameters cannot change after "
-                                                       "initialisation"):
-            return
-        self.component.set_values(self._offsets[vrs], values)
+        if not self._refuse_set(vrs):
+            self.component.set_values(self._positions_of(vrs), values)
 
     def _get_options(self, vrs):
         return [self.component.options[self._option_of[vr].name] for vr in vrs]
 
     def _set_options(self, vrs, values):
-        if self.component.initialized and self._refuse_set(vrs, self._is_fixed,
-                                                           "fixed parameters cannot change after "
-                                                           "initialisation"):
+        if self._refuse_set(vrs):
             return
         for vr, value in zip(vrs, values):
             try:
