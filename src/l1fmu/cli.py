@@ -106,8 +106,9 @@ def build_parser() -> argparse.ArgumentParser:
     run = sub.add_parser("run", help="simulate a scenario file; write results.csv and metrics.json")
     run.add_argument("scenario", help="path to a scenarios/*.toml file")
     run.add_argument("--out", default="out", help="output folder (default: out)")
-    run.add_argument("--engine", choices=("direct", "fmi"), default="direct",
-                     help="direct: components in-process; fmi: FMUs through fmpy")
+    run.add_argument("--engine", choices=("direct", "fmi"), default="fmi",
+                     help="fmi (default): every component as an FMU through fmpy, exporting "
+                          "missing or stale FMUs first; direct: l1fmu components in-process")
     run.add_argument("--fmu-dir", default="fmus", help="folder of the exported FMUs (default: fmus)")
     run.set_defaults(func=_cmd_run)
 

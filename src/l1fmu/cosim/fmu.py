@@ -230,28 +230,32 @@ class FmuSlave(Slave):
                 self._unzipped = None
 
 
-def fmu_for_type(component_type: str, fmu_dir: Path | None) -> Path:
-    """The FMU of an l1fmu component type in ``fmu_dir``, exported first if missing or stale.
+def ensure_fmus(component_types: list[str], fmu_dir: Path | None) -> dict[str, Path]:
+    """FMUs of l1fmu component types in ``fmu_dir`` (default ``fmus``), exporting those missing
+    or stale first, in one export.
 
-    Stale means its GUID differs from the interface the installed l1fmu describes.
+    Stale means the FMU's GUID differs from the interface the installed l1fmu describes (the
+    FMU imports the installed l1fmu, so only an interface change makes it outdated).
     """
+    from .. import components
     from ..fmi.export import export, fmu_path, model_identifier
     from ..fmi.model_description import interface_guid
-    from .. import components
 
     folder = Path(fmu_dir) if fmu_dir is not None else Path("fmus")
-    path = fmu_path(component_type, folder)
-    expected = interface_guid(model_identifier(component_type), components.get(component_type))
-    reason = None
-    if not path.is_file():
-        reason = "missing"
-    else:
+    paths = {t: fmu_path(t, folder) for t in dict.fromkeys(component_types)}
+    todo = {}
+    for ctype, path in paths.items():
+        expected = interface_guid(model_identifier(ctype), components.get(ctype))
+        if not path.is_file():
+            todo[ctype] = "missing"
+            continue
         try:
-            if read_model_description(str(path)).guid != expected:
-                reason = "stale (its interface differs from the installed l1fmu)"
+            if read_model_description(str(path), validate=False).guid != expected:
+                todo[ctype] = "stale: its interface differs from the installed l1fmu"
         except Exception:
-            reason = "unreadable"
-    if reason is not None:
-        print(f"building {path} ({reason}) ...", file=sys.stderr)
-        export([component_type], folder)
-    return path
+            todo[ctype] = "unreadable"
+    if todo:
+        for ctype, reason in todo.items():
+            print(f"exporting {paths[ctype]} ({reason})", file=sys.stderr)
+        export(list(todo), folder)
+    return paths

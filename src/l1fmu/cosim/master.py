@@ -127,10 +127,22 @@ class SimulationFailed(Exception):
 
 @dataclass
 class Timing:
-    """Wall-clock split of a run, s: inside slave calls and the rest of the master."""
+    """Wall-clock split of a run, s: inside each kind of slave call, and in total."""
 
-    slave_calls: float = 0.0
+    set_real: float = 0.0
+    do_step: float = 0.0
+    get_real: float = 0.0
     total: float = 0.0
+
+    @property
+    def slave_calls(self) -> float:
+        """Time inside slave calls, s."""
+        return self.set_real + self.do_step + self.get_real
+
+    @property
+    def master(self) -> float:
+        """Time in the master itself (everything but slave calls), s."""
+        return self.total - self.slave_calls
 
 
 class Master:
@@ -175,29 +187,42 @@ class Master:
         self._build_inputs()
 
     def _build_inputs(self) -> None:
-        """Per target slave: its input value references and, per source, where they come from."""
-        self._in_vrs: list[np.ndarray] = []
-        self._in_vals: list[np.ndarray] = []
-        self._gathers: list[list[tuple[int, np.ndarray, np.ndarray]]] = []
-        self._start_vals: list[np.ndarray] = []
+        """Index tables built once: per slave, the outputs anyone reads (fetched in one call
+        after each of its steps), its inputs, and where each input comes from."""
+        n = len(self.slaves)
+        needed: list[set[int]] = [set() for _ in range(n)]
+        for c in self.connections:
+            needed[c.source].add(c.source_vr)
+        for i, vrs in self.recording.vrs.items():
+            needed[i].update(int(v) for v in vrs)
+        self._out_vrs = [np.array(sorted(v), dtype=np.intp) for v in needed]
+        self._out_buf = [np.zeros(len(v)) for v in self._out_vrs]
+        slot = [{int(vr): j for j, vr in enumerate(v)} for v in self._out_vrs]
+        self._record_plan = [(i, np.array([slot[i][int(v)] for v in vrs], dtype=np.intp))
+                             for i, vrs in self.recording.vrs.items()]
         event_inputs: dict[int, list[int]] = {}
         for e in self.events:
             if e.is_input:
                 event_inputs.setdefault(e.target, []).extend(e.vrs)
-        for i, slave in enumerate(self.slaves):
+        self._in_vrs: list[np.ndarray] = []
+        self._in_vals: list[np.ndarray] = []
+        self._gathers: list[list[tuple[int, np.ndarray, np.ndarray]]] = []
+        self._sources: list[list[int]] = []
+        self._start_vals: list[np.ndarray] = []
+        for i in range(n):
             conns = [c for c in self.connections if c.target == i]
             vrs = [c.target_vr for c in conns]
             vrs += sorted(set(event_inputs.get(i, [])) - set(vrs))
-            vr_arr = np.array(vrs, dtype=np.intp)
             position = {vr: p for p, vr in enumerate(vrs)}
             gathers = []
             for src in sorted({c.source for c in conns}):
                 sc = [c for c in conns if c.source == src]
-                gathers.append((src, np.array([c.source_vr for c in sc], dtype=np.intp),
+                gathers.append((src, np.array([slot[src][c.source_vr] for c in sc], dtype=np.intp),
                                 np.array([position[c.target_vr] for c in sc], dtype=np.intp)))
-            self._in_vrs.append(vr_arr)
+            self._in_vrs.append(np.array(vrs, dtype=np.intp))
             self._in_vals.append(np.zeros(len(vrs)))
             self._gathers.append(gathers)
+            self._sources.append([g[0] for g in gathers])
         self._override = [dict() for _ in self.slaves]
         self._bias = [dict() for _ in self.slaves]
 
@@ -233,12 +258,15 @@ class Master:
                     for i in due:
                         self._gather(i)
                     for i in due:
-                        self._step_slave(i, t, k)
+                        self._step_slave(i, t)
+                    for i in due:
+                        self._refresh(i)
                 else:
                     for i in self.order:
                         if k % self.multiples[i] == 0:
                             self._gather(i)
-                            self._step_slave(i, t, k)
+                            self._step_slave(i, t)
+                            self._refresh(i)
                 if (k + 1) % rec.decimation == 0:
                     self._record(data, row)
                     row += 1
@@ -275,38 +303,47 @@ class Master:
                 self._apply_event(e)
         for _ in range(2):
             for i in self.order:
+                for src in self._sources[i]:
+                    self._refresh(src)
                 self._gather(i)
         for i in self.order:
             self.slaves[i].exit_initialization()
+        for i in range(len(self.slaves)):
+            self._refresh(i)
+
+    def _refresh(self, i: int) -> None:
+        """Fetch every output of slave ``i`` that is connected or recorded, in one call."""
+        if len(self._out_vrs[i]):
+            t0 = _time.perf_counter()
+            self._out_buf[i][:] = self.slaves[i].get_real(self._out_vrs[i])
+            self.timing.get_real += _time.perf_counter() - t0
 
     def _gather(self, i: int) -> None:
         vrs = self._in_vrs[i]
         if not len(vrs):
             return
         vals = self._in_vals[i]
-        vals[:] = self._start_vals[i] if self._start_vals[i].size else 0.0
-        clock = _time.perf_counter
-        t0 = clock()
-        for src, src_vrs, pos in self._gathers[i]:
-            vals[pos] = self.slaves[src].get_real(src_vrs)
+        vals[:] = self._start_vals[i]
+        for src, slots, pos in self._gathers[i]:
+            vals[pos] = self._out_buf[src][slots]
         for p, value in self._override[i].items():
             vals[p] = value
         for p, value in self._bias[i].items():
             vals[p] += value
+        t0 = _time.perf_counter()
         self.slaves[i].set_real(vrs, vals)
-        self.timing.slave_calls += clock() - t0
+        self.timing.set_real += _time.perf_counter() - t0
 
-    def _step_slave(self, i: int, t: float, k: int) -> None:
-        clock = _time.perf_counter
-        t0 = clock()
+    def _step_slave(self, i: int, t: float) -> None:
+        t0 = _time.perf_counter()
         self.slaves[i].do_step(t, self.multiples[i] * self.h)
-        self.timing.slave_calls += clock() - t0
+        self.timing.do_step += _time.perf_counter() - t0
 
     def _record(self, data: np.ndarray, row: int) -> None:
         col = 0
-        for i, vrs in self.recording.vrs.items():
-            data[row, col:col + len(vrs)] = self.slaves[i].get_real(vrs)
-            col += len(vrs)
+        for i, slots in self._record_plan:
+            data[row, col:col + len(slots)] = self._out_buf[i][slots]
+            col += len(slots)
 
     def _apply_event(self, e: Event) -> None:
         if e.is_input:

@@ -558,10 +558,17 @@ def build_master(scenario: Scenario, engine: str = "direct", fmu_dir: Path | Non
         Where the FMUs of l1fmu components are (``fmi`` engine).
     """
     names = list(scenario.components)
+    if engine not in ("direct", "fmi"):
+        raise L1fmuError(f"unknown engine '{engine}' (known: direct, fmi)")
+    fmus: dict[str, Path] = {}
+    if engine == "fmi":
+        from .fmu import ensure_fmus
+
+        fmus = ensure_fmus([s.type for s in scenario.components.values() if s.type], fmu_dir)
     slaves: list[Slave] = []
     try:
         for name in names:
-            slaves.append(_create_slave(scenario.components[name], engine, fmu_dir))
+            slaves.append(_create_slave(scenario.components[name], fmus))
         index = {n: i for i, n in enumerate(names)}
         for name, slave in zip(names, slaves):
             spec = scenario.components[name]
@@ -611,12 +618,9 @@ def _start_value(spec: ComponentSpec, port: Port) -> float:
     return float(port.start)
 
 
-def _create_slave(spec: ComponentSpec, engine: str, fmu_dir: Path | None) -> Slave:
-    if spec.fmu is not None or engine == "fmi":
-        from .fmu import FmuSlave, fmu_for_type
+def _create_slave(spec: ComponentSpec, fmus: dict[str, Path]) -> Slave:
+    if spec.fmu is not None or spec.type in fmus:
+        from .fmu import FmuSlave
 
-        path = spec.fmu if spec.fmu is not None else fmu_for_type(spec.type, fmu_dir)
-        return FmuSlave(spec.name, path)
-    if engine != "direct":
-        raise L1fmuError(f"unknown engine '{engine}' (known: direct, fmi)")
+        return FmuSlave(spec.name, spec.fmu if spec.fmu is not None else fmus[spec.type])
     return DirectSlave(spec.name, components.create(spec.type))
