@@ -117,7 +117,8 @@ def test_l1_norm_matches_closed_forms():
     """‖1/(s+3)‖ = 1/3; ‖1/(s+1) − 1/(s+2)‖ = 1/2 (positive impulse response); the damped
     oscillator e^{−ζt} sin(ωt)/ω has L1 norm coth(πζ/2ω) / (ζ² + ω²)."""
     assert l1_norm([[-3.0]], [[1.0]], [[1.0]]) == pytest.approx(1 / 3, rel=1e-5)
-    assert l1_norm(np.diag([-1.0, -2.0]), [[1.0], [1.0]], [[1.0, -1.0]]) == pytest.approx(0.5, rel=1e-5)
+    two = l1_norm(np.diag([-1.0, -2.0]), [[1.0], [1.0]], [[1.0, -1.0]])
+    assert two == pytest.approx(0.5, rel=1e-5)
     z, w = 0.3, 3.0
     a = np.array([[0.0, 1.0], [-(z * z + w * w), -2 * z]])
     exact = 1.0 / ((z * z + w * w) * math.tanh(math.pi * z / (2 * w)))

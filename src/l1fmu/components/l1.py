@@ -412,12 +412,19 @@ def l1_norm(a, b, c, d=None, points=200, decades=40.0):
         rate = np.max(np.abs(lam[alive]))
         steps = max(1, int(math.ceil((t1 - t0) * points * rate)))
         dt = (t1 - t0) / steps
-        step = scipy.linalg.expm(a * dt)
-        for _ in range(steps):
-            state = step @ state
-            cur = c @ state
-            total += 0.5 * dt * (np.abs(prev) + np.abs(cur))
-            prev = cur
+        block = min(steps, 256)
+        powers = np.empty((block,) + a.shape)       # Φ¹ … Φ^block, Φ = e^{A dt}
+        powers[0] = scipy.linalg.expm(a * dt)
+        for i in range(1, block):
+            powers[i] = powers[i - 1] @ powers[0]
+        done = 0
+        while done < steps:
+            count = min(block, steps - done)
+            states = powers[:count] @ state             # x at the next `count` grid points
+            vals = np.abs(c @ states)                   # |g| there, shape (count, p, m)
+            total += dt * (0.5 * np.abs(prev) + vals[:-1].sum(axis=0) + 0.5 * vals[-1])
+            prev, state = vals[-1], states[-1]
+            done += count
     if d is not None:
         total += np.abs(np.atleast_2d(np.asarray(d, dtype=float)))
     return float(np.max(total.sum(axis=1)))
@@ -520,6 +527,7 @@ class _L1Controller(Component):
 
     n = 1
     default_step = 1e-3
+    initial_feedthrough = True
 
     def _design(self) -> dict:
         raise NotImplementedError
