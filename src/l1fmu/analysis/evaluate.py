@@ -17,7 +17,8 @@ def evaluate(specs: list[MetricSpec], result: Result) -> dict[str, dict[str, flo
     specs : list of MetricSpec
         The scenario's metric targets.
     result : Result
-        Recorded signals.
+        Recorded signals; metrics use its full-rate part (every communication point) where
+        the run kept one.
 
     Returns
     -------
@@ -25,6 +26,8 @@ def evaluate(specs: list[MetricSpec], result: Result) -> dict[str, dict[str, flo
         For each target name, its metrics by name (``None`` where a settling band never held).
     """
     out: dict[str, dict[str, float | None]] = {}
+    if result.full is not None and len(result.full.columns):
+        result = result.full
     for spec in specs:
         signal = result[spec.signal]
         reference = result[spec.reference] if isinstance(spec.reference, str) else spec.reference

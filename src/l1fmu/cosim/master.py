@@ -88,11 +88,14 @@ class Result:
         Time of each row, s.
     data : ndarray
         One row per recorded time, one column per name.
+    full : Result, optional
+        The columns that metrics use, at every communication point (not decimated).
     """
 
     columns: list[str]
     time: np.ndarray
     data: np.ndarray
+    full: "Result | None" = None
 
     def __getitem__(self, name: str) -> np.ndarray:
         try:
@@ -109,11 +112,14 @@ class Result:
 
 @dataclass
 class Recording:
-    """What to record: per slave, value references and the column names they fill."""
+    """What to record: per slave, value references and the column names they fill, every
+    ``decimation``-th communication point; ``full_rate`` names (a subset, e.g. the signals of
+    metrics) are also kept at every point."""
 
     vrs: dict[int, np.ndarray] = field(default_factory=dict)
     names: list[str] = field(default_factory=list)
     decimation: int = 1
+    full_rate: list[str] = field(default_factory=list)
 
 
 class SimulationFailed(Exception):
@@ -242,11 +248,21 @@ class Master:
         n_rows = self.n_steps // rec.decimation + 1
         data = np.full((n_rows, len(rec.names)), np.nan)
         times = self.start + np.arange(n_rows) * (rec.decimation * self.h)
-        row = 0
+        full_cols = np.array([rec.names.index(n) for n in rec.full_rate], dtype=np.intp)
+        full = np.full((self.n_steps + 1, len(full_cols)), np.nan)
+        full_times = self.start + np.arange(self.n_steps + 1) * self.h
+        row_values = np.zeros(len(rec.names))
+        row = done = 0
+
+        def results() -> Result:
+            return Result(rec.names, times[:row], data[:row],
+                          Result(list(rec.full_rate), full_times[:done], full[:done]))
+
         try:
             self._initialize()
-            self._record(data, 0)
-            row = 1
+            self._record(row_values)
+            data[0], full[0] = row_values, row_values[full_cols]
+            row = done = 1
             ev = 0
             for k in range(self.n_steps):
                 t = self.start + k * self.h
@@ -267,19 +283,22 @@ class Master:
                             self._gather(i)
                             self._step_slave(i, t)
                             self._refresh(i)
+                self._record(row_values)
+                full[k + 1] = row_values[full_cols]
+                done = k + 2
                 if (k + 1) % rec.decimation == 0:
-                    self._record(data, row)
+                    data[row] = row_values
                     row += 1
                 if progress is not None and k % 1000 == 0:
                     progress((k + 1) / self.n_steps)
         except SlaveError as err:
-            raise SimulationFailed(err, Result(rec.names, times[:row], data[:row])) from err
+            raise SimulationFailed(err, results()) from err
         finally:
             self.close()
             self.timing.total = _time.perf_counter() - wall0
         if progress is not None:
             progress(1.0)
-        return Result(rec.names, times, data)
+        return results()
 
     def close(self) -> None:
         """Close every slave; a failing close does not keep the others open."""
@@ -339,10 +358,10 @@ class Master:
         self.slaves[i].do_step(t, self.multiples[i] * self.h)
         self.timing.do_step += _time.perf_counter() - t0
 
-    def _record(self, data: np.ndarray, row: int) -> None:
+    def _record(self, row: np.ndarray) -> None:
         col = 0
         for i, slots in self._record_plan:
-            data[row, col:col + len(slots)] = self._out_buf[i][slots]
+            row[col:col + len(slots)] = self._out_buf[i][slots]
             col += len(slots)
 
     def _apply_event(self, e: Event) -> None:

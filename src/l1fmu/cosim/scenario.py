@@ -587,7 +587,10 @@ def build_master(scenario: Scenario, engine: str = "direct", fmu_dir: Path | Non
             events.append(Event(event_step(ev["time"], scenario.start, scenario.step),
                                 index[ev["component"]], tuple(p.value_reference for p in ports),
                                 ev["action"], tuple(float(v) for v in values), is_input))
-        recording = Recording(decimation=scenario.decimation)
+        metric_signals = [m.signal for m in scenario.metrics]
+        metric_signals += [m.reference for m in scenario.metrics if isinstance(m.reference, str)]
+        recording = Recording(decimation=scenario.decimation,
+                              full_rate=list(dict.fromkeys(metric_signals)))
         by_comp: dict[int, list[str]] = {}
         for full in scenario.record:
             comp, _, var = full.partition(".")
