@@ -110,9 +110,15 @@ def test_single_link_constant_uncertainty_V_never_increases():
     rises = np.diff(V)
     assert rises.max() <= 1e-9 * V[0], (rises.max(), res.time[np.argmax(rises)])
     assert V[-1] < 0.01 * V[0]
-    # the controller's own barrier part uses μ̂ for μ: check the output against its definition
+    # once the estimates are inside their projection sets (after the first ~0.2 s here), V̇ is
+    # exactly −k_x S_x e_x² − k_v S_v e_v²: check the integrated identity to 0.5 %
     lam, F = math.pi / (2 * 0.5 ** 2), math.pi / (2 * 1.5 ** 2)
     ex, ev = res["ctrl.e_x[1]"], res["ctrl.e_v[1]"]
+    diss = 1.0 * (1 + np.tan(lam * ex ** 2) ** 2) * ex ** 2 + 10.0 * (1 + np.tan(F * ev ** 2) ** 2) * ev ** 2
+    i = np.searchsorted(res.time, 0.5)
+    dissipated = np.sum(0.5 * (diss[i + 1:] + diss[i:-1]) * np.diff(res.time[i:]))
+    assert V[-1] - V[i] == pytest.approx(-dissipated, rel=5e-3)
+    # the controller's own barrier part uses μ̂ for μ: check the output against its definition
     v_blf = np.tan(lam * ex ** 2) / (2 * lam) + res["ctrl.mu_hat[1]"] * np.tan(F * ev ** 2) / (2 * F)
     np.testing.assert_allclose(res["ctrl.V_blf"], v_blf, rtol=1e-12, atol=1e-15)
     coef = (1 + np.tan(lam * ex ** 2) ** 2) / (1 + np.tan(F * ev ** 2) ** 2)
@@ -163,10 +169,12 @@ def test_rov_V_rises_only_by_the_uncertainty_rate_term():
     excess = np.diff(V) - R
     assert excess.max() <= 1e-6 * V[0], (excess.max(), res.time[np.argmax(excess)])
     assert V[-1] < 0.3 * V[0]
-    # the dissipation is what makes V fall: it must account for most of the decrease
+    # integrated form: V falls at least by the dissipation minus the rate term (projection and
+    # clipping of the estimates only add to the fall; with Γ = 5e5 μ̂ meets its bounds early)
     Sx, Sv = 1 + np.tan(lam * ex ** 2) ** 2, 1 + np.tan(F * ev ** 2) ** 2
     diss = np.sum(k_x * Sx * ex ** 2 + k_v * Sv * ev ** 2, axis=1)
-    assert np.trapezoid(diss, res.time) > 0.5 * (V[0] - V[-1])
+    dissipated = np.sum(0.5 * (diss[1:] + diss[:-1]) * np.diff(res.time))
+    assert V[-1] - V[0] <= -dissipated + R.sum() + 1e-3 * V[0]
 
 
 # ---- barriers --------------------------------------------------------------------------------
@@ -346,3 +354,49 @@ def test_snapshot_restores_the_trajectory_exactly():
     for k in range(5, 10):
         ctrl.step(k * 1e-3, 1e-3)
     np.testing.assert_array_equal(ctrl.values, first)
+
+
+@pytest.mark.parametrize("task", ["position", "velocity"])
+def test_control_and_adaptation_laws_match_an_independent_evaluation(task):
+    """u_ad, τ and the estimate rates against control-spec 3.5-3.6 written out in numpy."""
+    from l1fmu.components.l1_blf import _evaluate
+    from l1fmu.math.gnc import Jzyx
+
+    ctrl = components.create("blf_6dof", task=task, e_x0=list(TABLE2_EX0), dv0=[0.1] * 6)
+    eta = np.array([0.3, -0.2, 0.1, 0.2, -0.4, 1.0])
+    nu = np.array([0.5, -0.3, 0.2, 0.3, -0.2, 0.4])
+    ctrl.v("eta")[:], ctrl.v("nu")[:] = eta, nu
+    ctrl.v("r")[:] = [1.0, 1.0, 0.5, 0.2, 0.1, 1.0]
+    ctrl.initialize(0.0)
+    rng = np.random.default_rng(7)
+    x = ctrl.x.copy()
+    x[12:18] = rng.uniform(-50, 50, 6)          # θ̂ (inside the inner projection set)
+    x[18:24] = rng.uniform(-500, 500, 6)        # σ̂
+    x[24:30] *= rng.uniform(0.8, 1.2, 6)        # μ̂
+    u = ctrl.values[ctrl._u_index].copy()
+    sl, off = ctrl._layout.slices, ctrl._layout.slices["tau"].start
+    dx, out = np.empty(x.size), np.empty(sl["violation"].stop - off)
+    _evaluate(x, u, ctrl._p, dx, out)
+    get = lambda name: out[sl[name].start - off:sl[name].stop - off]
+
+    c = ctrl.model_constants()
+    wbar, am, kv = 1.1, -2.0, 850.0
+    J = Jzyx(eta)
+    e_x, e_v = get("e_x"), get("e_v")
+    np.testing.assert_allclose(e_x, x[:6] - eta, atol=1e-14)          # no wrap needed here
+    Sx = 1 + np.tan(c["Lambda"] * e_x ** 2) ** 2
+    Sv = 1 + np.tan(c["F"] * e_v ** 2) ** 2
+    xi = get("v_d_dot") - am * nu
+    phi = np.max(np.abs(nu))
+    th, sg, mu = x[12:18], x[18:24], x[24:30]
+    u_ad = -th * phi - sg + mu * xi + (J.T @ (Sx * e_x)) / Sv + kv * e_v
+    np.testing.assert_allclose(get("u_ad"), u_ad, rtol=1e-12, atol=1e-9)
+    np.testing.assert_allclose(get("tau"), wbar * (-c["K_m"] * nu + u_ad), rtol=1e-12, atol=1e-9)
+    np.testing.assert_allclose(c["K_m"], -(np.array(ctrl.v("M_nom")) * am + ctrl.v("D_nom")) / wbar)
+    g = 5e5
+    np.testing.assert_allclose(dx[12:18], g * (-Sv * e_v * phi), rtol=1e-12)
+    np.testing.assert_allclose(dx[18:24], g * (-Sv * e_v), rtol=1e-12)
+    np.testing.assert_allclose(dx[24:30], g * (Sv * e_v * xi), rtol=1e-12)
+    # desired velocity: ν_d = J⁻¹(η̇_d + k_x e_x)
+    etadot_d = x[6:12] if task == "position" else J @ x[6:12]
+    np.testing.assert_allclose(get("v_d"), np.linalg.solve(J, etadot_d + 0.5 * e_x), atol=1e-12)

@@ -113,6 +113,31 @@ def test_multi_rate_steps_on_multiples_with_long_steps():
     assert all(h == pytest.approx(0.4) for _, h in slow.steps)
 
 
+class Clock(Mock):
+    """Outputs its own time: shows when the master publishes a slave's outputs."""
+
+    def do_step(self, t, h):
+        self.steps.append((t, h))
+        self.vals[1] = t + h
+
+
+@pytest.mark.parametrize("algorithm", ["gauss-seidel", "jacobi"])
+def test_slow_outputs_are_published_when_the_master_reaches_their_time(algorithm):
+    slow = Clock("slow", "clock")
+    fast = Mock("fast", "integrator")
+    rec = Recording({1: np.array([1])}, ["fast.y"])
+    res = Master([slow, fast], [Connection(0, 1, 1, 0)], 0.0, 1.2, 0.1, algorithm,
+                 step_multiples=[4, 1], recording=rec).run()
+    # fast integrates the slow clock's published value. Jacobi: the value at t_k, so 0 on
+    # steps 0-3, 0.4 on 4-7, 0.8 on 8-11. Gauss-Seidel (slow first): the value at t_{k+1} once
+    # the slow clock has reached it, so one step earlier; never a value from beyond t_{k+1}.
+    increments = np.diff(res["fast.y"]) / 0.1
+    expected = [0] * 4 + [0.4] * 4 + [0.8] * 4
+    if algorithm == "gauss-seidel":
+        expected = [0] * 3 + [0.4] * 4 + [0.8] * 4 + [1.2]
+    np.testing.assert_allclose(increments, expected, atol=1e-12)
+
+
 def test_time_is_an_integer_step_counter():
     fast = Mock("fast", "integrator")
     Master([fast], [], 0.0, 1000 * 0.001, 0.001).run()

@@ -246,7 +246,7 @@ def _evaluate(x, u, p, dx, out):
     for i in range(n):
         s = Sv[i] * e_v[i]
         row = x[o_th + i * m:o_th + (i + 1) * m]
-        dth = proj(row, s * phi, p[P_THMAX], eps)
+        dth = proj(row, -s * phi, p[P_THMAX], eps)
         for j in range(m):
             dx[o_th + i * m + j] = g_th * dth[j]
         dx[o_si + i] = g_si * proj_scalar(x[o_si + i], -s, 0.0, _arr(p, A_SMAX, i), eps)
@@ -466,6 +466,7 @@ class _BlfController(Component):
     n = 1
     m = 2
     kinematics = 0.0
+    initial_feedthrough = True      # tau(t0) is computed from eta, nu, r at t0
 
     def __init__(self, **parameters: object) -> None:
         super().__init__(**parameters)

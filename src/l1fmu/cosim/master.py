@@ -2,7 +2,8 @@
 
 One algorithm for every backend. Time is an integer step counter: ``t_k = t0 + k h``, never
 ``t += h``. A component with step multiple ``m`` steps at every ``k`` divisible by ``m`` with
-step ``m h`` and holds its outputs in between.
+step ``m h``; the outputs it reaches at ``t_{k+m}`` are published to the others only when the
+master's time reaches ``t_{k+m}`` (no look-ahead), and held in between.
 
 Orderings (both documented in docs/architecture.md and tested):
 
@@ -275,13 +276,15 @@ class Master:
                         self._gather(i)
                     for i in due:
                         self._step_slave(i, t)
-                    for i in due:
-                        self._refresh(i)
+                    for i in range(len(self.slaves)):
+                        if (k + 1) % self.multiples[i] == 0:
+                            self._refresh(i)
                 else:
                     for i in self.order:
                         if k % self.multiples[i] == 0:
                             self._gather(i)
                             self._step_slave(i, t)
+                        if (k + 1) % self.multiples[i] == 0:
                             self._refresh(i)
                 self._record(row_values)
                 full[k + 1] = row_values[full_cols]

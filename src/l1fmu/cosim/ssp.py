@@ -16,10 +16,15 @@ What libcosim (libcosimpy 0.0.6, ``CosimExecution.from_ssp_file``) does with it,
 
 * **Step size.** SSP 1.0 has no communication step. libcosim reads it from an OSP annotation of
   the default experiment, ``ssc:Annotation type="com.opensimulationplatform"`` →
-  ``osp:Algorithm`` → ``osp:FixedStepAlgorithm baseStepSize="…"`` (seconds), which is written
-  here. Without it (and without the ``step_size`` argument of ``from_ssp_file``) libcosim
-  has no algorithm. libcosim keeps time in integer nanoseconds and truncates the step to
-  them, so the step must be a whole number of nanoseconds and divide ``stop - start``.
+  ``osp:Algorithm`` → ``osp:FixedStepAlgorithm baseStepSize="…"`` (seconds), written here.
+  Without it, ``from_ssp_file(path)`` (no ``step_size`` argument) has no algorithm and the
+  process dies with a segmentation fault. libcosim keeps time in integer nanoseconds,
+  converting seconds by a truncating cast of ``seconds * 1e9``: the step must be a whole number
+  of nanoseconds dividing ``stop - start``, and it is written as the double that truncates to
+  exactly that many nanoseconds (``libcosim_seconds``). ``stopTime`` is informative only: run
+  with ``simulate_until(stop_ns)``. libcosim steps from ``t_k = k·h_ns / 1e9`` with
+  ``h_k = t_{k+1} - t_k`` (not the constant ``h`` of l1fmu's master), which changes results by
+  rounding only (see tests/test_ssp.py).
 * **Parameters.** Inline ``ssd:ParameterValues`` and ``.ssv`` files under ``resources/`` are
   both applied (Real, Integer, Boolean and String values); libcosim uses the *first* parameter
   binding of a component only, and a value it cannot apply (unknown name, wrong type) is only
@@ -31,19 +36,26 @@ What libcosim (libcosimpy 0.0.6, ``CosimExecution.from_ssp_file``) does with it,
   that an SSP host like libcosim will run it as Jacobi; compare against l1fmu's master with
   ``algorithm = "jacobi"``.
 
+* **Names.** libcosim's parser (boost property_tree) matches the literal prefixed names
+  ``ssd:``, ``ssc:``, ``ssv:``, ``osp:``, not namespaces, so exactly these prefixes are written.
+  Its slave indices do not follow the order of the elements: look them up by instance name.
+
 Rejected with ``L1fmuError`` (SSP cannot express them, or libcosim would run something else):
-timed events (SSP has no events; libcosim scenarios are a separate file format), step multiples
-other than 1 (libcosim has per-FMU step sizes, ``osp:StepSizeHint``, but transfers a slow
-component's outputs only when its long step ends, while l1fmu's master lets others read them as
-soon as the step is taken: the two would not run the same system), Enumeration and Binary
-parameters (libcosim's SSP parser aborts on them), and a step that is not a whole number of
-nanoseconds or does not divide the experiment.
+
+* timed events: SSP has none (libcosim's scenarios are a separate JSON/YAML format);
+* step multiples other than 1: libcosim has per-FMU step sizes (``osp:StepSizeHint`` on a
+  component) but another multi-rate scheme than l1fmu's master. Measured on the ROV task with
+  the controller (or the plant) at 2 steps: the two differ by 30-60 % of the signal peaks
+  within 0.2 s, and no shift by a step makes them agree. Only ``step_multiple = 1`` runs the
+  same system in both;
+* Enumeration and Binary parameters: libcosim's SSP parser aborts on them;
+* a start, step or stop off the nanosecond grid, or a step that does not divide the run;
+* a vector parameter with the wrong number of values.
 """
 
 from __future__ import annotations
 
 import math
-import tempfile
 import warnings
 import xml.etree.ElementTree as ET
 import zipfile
@@ -87,25 +99,40 @@ def step_nanoseconds(scenario: Scenario) -> tuple[int, int, int]:
     Raises
     ------
     L1fmuError
-        If the step is not a whole number of nanoseconds (libcosim truncates it), or the start
-        or stop is not on the nanosecond grid, or the step does not divide ``stop - start``.
+        If the start, step or stop is not a whole number of nanoseconds, or the step does not
+        divide ``stop - start``.
     """
     problems = []
     values = {}
     for key in ("start", "step", "stop"):
         seconds = float(getattr(scenario, key))
-        ns = round(seconds * _NS_PER_S)
-        # libcosim converts seconds to nanoseconds with a truncating duration_cast.
-        if math.trunc(seconds * _NS_PER_S) != ns or abs(seconds * _NS_PER_S - ns) > 1e-6:
+        exact = seconds * _NS_PER_S
+        ns = round(exact)
+        if abs(exact - ns) > 1e-6 + 1e-12 * abs(exact):
             problems.append(f"experiment.{key} = {seconds!r} s is not a whole number of "
                             "nanoseconds (libcosim keeps time in integer nanoseconds)")
         values[key] = ns
-    if not problems and values["step"] > 0 and (values["stop"] - values["start"]) % values["step"]:
+    if not problems and (values["stop"] - values["start"]) % values["step"]:
         problems.append(f"the step of {values['step']} ns does not divide stop - start = "
                         f"{values['stop'] - values['start']} ns")
     if problems:
         raise L1fmuError("cannot write this scenario as SSP for libcosim: " + "; ".join(problems))
     return values["start"], values["step"], values["stop"]
+
+
+def libcosim_seconds(ns: int) -> float:
+    """The double nearest to ``ns`` nanoseconds that libcosim reads back as exactly ``ns``.
+
+    libcosim converts seconds to nanoseconds by a truncating ``duration_cast`` of
+    ``seconds * 1e9``; for some steps (65 µs, 1.001 ms, ...) the nearest double gives one
+    nanosecond less. This returns the next double up in that case.
+    """
+    x = ns / _NS_PER_S
+    while math.trunc(x * _NS_PER_S) < ns:
+        x = math.nextafter(x, math.inf)
+    while math.trunc(x * _NS_PER_S) > ns:
+        x = math.nextafter(x, -math.inf)
+    return x
 
 
 def write_ssp(scenario: Scenario, path: str | Path, fmu_dir: Path | None = None) -> Path:
@@ -140,10 +167,9 @@ def write_ssp(scenario: Scenario, path: str | Path, fmu_dir: Path | None = None)
     """
     problems = _problems(scenario)
     try:
-        _, step_ns, _ = step_nanoseconds(scenario)
+        step_nanoseconds(scenario)
     except L1fmuError as exc:
         problems.append(str(exc).split(": ", 1)[1])
-        step_ns = 0
     if problems:
         raise L1fmuError(f"cannot write {scenario.source} as SSP: " + "; ".join(problems))
     if scenario.algorithm != "jacobi":
@@ -154,7 +180,9 @@ def write_ssp(scenario: Scenario, path: str | Path, fmu_dir: Path | None = None)
 
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    exported = _component_fmus([s.type for s in scenario.components.values()
+    from .fmu import ensure_fmus
+
+    exported = ensure_fmus([s.type for s in scenario.components.values()
                                 if s.fmu is None and s.type], fmu_dir)
     sources: dict[str, Path] = {}       # component name -> FMU file
     resources: dict[Path, str] = {}     # FMU file -> name inside resources/
@@ -167,8 +195,7 @@ def write_ssp(scenario: Scenario, path: str | Path, fmu_dir: Path | None = None)
                 entry = f"{name}_{fmu.name}"
             resources[fmu] = entry
 
-    ssd = ssd_xml(scenario, {n: f"resources/{resources[f]}" for n, f in sources.items()},
-                  step_ns / _NS_PER_S)
+    ssd = ssd_xml(scenario, {n: f"resources/{resources[f]}" for n, f in sources.items()})
     tmp = path.with_name(path.name + ".tmp")
     with zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as zout:
         info = zipfile.ZipInfo(SSD_NAME, date_time=_ZIP_DATE)
@@ -182,15 +209,6 @@ def write_ssp(scenario: Scenario, path: str | Path, fmu_dir: Path | None = None)
     return path
 
 
-def _component_fmus(component_types: list[str], fmu_dir: Path | None) -> dict[str, Path]:
-    """FMU files of l1fmu component types, exported into ``fmu_dir`` when missing or stale."""
-    from . import fmu as _fmu
-
-    if hasattr(_fmu, "ensure_fmus"):
-        return dict(_fmu.ensure_fmus(component_types, fmu_dir))
-    return {t: _fmu.fmu_for_type(t, fmu_dir) for t in dict.fromkeys(component_types)}
-
-
 def _problems(scenario: Scenario) -> list[str]:
     problems = []
     if scenario.events:
@@ -199,11 +217,13 @@ def _problems(scenario: Scenario) -> list[str]:
                         "events (remove them, or run the scenario with l1fmu's master)")
     for name, spec in scenario.components.items():
         if spec.step_multiple != 1:
-            problems.append(f"components.{name}.step_multiple = {spec.step_multiple}: libcosim's "
-                            "per-FMU step sizes transfer outputs at the end of the long step, "
-                            "l1fmu's master as soon as it is taken, so only step_multiple = 1 "
-                            "runs the same system")
-        for pname, ports, _ in _parameter_values(spec):
+            problems.append(f"components.{name}.step_multiple = {spec.step_multiple}: "
+                            "libcosim's per-FMU step sizes follow another multi-rate scheme than "
+                            "l1fmu's master, so only step_multiple = 1 runs the same system")
+        for pname, ports, flat in _parameter_values(spec):
+            if len(flat) != len(ports):
+                problems.append(f"components.{name}.parameters.{pname} has {len(flat)} value(s) "
+                                f"for {len(ports)} element(s)")
             bad = sorted({p.type for p in ports if p.type not in ("Real", "Integer", "Boolean",
                                                                    "String")})
             if bad:
@@ -254,17 +274,16 @@ def _unit_element(units: ET.Element, defined: set[str], unit: str) -> bool:
     return True
 
 
-def ssd_xml(scenario: Scenario, sources: dict[str, str], step: float) -> bytes:
-    """The ``SystemStructure.ssd`` of a scenario.
+def ssd_xml(scenario: Scenario, sources: dict[str, str]) -> bytes:
+    """The ``SystemStructure.ssd`` of a scenario (no checks beyond ``step_nanoseconds``).
 
     Parameters
     ----------
     scenario : Scenario
     sources : dict
         Component name → FMU path inside the package (``resources/l1fmu_rov.fmu``).
-    step : float
-        Communication step, s, written as libcosim's ``osp:FixedStepAlgorithm baseStepSize``.
     """
+    start_ns, step_ns, _ = step_nanoseconds(scenario)
     name = Path(scenario.source).stem if scenario.source and scenario.source != "<scenario>" \
         else "l1fmu_system"
     root = _el(None, "ssd:SystemStructureDescription", name=name, version="1.0",
@@ -313,22 +332,14 @@ def ssd_xml(scenario: Scenario, sources: dict[str, str], step: float) -> bytes:
         system.remove(connections)
     if defined:
         root.append(units)
-    experiment = _el(root, "ssd:DefaultExperiment", startTime=repr(float(scenario.start)),
+    experiment = _el(root, "ssd:DefaultExperiment", startTime=repr(libcosim_seconds(start_ns)),
                      stopTime=repr(float(scenario.stop)))
     annotations = _el(experiment, "ssd:Annotations")
     annotation = _el(annotations, "ssc:Annotation", type=OSP_ANNOTATION)
     algorithm = _el(annotation, "osp:Algorithm")
-    _el(algorithm, "osp:FixedStepAlgorithm", baseStepSize=repr(float(step)))
+    _el(algorithm, "osp:FixedStepAlgorithm", baseStepSize=repr(libcosim_seconds(step_ns)))
     ET.indent(root)
     return ET.tostring(root, encoding="UTF-8", xml_declaration=True)
 
 
-def extract_ssp(path: str | Path, folder: str | Path | None = None) -> Path:
-    """Unpack an SSP package (for tools that want a folder); returns the folder."""
-    folder = Path(folder) if folder is not None else Path(tempfile.mkdtemp(prefix="l1fmu_ssp_"))
-    with zipfile.ZipFile(path) as z:
-        z.extractall(folder)
-    return folder
-
-
-__all__ = ["write_ssp", "ssd_xml", "step_nanoseconds", "extract_ssp", "NS", "SSD_NAME"]
+__all__ = ["write_ssp", "ssd_xml", "step_nanoseconds", "libcosim_seconds", "NS", "SSD_NAME"]
