@@ -102,7 +102,7 @@ def test_single_link_constant_uncertainty_V_never_increases():
     round-off level (< 1e-15 V(0)); the zero-order-hold coupling of plant and controller is the
     only discretisation error left and is far below that tolerance here. (At 1 ms the same
     start gives rises of ~2e-3 V(0) during the first 60 ms, while the σ̂ adaptation mode of
-    ≈ 136 rad/s settles; see docs/paper-notes-blf.md.)
+    ≈ 136 rad/s settles; see docs/paper-notes.md.)
     """
     res = _single_link_constant(5e-4, 10.0, 0.3, 0.5)
     V = _single_link_V(res)

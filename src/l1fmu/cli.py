@@ -86,6 +86,22 @@ def _cmd_check(args: argparse.Namespace) -> int:
     return 1 if failed else 0
 
 
+def _cmd_ssp(args: argparse.Namespace) -> int:
+    import warnings
+
+    from .cosim.scenario import load_scenario
+    from .cosim.ssp import write_ssp
+
+    scenario = load_scenario(args.scenario)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        path = write_ssp(scenario, Path(args.output), Path(args.fmu_dir))
+    for warning in caught:
+        print(f"warning: {warning.message}", file=sys.stderr)
+    print(f"wrote {path}")
+    return 0
+
+
 def _cmd_components(args: argparse.Namespace) -> int:
     for name in components.names():
         cls = components.get(name)
@@ -122,6 +138,12 @@ def build_parser() -> argparse.ArgumentParser:
     chk = sub.add_parser("check", help="run conformance checks on FMU files (any FMI 2.0 FMU)")
     chk.add_argument("fmus", nargs="+", help="FMU files")
     chk.set_defaults(func=_cmd_check)
+
+    ssp = sub.add_parser("ssp", help="write a scenario as an SSP 1.0 package (runs in libcosim)")
+    ssp.add_argument("scenario", help="path to a scenarios/*.toml file")
+    ssp.add_argument("-o", "--output", required=True, help="the .ssp file to write")
+    ssp.add_argument("--fmu-dir", default="fmus", help="folder of the exported FMUs (default: fmus)")
+    ssp.set_defaults(func=_cmd_ssp)
 
     comps = sub.add_parser("components", help="list the component types")
     comps.add_argument("-v", "--verbose", action="store_true", help="also list every variable")

@@ -1,4 +1,4 @@
-"""Performance metrics of sampled signals (control-spec section 4).
+"""Performance metrics of sampled signals (docs/paper-notes.md).
 
 Every function takes plain arrays: a time grid ``t`` in seconds (1-D, non-decreasing, not
 necessarily uniform) and a signal sampled on it, with time along the first axis. The integral

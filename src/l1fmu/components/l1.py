@@ -1,10 +1,10 @@
-"""Standard L1 adaptive controller (state feedback, unknown input gain), control-spec section 2.
+"""Standard L1 adaptive controller (state feedback, unknown input gain), docs/paper-notes.md.
 
 The plant is written as ``ẋ = A_m x + B (ω u_ad + θᵀφ(x) + σ)`` (paper eq. 11) and the controller is
 
 * predictor ``x̂̇ = A_m x̂ + B (ω̂ u_ad + θ̂ᵀφ(x) + σ̂)``, ``x̂(t0) = x(t0)`` (eq. 12);
 * adaptation, per input channel ``i`` and with ``g = (x̃ᵀ P B)ᵀ``, ``x̃ = x̂ − x``,
-  ``A_mᵀP + PA_m = −Q`` (eq. 13, Pomet-Praly projection of control-spec 2)::
+  ``A_mᵀP + PA_m = −Q`` (eq. 13, Pomet-Praly projection of docs/paper-notes.md)::
 
       θ̂̇_i = Γ_θ Proj(θ̂_i, −g_i φ)       ball ‖θ̂_i‖ ≤ θ_max,i
       σ̂̇_i = Γ_σ Proj(σ̂_i, −g_i)         interval |σ̂_i| ≤ σ_max,i
@@ -34,9 +34,9 @@ reference.
 ``task = "position"``: an outer kinematic loop turns the position reference into a velocity
 reference, ``ν_ref = J(η)⁻¹ K_p (r − η)`` (angle errors wrapped to (−π, π]), tracked by the
 velocity-level L1 loop; with ``A_m = −2 I`` and ``K_p = 0.5 I`` each axis is a critically damped
-second-order loop ``s² + 2s + 1``. See docs/paper-notes-l1.md.
+second-order loop ``s² + 2s + 1``. See docs/paper-notes.md.
 
-Piecewise-constant adaptation (``adaptation = "piecewise_constant"``, control-spec 2, sampled
+Piecewise-constant adaptation (``adaptation = "piecewise_constant"``, docs/paper-notes.md, sampled
 variant): with sample time ``T_s`` = the communication step ``h``, predictor
 ``x̂̇ = A_m x̂ + B ω₀ u_ad + σ̂`` (``σ̂ ∈ R^N``), ``σ̂(iT_s) = −Φ(T_s)⁻¹ e^{A_m T_s} x̃(iT_s)``,
 ``Φ(T_s) = A_m⁻¹(e^{A_m T_s} − I)``, control ``u̇_ad = −k (ω₀ u_ad + B⁺σ̂ − K_g r)``. Every update
@@ -72,7 +72,7 @@ _RATE = ("m/s", "m/s", "m/s", "rad/s", "rad/s", "rad/s")
 
 #: ROV time constants of the paper's eq. 58 (s), per channel [u, v, w, p, q, r].
 EQ58_TAU = (0.0025, 0.005, 0.005, 0.0025, 0.0014, 0.002)
-#: Minerva nominal model used by default (control-spec 3): M_RB + 0.7 M_A and 0.7 D_L, diagonal.
+#: Minerva nominal model used by default (docs/paper-notes.md): M_RB + 0.7 M_A and 0.7 D_L, diagonal.
 MINERVA_M_NOM = (460.0 + 0.7 * 293.0, 460.0 + 0.7 * 302.0, 460.0 + 0.7 * 326.0,
                  105.26 + 0.7 * 52.0, 104.02 + 0.7 * 52.0, 50.31 + 0.7 * 57.0)
 MINERVA_D_NOM = (0.7 * 29.0, 0.7 * 41.0, 0.7 * 254.0, 0.7 * 34.0, 0.7 * 59.0, 0.7 * 45.0)
@@ -431,7 +431,7 @@ def l1_norm(a, b, c, d=None, points=200, decades=40.0):
 
 
 def l1_norm_condition(a_m, b, k, omega=1.0, lipschitz=1.0, points=200):
-    """The L1 design condition ``‖H(s)(I − C(s))‖_L1 · L`` (must be < 1), control-spec 2.4.
+    """The L1 design condition ``‖H(s)(I − C(s))‖_L1 · L`` (must be < 1), docs/paper-notes.md.
 
     ``H(s) = (sI − A_m)⁻¹B`` and ``C(s) = diag(ω_i k_i / (s + ω_i k_i))`` (the filter that
     ``D(s) = 1/s`` gives). The L1 norm is computed by ``l1_norm`` on the realisation

@@ -1,6 +1,6 @@
 """L1 adaptive back-stepping controller with barrier Lyapunov functions (the paper's eq. 18-53).
 
-Implemented as control-spec section 3 reads it (see docs/paper-notes-blf.md for every erratum):
+Implemented as docs/paper-notes.md reads it (see docs/paper-notes.md for every erratum):
 the paper's "predictor" x̂ is the *ideal* predictor, i.e. a reference model driven by ``r``,
 which the plant tracks by BLF back-stepping; adaptation is driven by the velocity error. Per
 axis ``i`` (diagonal μ):
@@ -584,7 +584,7 @@ _MASS = ("kg", "kg", "kg", "kg.m2", "kg.m2", "kg.m2")
 class BlfController1(_BlfController):
     """L1 adaptive back-stepping BLF controller for the single link (case study I), J = 1.
 
-    Defaults: the case-I gains of control-spec 3 (k_x = 1, k_v = 10, Δe_x = 0.5, Δe_v = 1.5,
+    Defaults: the case-I gains of docs/paper-notes.md (k_x = 1, k_v = 10, Δe_x = 0.5, Δe_v = 1.5,
     Γ = 1e4), the reference model of A_m (K_p = 1, A'_m = −1.4), J_nom = 1, D_nom = 1.4 (so
     K_m = 0), ω̄ = 1, ‖θ̂‖ ≤ 5, |σ̂| ≤ 10, regressor φ = [φ, φ̇].
     """

@@ -10,7 +10,7 @@ with ``eta = [x, y, z, phi, theta, psi]`` (NED, zyx Euler) and ``nu = [u, v, w, 
 (``gvect``). Attitude is integrated as a unit quaternion, ``q' = 1/2 q (x) [0, w]``, renormalised
 after every RK4 sub-step, so the plant has no Euler singularity; Euler angles are outputs only.
 
-Parameter sets (see docs/paper-notes-rov.md for the full account):
+Parameter sets (see docs/paper-notes.md for the full account):
 
 ``minerva`` (default)
     NTNU ROV Minerva, S. M. Mo, "Development of a simulation platform for ROV systems", NTNU MSc
