@@ -36,11 +36,10 @@ if sys.version_info >= (3, 11):
 else:  # pragma: no cover
     import tomli as tomllib
 
-pytest.importorskip("libcosimpy")
-from libcosimpy.CosimEnums import CosimVariableType  # noqa: E402
-from libcosimpy.CosimExecution import CosimExecution  # noqa: E402
-from libcosimpy.CosimLogging import CosimLogLevel, log_output_level  # noqa: E402
-from libcosimpy.CosimObserver import CosimObserver  # noqa: E402
+from libcosimpy.CosimEnums import CosimVariableType
+from libcosimpy.CosimExecution import CosimExecution
+from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
+from libcosimpy.CosimObserver import CosimObserver
 
 ROOT = Path(__file__).resolve().parents[1]
 ROV_BLF = ROOT / "scenarios" / "rov_position_blf.toml"
@@ -49,32 +48,9 @@ SIGNALS = [f"rov.eta[{i}]" for i in range(1, 7)] + [f"rov.nu[{i}]" for i in rang
     + [f"ctrl.tau[{i}]" for i in range(1, 7)]
 REL_TOL = 1e-12          # of each signal's peak; see the module docstring
 
-# The ROV position task of scenarios/rov_position_blf.toml (Table 2), used when the file is absent.
-_FALLBACK = {
-    "title": "ROV position task, BLF controller",
-    "connections": ["ref.r -> ctrl.r", "rov.eta -> ctrl.eta", "rov.nu -> ctrl.nu",
-                    "ctrl.tau -> rov.tau"],
-    "experiment": {"start": 0.0, "stop": 20.0, "step": 0.001},
-    "components": {
-        "ref": {"type": "reference_6", "parameters": {"offset": [1.0, 1.0, 0, 0, 0, 0]}},
-        "rov": {"type": "rov", "parameters": {"parameter_set": "minerva", "rk4_step": 0.001}},
-        "ctrl": {"type": "blf_6dof", "parameters": {
-            "task": "position", "gamma_theta": 5e5, "gamma_sigma": 5e5, "gamma_mu": 5e5,
-            "A_m": [-2.0] * 6, "omega_bar": 1.1, "delta_ex": [1.1] * 6, "delta_ev": [0.9] * 6,
-            "k_x": [0.5] * 6, "k_v": [850.0] * 6, "e_x0": [0.5, 0.5, 0.4, 0.0, 0.36, 0.4],
-            "M_nom": [665.1, 671.4, 688.2, 141.66, 140.42, 90.21],
-            "D_nom": [20.3, 28.7, 177.8, 23.8, 41.3, 31.5], "mu_bounds": [0.3, 3.0],
-            "theta_max": 2000.0, "sigma_max": [5000.0] * 6, "regressor": "nu_inf",
-            "use_kg_r": False, "rk4_step": 0.001}},
-    },
-}
-
-
 def rov_data() -> dict:
-    """The ROV position task (BLF) as a scenario dict."""
-    if ROV_BLF.is_file():
-        return tomllib.loads(ROV_BLF.read_text())
-    return {k: (v.copy() if isinstance(v, dict) else v) for k, v in _FALLBACK.items()}
+    """The ROV position task (BLF, Table 2) as a scenario dict."""
+    return tomllib.loads(ROV_BLF.read_text())
 
 
 def rov_scenario(stop: float = HORIZON, algorithm: str = "jacobi", **changes):

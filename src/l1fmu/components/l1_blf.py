@@ -80,6 +80,19 @@ def _arr(p, k, i):
 
 
 @njit(cache=True)
+def _mv(a, v):
+    """``a @ v`` for a small square matrix, without a BLAS call (which dominates at n = 6)."""
+    n = v.shape[0]
+    out = np.empty(n)
+    for i in range(n):
+        s = 0.0
+        for j in range(n):
+            s += a[i, j] * v[j]
+        out[i] = s
+    return out
+
+
+@njit(cache=True)
 def _kinematics(eta, nu, J, Jinv, dJinv):
     """Fill ``J(η)``, ``J(η)⁻¹`` and ``d/dt J⁻¹`` (6x6, zyx Euler) for body velocity ``ν``.
 
@@ -96,41 +109,41 @@ def _kinematics(eta, nu, J, Jinv, dJinv):
     J[:, :] = 0.0
     Jinv[:, :] = 0.0
     dJinv[:, :] = 0.0
-    R = np.empty((3, 3))
-    R[0, 0] = cp * ct
-    R[0, 1] = -sp * cf + cp * st * sf
-    R[0, 2] = sp * sf + cp * cf * st
-    R[1, 0] = sp * ct
-    R[1, 1] = cp * cf + sf * st * sp
-    R[1, 2] = -cp * sf + st * sp * cf
-    R[2, 0] = -st
-    R[2, 1] = ct * sf
-    R[2, 2] = ct * cf
+    # R (body -> NED), J's upper block; J⁻¹'s upper block is Rᵀ
+    J[0, 0] = cp * ct
+    J[0, 1] = -sp * cf + cp * st * sf
+    J[0, 2] = sp * sf + cp * cf * st
+    J[1, 0] = sp * ct
+    J[1, 1] = cp * cf + sf * st * sp
+    J[1, 2] = -cp * sf + st * sp * cf
+    J[2, 0] = -st
+    J[2, 1] = ct * sf
+    J[2, 2] = ct * cf
     tt = st / ct
-    T = np.array([[1.0, sf * tt, cf * tt],
-                  [0.0, cf, -sf],
-                  [0.0, sf / ct, cf / ct]])
-    Ti = np.array([[1.0, 0.0, -st],
-                   [0.0, cf, sf * ct],
-                   [0.0, -sf, cf * ct]])
+    # T (body rates -> Euler rates) and its inverse
+    J[3, 3], J[3, 4], J[3, 5] = 1.0, sf * tt, cf * tt
+    J[4, 4], J[4, 5] = cf, -sf
+    J[5, 4], J[5, 5] = sf / ct, cf / ct
+    Jinv[3, 3], Jinv[3, 5] = 1.0, -st
+    Jinv[4, 4], Jinv[4, 5] = cf, sf * ct
+    Jinv[5, 4], Jinv[5, 5] = -sf, cf * ct
     w0, w1, w2 = nu[3], nu[4], nu[5]
-    S = np.array([[0.0, -w2, w1], [w2, 0.0, -w0], [-w1, w0, 0.0]])
-    phid = T[0, 0] * w0 + T[0, 1] * w1 + T[0, 2] * w2
-    thd = T[1, 1] * w1 + T[1, 2] * w2
-    dTi = np.array([[0.0, 0.0, -ct * thd],
-                    [0.0, -sf * phid, cf * ct * phid - sf * st * thd],
-                    [0.0, -cf * phid, -sf * ct * phid - cf * st * thd]])
+    phid = w0 + J[3, 4] * w1 + J[3, 5] * w2
+    thd = cf * w1 - sf * w2
+    dJinv[3, 5] = -ct * thd
+    dJinv[4, 4] = -sf * phid
+    dJinv[4, 5] = cf * ct * phid - sf * st * thd
+    dJinv[5, 4] = -cf * phid
+    dJinv[5, 5] = -sf * ct * phid - cf * st * thd
     for a in range(3):
         for b in range(3):
-            J[a, b] = R[a, b]
-            J[3 + a, 3 + b] = T[a, b]
-            Jinv[a, b] = R[b, a]
-            Jinv[3 + a, 3 + b] = Ti[a, b]
-            dJinv[3 + a, 3 + b] = dTi[a, b]
-            s = 0.0
-            for c in range(3):
-                s -= S[a, c] * R[b, c]
-            dJinv[a, b] = s
+            Jinv[a, b] = J[b, a]
+    # d/dt Rᵀ = −S(ω) Rᵀ, with S(ω) v = ω × v: row a of −S(ω)Rᵀ is −(ω × column) of R row-wise
+    for b in range(3):
+        r0, r1, r2 = J[b, 0], J[b, 1], J[b, 2]
+        dJinv[0, b] = -(w1 * r2 - w2 * r1)
+        dJinv[1, b] = -(w2 * r0 - w0 * r2)
+        dJinv[2, b] = -(w0 * r1 - w1 * r0)
 
 
 @njit(cache=True)
@@ -162,7 +175,7 @@ def _evaluate(x, u, p, dx, out):
         # Euler angles are reported in (-pi, pi]: the attitude error is the wrapped difference
         for i in range(3, 6):
             e_x[i] = (e_x[i] + math.pi) % (2.0 * math.pi) - math.pi
-    etadot = J @ nu
+    etadot = _mv(J, nu)
     kx = np.empty(n)
     Am = np.empty(n)
     for i in range(n):
@@ -175,17 +188,17 @@ def _evaluate(x, u, p, dx, out):
         dxr = vr.copy()
         dvr = a
         w = vr + kx * e_x
-        nu_d = Jinv @ w
+        nu_d = _mv(Jinv, w)
         edot_x = vr - etadot
-        nu_d_dot = dJinv @ w + Jinv @ (a + kx * edot_x)
-        v_ref_body = Jinv @ vr
+        nu_d_dot = _mv(dJinv, w) + _mv(Jinv, (a + kx * edot_x))
+        v_ref_body = _mv(Jinv, vr)
     else:
         dvr = Am * (vr - r)
-        dxr = J @ vr
+        dxr = _mv(J, vr)
         kxe = kx * e_x
-        nu_d = vr + Jinv @ kxe
+        nu_d = vr + _mv(Jinv, kxe)
         edot_x = dxr - etadot
-        nu_d_dot = dvr + dJinv @ kxe + Jinv @ (kx * edot_x)
+        nu_d_dot = dvr + _mv(dJinv, kxe) + _mv(Jinv, (kx * edot_x))
         v_ref_body = vr.copy()
     e_v = nu_d - nu
     xi = nu_d_dot - Am * nu

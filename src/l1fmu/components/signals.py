@@ -6,7 +6,10 @@ every communication point (no integration).
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
+from numba import njit
 
 from .base import Component, Variable
 
@@ -52,19 +55,16 @@ class ReferenceGenerator(Component):
         times = self.v("step_times")[:count]
         if np.any(np.diff(times) < 0):
             raise ValueError("step_times must be ascending")
+        self._views = tuple(self.v(name) for name in
+                            ("offset", "amplitude", "frequency", "phase", "step_times",
+                             "step_values", "r"))
         self._evaluate(t0)
 
     def _step(self, t: float, h: float) -> None:
         self._evaluate(t + h)
 
     def _evaluate(self, t: float) -> None:
-        count = int(self.options["step_count"])
-        r = self.v("offset") + self.v("amplitude") * np.sin(self.v("frequency") * t + self.v("phase"))
-        if count:
-            j = int(np.searchsorted(self.v("step_times")[:count], t, side="right")) - 1
-            if j >= 0:
-                r = r + self.v("step_values")[:, j]
-        self.v("r")[:] = r
+        _reference(t, int(self.options["step_count"]), *self._views)
 
 
 class DisturbanceGenerator(Component):
@@ -102,14 +102,39 @@ class DisturbanceGenerator(Component):
         )
 
     def _initialize(self, t0: float) -> None:
+        self._views = tuple(self.v(name) for name in
+                            ("amplitude", "bias", "amplitudes", "frequencies", "phases", "tau_d"))
         self._evaluate(t0)
 
     def _step(self, t: float, h: float) -> None:
         self._evaluate(t + h)
 
     def _evaluate(self, t: float) -> None:
-        waves = self.v("amplitudes") * np.sin(self.v("frequencies") * t + self.v("phases"))
-        self.v("tau_d")[:] = self.v("amplitude")[0] * (self.v("bias") + waves.sum(axis=1))
+        _disturbance(t, *self._views)
+
+
+@njit(cache=True)
+def _reference(t, count, offset, amplitude, frequency, phase, step_times, step_values, r):
+    """Write ``r(t)`` of a reference generator (see ``ReferenceGenerator``) into ``r``."""
+    j = -1
+    for k in range(count):
+        if step_times[k] <= t:
+            j = k
+    for i in range(r.shape[0]):
+        value = offset[i] + amplitude[i] * math.sin(frequency[i] * t + phase[i])
+        if j >= 0:
+            value += step_values[i, j]
+        r[i] = value
+
+
+@njit(cache=True)
+def _disturbance(t, amplitude, bias, amplitudes, frequencies, phases, tau_d):
+    """Write ``d(t)`` of a disturbance generator (see ``DisturbanceGenerator``) into ``tau_d``."""
+    for i in range(tau_d.shape[0]):
+        total = bias[i]
+        for k in range(amplitudes.shape[1]):
+            total += amplitudes[i, k] * math.sin(frequencies[i, k] * t + phases[i, k])
+        tau_d[i] = amplitude[0] * total
 
 
 def _variant(base: type[Component], name: str, channels: int, size: int) -> type[Component]:
