@@ -187,3 +187,13 @@ def test_runs_are_deterministic_and_sources_exact_on_the_grid():
     assert np.array_equal(a.data, b.data) and np.array_equal(a.time, b.time)
     np.testing.assert_allclose(a["ref.r[1]"], np.sin(3.0 * a.time), atol=1e-15)
     np.testing.assert_allclose(a["dist.tau_d[1]"], 0.5 * np.sin(2.0 * a.time), atol=1e-15)
+
+
+def test_decimated_recording_is_the_full_recording_subsampled():
+    import dataclasses
+
+    full = build_master(_signal_scenario()).run()
+    decimated_scenario = dataclasses.replace(_signal_scenario(), decimation=3)
+    decimated = build_master(decimated_scenario).run()
+    assert np.array_equal(decimated.data, full.data[::3])
+    assert np.array_equal(decimated.time, full.time[::3])

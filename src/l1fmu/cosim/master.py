@@ -194,17 +194,31 @@ class Master:
         self._build_inputs()
 
     def _build_inputs(self) -> None:
-        """Index tables built once: per slave, the outputs anyone reads (fetched in one call
-        after each of its steps), its inputs, and where each input comes from."""
+        """Index tables built once: per slave, the outputs anyone reads, its inputs, and where
+        each input comes from.
+
+        Outputs that are connected or feed a metric ("hot") are fetched in one call after each
+        step of the slave; the others are only recorded, and fetched only at recorded points
+        (and whenever a multi-rate slave publishes)."""
         n = len(self.slaves)
         needed: list[set[int]] = [set() for _ in range(n)]
+        hot: list[set[int]] = [set() for _ in range(n)]
         for c in self.connections:
             needed[c.source].add(c.source_vr)
+            hot[c.source].add(c.source_vr)
+        names = iter(self.recording.names)
+        full_rate = set(self.recording.full_rate)
         for i, vrs in self.recording.vrs.items():
-            needed[i].update(int(v) for v in vrs)
+            for v in vrs:
+                needed[i].add(int(v))
+                if next(names) in full_rate:
+                    hot[i].add(int(v))
         self._out_vrs = [np.array(sorted(v), dtype=np.intp) for v in needed]
         self._out_buf = [np.zeros(len(v)) for v in self._out_vrs]
         slot = [{int(vr): j for j, vr in enumerate(v)} for v in self._out_vrs]
+        self._hot_vrs = [np.array(sorted(h), dtype=np.intp) for h in hot]
+        self._hot_slots = [np.array([slot[i][v] for v in sorted(h)], dtype=np.intp)
+                           for i, h in enumerate(hot)]
         self._record_plan = [(i, np.array([slot[i][int(v)] for v in vrs], dtype=np.intp))
                              for i, vrs in self.recording.vrs.items()]
         event_inputs: dict[int, list[int]] = {}
@@ -267,6 +281,7 @@ class Master:
             ev = 0
             for k in range(self.n_steps):
                 t = self.start + k * self.h
+                record_step = (k + 1) % rec.decimation == 0
                 while ev < len(self.events) and self.events[ev].step <= k:
                     self._apply_event(self.events[ev])
                     ev += 1
@@ -278,18 +293,18 @@ class Master:
                         self._step_slave(i, t)
                     for i in range(len(self.slaves)):
                         if (k + 1) % self.multiples[i] == 0:
-                            self._refresh(i)
+                            self._refresh(i, record_step or self.multiples[i] > 1)
                 else:
                     for i in self.order:
                         if k % self.multiples[i] == 0:
                             self._gather(i)
                             self._step_slave(i, t)
                         if (k + 1) % self.multiples[i] == 0:
-                            self._refresh(i)
+                            self._refresh(i, record_step or self.multiples[i] > 1)
                 self._record(row_values)
                 full[k + 1] = row_values[full_cols]
                 done = k + 2
-                if (k + 1) % rec.decimation == 0:
+                if record_step:
                     data[row] = row_values
                     row += 1
                 if progress is not None and k % 1000 == 0:
@@ -333,11 +348,16 @@ class Master:
         for i in range(len(self.slaves)):
             self._refresh(i)
 
-    def _refresh(self, i: int) -> None:
-        """Fetch every output of slave ``i`` that is connected or recorded, in one call."""
-        if len(self._out_vrs[i]):
+    def _refresh(self, i: int, everything: bool = True) -> None:
+        """Fetch, in one call, the hot outputs of slave ``i`` (or all it has to give)."""
+        vrs = self._out_vrs[i] if everything else self._hot_vrs[i]
+        if len(vrs):
             t0 = _time.perf_counter()
-            self._out_buf[i][:] = self.slaves[i].get_real(self._out_vrs[i])
+            values = self.slaves[i].get_real(vrs)
+            if everything:
+                self._out_buf[i][:] = values
+            else:
+                self._out_buf[i][self._hot_slots[i]] = values
             self.timing.get_real += _time.perf_counter() - t0
 
     def _gather(self, i: int) -> None:
