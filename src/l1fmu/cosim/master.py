@@ -262,7 +262,7 @@ class Master:
         rec = self.recording
         n_rows = self.n_steps // rec.decimation + 1
         data = np.full((n_rows, len(rec.names)), np.nan)
-        times = self.start + np.arange(n_rows) * (rec.decimation * self.h)
+        times = self.start + (np.arange(n_rows) * rec.decimation) * self.h
         full_cols = np.array([rec.names.index(n) for n in rec.full_rate], dtype=np.intp)
         full = np.full((self.n_steps + 1, len(full_cols)), np.nan)
         full_times = self.start + np.arange(self.n_steps + 1) * self.h
