@@ -52,7 +52,7 @@ import numpy as np
 from .. import components
 from ..errors import L1fmuError, Problem, ScenarioError
 from .master import Connection, Event, Master, Recording, event_step
-from .slave import DirectSlave, Port, Slave, ports_of
+from .slave import DirectSlave, Port, Slave, ports_of, resolve_ports
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -80,11 +80,7 @@ class ComponentSpec:
 
     def resolve(self, name: str) -> list[Port]:
         """Ports named by an element or base name; raises ``KeyError``."""
-        if name in self.ports:
-            return [self.ports[name]]
-        if name in self.groups:
-            return [self.ports[n] for n in self.groups[name]]
-        raise KeyError(name)
+        return resolve_ports(self.ports, self.groups, name)
 
 
 @dataclass
@@ -294,7 +290,7 @@ class _Validator:
             return None
         for pname in params:
             try:
-                found = _resolve(ports, groups, pname)
+                found = resolve_ports(ports, groups, pname)
             except KeyError:
                 self.problem(f"{place}.parameters.{pname}", f"the FMU has no variable '{pname}'",
                              needle)
@@ -515,14 +511,6 @@ class _Validator:
 def _canonical(text: str, comps) -> str:
     comp, _, var = text.partition(".")
     return f"{comp}.{comps[comp].resolve(var)[0].name}"
-
-
-def _resolve(ports, groups, name):
-    if name in ports:
-        return [ports[name]]
-    if name in groups:
-        return [ports[n] for n in groups[name]]
-    raise KeyError(name)
 
 
 def _is_real(value: Any) -> bool:

@@ -63,11 +63,7 @@ class Slave(ABC):
 
     def resolve(self, name: str) -> list[Port]:
         """Ports named by an element name (``eta[2]``) or a base name (``eta``: all elements)."""
-        if name in self.ports:
-            return [self.ports[name]]
-        if name in self.groups:
-            return [self.ports[n] for n in self.groups[name]]
-        raise KeyError(name)
+        return resolve_ports(self.ports, self.groups, name)
 
     @abstractmethod
     def set_start(self, values: dict[str, object]) -> None:
@@ -108,6 +104,21 @@ class Slave(ABC):
     def log_lines(self) -> list[str]:
         """The slave's own log messages so far (for error reports)."""
         return []
+
+
+def resolve_ports(ports: dict[str, Port], groups: dict[str, list[str]], name: str) -> list[Port]:
+    """Ports named by an element name (``eta[2]``) or a base name (``eta``: all elements).
+
+    Raises
+    ------
+    KeyError
+        If neither names a variable.
+    """
+    if name in ports:
+        return [ports[name]]
+    if name in groups:
+        return [ports[n] for n in groups[name]]
+    raise KeyError(name)
 
 
 def ports_of(component: type[Component]) -> tuple[dict[str, Port], dict[str, list[str]]]:
