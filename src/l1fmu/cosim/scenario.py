@@ -118,6 +118,34 @@ class Scenario:
         """Number of base communication steps."""
         return int(round((self.stop - self.start) / self.step))
 
+    def to_dict(self) -> dict[str, Any]:
+        """The scenario in canonical file form: connections and recorded variables expanded to
+        scalar elements, FMU paths absolute. ``parse_scenario`` of it gives this scenario again.
+        """
+        comps: dict[str, Any] = {}
+        for name, spec in self.components.items():
+            entry: dict[str, Any] = {"type": spec.type} if spec.type else {"fmu": str(spec.fmu)}
+            entry["step_multiple"] = spec.step_multiple
+            entry["parameters"] = dict(spec.parameters)
+            comps[name] = entry
+        algorithm: dict[str, Any] = {"kind": self.algorithm}
+        if self.order:
+            algorithm["order"] = list(self.order)
+        data: dict[str, Any] = {
+            "title": self.title,
+            "connections": [f"{s}.{sv} -> {d}.{dv}" for s, sv, d, dv in self.connections],
+            "experiment": {"start": self.start, "stop": self.stop, "step": self.step},
+            "algorithm": algorithm,
+            "components": comps,
+            "events": [{"time": e["time"], "variable": e["variable"], "action": e["action"],
+                        "value": [float(v) for v in e["values"]]} for e in self.events],
+            "record": {"variables": list(self.record), "decimation": self.decimation},
+            "metrics": [{"name": m.name, "signal": m.signal, "metrics": list(m.metrics),
+                         **({"reference": m.reference} if m.reference is not None else {}),
+                         **m.options} for m in self.metrics],
+        }
+        return data
+
 
 def load_scenario(path: str | Path) -> Scenario:
     """Read and validate a scenario file.
@@ -164,13 +192,16 @@ class _Validator:
         self.lines = text.splitlines()
         self.base_dir = base_dir
         self.problems: list[Problem] = []
+        self.invalid: set[str] = set()
+        self.attempted: set[tuple[str, str]] = set()
 
-    def problem(self, place: str, message: str, needle: str | None = None) -> None:
-        line = self._line_of(needle) if needle else None
+    def problem(self, place: str, message: str, needle: str | None = None, after: int = 0) -> None:
+        line = self._line_of(needle, after) if needle else None
         self.problems.append(Problem(f"{place} (line {line})" if line else place, message))
 
-    def _line_of(self, needle: str) -> int | None:
-        for i, line in enumerate(self.lines, 1):
+    def _line_of(self, needle: str, after: int = 0) -> int | None:
+        """First line after line ``after`` that contains ``needle`` (1-based), or None."""
+        for i, line in enumerate(self.lines[after:], after + 1):
             if needle in line:
                 return i
         return None
@@ -238,6 +269,7 @@ class _Validator:
             needle = f"[components.{name}]"
             if not isinstance(spec, dict):
                 self.problem(place, "must be a table", needle)
+                self.invalid.add(name)
                 continue
             for key in spec:
                 if key not in COMPONENT_KEYS:
@@ -254,6 +286,7 @@ class _Validator:
                 params = {}
             result = self._component_ports(name, spec, params, place, needle)
             if result is None:
+                self.invalid.add(name)
                 continue
             ctype, fmu, ports, groups = result
             out[name] = ComponentSpec(name, ctype, fmu, params, multiple, ports, groups)
@@ -320,18 +353,21 @@ class _Validator:
                 order = None
         return kind, order
 
-    def _endpoint(self, text: str, comps, place: str, needle: str):
+    def _endpoint(self, text: str, comps, place: str, needle: str, after: int = 0):
         comp, _, var = text.strip().partition(".")
         if not var:
-            self.problem(place, f"'{text.strip()}' must be COMPONENT.VARIABLE", needle)
+            self.problem(place, f"'{text.strip()}' must be COMPONENT.VARIABLE", needle, after)
+            return None
+        if comp in self.invalid:
             return None
         if comp not in comps:
-            self.problem(place, f"unknown component '{comp}' (known: {', '.join(comps)})", needle)
+            self.problem(place, f"unknown component '{comp}' (known: {', '.join(comps)})",
+                         needle, after)
             return None
         try:
             return comp, var, comps[comp].resolve(var)
         except KeyError:
-            self.problem(place, f"component '{comp}' has no variable '{var}'", needle)
+            self.problem(place, f"component '{comp}' has no variable '{var}'", needle, after)
             return None
 
     def _connections(self, conns: Any, comps) -> list[tuple[str, str, str, str]]:
@@ -340,44 +376,49 @@ class _Validator:
             self.problem("connections", "must be a list of \"a.out -> b.in\" strings")
             return out
         seen: dict[tuple[str, str], str] = {}
+        cursor = 0
         for i, text in enumerate(conns):
             place = f"connections[{i + 1}]"
+            cursor = self._line_of(str(text), cursor) or cursor
+            after = cursor - 1 if cursor else 0
             if not isinstance(text, str) or text.count("->") != 1:
-                self.problem(place, f"{text!r} must read \"a.out -> b.in\"", str(text))
+                self.problem(place, f"{text!r} must read \"a.out -> b.in\"", str(text), after)
                 continue
             left, right = text.split("->")
-            src = self._endpoint(left, comps, place, text)
-            dst = self._endpoint(right, comps, place, text)
+            src = self._endpoint(left, comps, place, text, after)
+            dst = self._endpoint(right, comps, place, text, after)
+            if dst is not None:
+                self.attempted.update((dst[0], p.name) for p in dst[2])
             if src is None or dst is None:
                 continue
             (sc, _, sports), (dc, _, dports) = src, dst
             if len(sports) != len(dports):
                 self.problem(place, f"size mismatch: {left.strip()} has {len(sports)} element(s), "
-                             f"{right.strip()} has {len(dports)}", text)
+                             f"{right.strip()} has {len(dports)}", text, after)
                 continue
             ok = True
             for sp, dp in zip(sports, dports):
                 if sp.causality != "output":
-                    self.problem(place, f"{sc}.{sp.name} is an {sp.causality}, not an output", text)
+                    self.problem(place, f"{sc}.{sp.name} is an {sp.causality}, not an output", text, after)
                     ok = False
                     break
                 if dp.causality != "input":
-                    self.problem(place, f"{dc}.{dp.name} is an {dp.causality}, not an input", text)
+                    self.problem(place, f"{dc}.{dp.name} is an {dp.causality}, not an input", text, after)
                     ok = False
                     break
                 if sp.type != "Real" or dp.type != "Real":
-                    self.problem(place, "only Real variables can be connected", text)
+                    self.problem(place, "only Real variables can be connected", text, after)
                     ok = False
                     break
                 if sp.unit and dp.unit and sp.unit != dp.unit:
                     self.problem(place, f"unit mismatch: {sc}.{sp.name} is in {sp.unit}, "
-                                 f"{dc}.{dp.name} in {dp.unit}", text)
+                                 f"{dc}.{dp.name} in {dp.unit}", text, after)
                     ok = False
                     break
                 key = (dc, dp.name)
                 if key in seen:
                     self.problem(place, f"input {dc}.{dp.name} is already connected by "
-                                 f"{seen[key]}", text)
+                                 f"{seen[key]}", text, after)
                     ok = False
                     break
             if ok:
@@ -387,7 +428,8 @@ class _Validator:
         return out
 
     def _unconnected_inputs(self, comps, connections) -> None:
-        connected = {(d, dv) for _, _, d, dv in connections}
+        """Required inputs that no connection names (one that failed still counts as named)."""
+        connected = {(d, dv) for _, _, d, dv in connections} | self.attempted
         for name, spec in comps.items():
             missing = [p.name for p in spec.ports.values()
                        if p.causality == "input" and not p.optional and (name, p.name) not in connected]
@@ -431,7 +473,8 @@ class _Validator:
             if arr is None or arr.size not in (1, len(ports)):
                 self.problem(f"{place}.value", f"needs 1 or {len(ports)} number(s), got {value!r}")
                 continue
-            out.append({"time": float(t), "component": comp, "ports": ports, "action": action,
+            out.append({"time": float(t), "component": comp, "variable": str(target).strip(),
+                        "ports": ports, "action": action,
                         "values": np.broadcast_to(arr, (len(ports),)).copy()})
         return out
 
@@ -506,6 +549,50 @@ class _Validator:
                                       _canonical(ref, comps) if isinstance(ref, str) else ref,
                                       list(names), options))
         return out
+
+
+def to_toml(data: dict[str, Any]) -> str:
+    """Write a scenario dict (``Scenario.to_dict`` or a parsed file) as TOML text."""
+    lines: list[str] = []
+    tables = {k: v for k, v in data.items() if isinstance(v, dict)}
+    arrays_of_tables = {k: v for k, v in data.items()
+                        if isinstance(v, list) and v and all(isinstance(i, dict) for i in v)}
+    for key, value in data.items():
+        if key not in tables and key not in arrays_of_tables and value != []:
+            lines.append(f"{_toml_key(key)} = {_toml_value(value)}")
+    for key, value in tables.items():
+        _toml_table(lines, [key], value)
+    for key, items in arrays_of_tables.items():
+        for item in items:
+            lines += ["", f"[[{_toml_key(key)}]]"]
+            lines += [f"{_toml_key(k)} = {_toml_value(v)}" for k, v in item.items()]
+    return "\n".join(lines).strip() + "\n"
+
+
+def _toml_table(lines: list[str], path: list[str], table: dict[str, Any]) -> None:
+    lines += ["", f"[{'.'.join(_toml_key(p) for p in path)}]"]
+    subtables = {k: v for k, v in table.items() if isinstance(v, dict)}
+    lines += [f"{_toml_key(k)} = {_toml_value(v)}" for k, v in table.items() if k not in subtables]
+    for key, value in subtables.items():
+        _toml_table(lines, path + [key], value)
+
+
+def _toml_key(key: str) -> str:
+    return key if re.fullmatch(r"[A-Za-z0-9_-]+", key) else _toml_value(key)
+
+
+def _toml_value(value: Any) -> str:
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, (int, np.integer)):
+        return str(int(value))
+    if isinstance(value, (float, np.floating)):
+        return repr(float(value))
+    if isinstance(value, str):
+        return '"' + value.replace("\\", "\\\\").replace('"', '\\"') + '"'
+    if isinstance(value, (list, tuple, np.ndarray)):
+        return "[" + ", ".join(_toml_value(v) for v in value) + "]"
+    raise TypeError(f"cannot write {value!r} as TOML")
 
 
 def _canonical(text: str, comps) -> str:

@@ -1,0 +1,165 @@
+"""Scenario files: every mistake gets its own message with its place; valid files round-trip."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+if sys.version_info >= (3, 11):
+    import tomllib
+else:  # pragma: no cover
+    import tomli as tomllib
+
+from l1fmu.cosim.scenario import load_scenario, parse_scenario, to_toml
+from l1fmu.errors import ScenarioError
+
+SCENARIOS = Path(__file__).resolve().parents[1] / "scenarios"
+
+GOOD = """\
+title = "ROV with a BLF controller"
+connections = [
+    "ref.r -> ctrl.r",
+    "rov.eta -> ctrl.eta",
+    "rov.nu -> ctrl.nu",
+    "ctrl.tau -> rov.tau",
+]
+
+[experiment]
+start = 0.0
+stop = 1.0
+step = 0.001
+
+[components.ref]
+type = "reference_6"
+[components.ref.parameters]
+offset = [1.0, 1.0, 0.0, 0.0, 0.0, 0.0]
+
+[components.rov]
+type = "rov"
+
+[components.ctrl]
+type = "blf_6dof"
+"""
+
+
+def problems_of(text: str) -> list[str]:
+    with pytest.raises(ScenarioError) as info:
+        parse_scenario(tomllib.loads(text), source="t.toml", text=text)
+    return [str(p) for p in info.value.problems]
+
+
+def test_the_good_scenario_is_valid():
+    scenario = parse_scenario(tomllib.loads(GOOD), source="t.toml", text=GOOD)
+    assert len(scenario.connections) == 24
+    assert scenario.n_steps == 1000
+
+
+@pytest.mark.parametrize("edit, place, message, line_of", [
+    (("ref.r -> ctrl.r", "rf.r -> ctrl.r"), "connections[1]", "unknown component 'rf'",
+     "rf.r -> ctrl.r"),
+    (("rov.eta -> ctrl.eta", "rov.etaa -> ctrl.eta"), "connections[2]",
+     "component 'rov' has no variable 'etaa'", "rov.etaa"),
+    (("rov.nu -> ctrl.nu", "rov.nu[1] -> ctrl.nu"), "connections[3]",
+     "size mismatch: rov.nu[1] has 1 element(s), ctrl.nu has 6", "rov.nu[1]"),
+    (("ctrl.tau -> rov.tau", "ctrl.tau -> rov.tau\",\n    \"ctrl.tau -> rov.tau"),
+     "connections[5]", "input rov.tau[1] is already connected by connections[4]", None),
+    (("    \"rov.nu -> ctrl.nu\",\n", ""), "components.ctrl",
+     "required input(s) not connected: nu[1], nu[2], nu[3], nu[4], nu[5], nu[6]",
+     "[components.ctrl]"),
+    (("type = \"rov\"", "type = \"rov\"\nstep_multiple = 0"), "components.rov.step_multiple",
+     "must be a positive integer, got 0", "[components.rov]"),
+    (("type = \"rov\"", "type = \"rov\"\nstep_multiple = 3"), "components.rov.step_multiple",
+     "3 does not divide the 1000 steps of the experiment", "step_multiple"),
+    (("ctrl.tau -> rov.tau", "rov.tau -> ctrl.r"), "connections[4]",
+     "rov.tau[1] is an input, not an output", "rov.tau -> ctrl.r"),
+    (("rov.nu -> ctrl.nu", "rov.eta -> ctrl.nu"), "connections[3]",
+     "unit mismatch: rov.eta[1] is in m, ctrl.nu[1] in m/s", "rov.eta -> ctrl.nu"),
+    (("offset = [1.0", "ofset = [1.0"), "components.ref.parameters",
+     "unknown variable 'ofset' (did you mean 'offset'", "[components.ref]"),
+    (("offset = [1.0, 1.0, 0.0, 0.0, 0.0, 0.0]", "offset = [1.0, 1.0]"),
+     "components.ref.parameters", "'offset' expects 6 value(s), got 2", "[components.ref]"),
+    (("type = \"blf_6dof\"", "type = \"blf_7dof\""), "components.ctrl.type",
+     "unknown component type 'blf_7dof'", "[components.ctrl]"),
+    (("step = 0.001", "step = 0.003"), "experiment.step",
+     "is not a whole number of steps of 0.003 s", "step = 0.003"),
+    (("title", "titel"), "titel", "unknown key", "titel"),
+])
+def test_each_mistake_has_its_own_message_and_place(edit, place, message, line_of):
+    old, new = edit
+    assert old in GOOD
+    text = GOOD.replace(old, new, 1)
+    lines = text.splitlines()
+    if line_of is None:
+        line = max(i for i, l in enumerate(lines, 1) if "ctrl.tau -> rov.tau" in l)
+    else:
+        line = next(i for i, l in enumerate(lines, 1) if line_of in l)
+    found = problems_of(text)
+    assert len(found) == 1, found
+    assert found[0].startswith(f"{place} (line {line}): ") and message in found[0], found
+
+
+def test_every_problem_is_listed_at_once():
+    text = (GOOD.replace("ref.r -> ctrl.r", "ref.r -> ctl.r")
+                .replace("rov.eta -> ctrl.eta", "rov.etaa -> ctrl.eta")
+                .replace("type = \"rov\"", "type = \"rov\"\nstep_multiple = 3"))
+    text += '\n[[events]]\ntime = 5.0\nvariable = "rov.added_mass_scale"\naction = "boost"\n'
+    found = problems_of(text)
+    assert len(found) == 5, found
+    assert any("unknown component 'ctl'" in p for p in found)
+    assert any("no variable 'etaa'" in p for p in found)
+    assert any("does not divide" in p for p in found)
+    assert any("events[1].time" in p for p in found)
+    assert any("required input(s) not connected: r[1]" in p for p in found), \
+        "ctrl.r is left unconnected by the misspelt connection"
+
+
+@pytest.mark.parametrize("event, message", [
+    ({"time": 0.5, "variable": "rov.added_mass_scale", "action": "override", "value": 2.0},
+     "must be an input or a tunable parameter"),
+    ({"time": 0.5, "variable": "rov.tau_d", "action": "boost", "value": 1.0}, "is not one of"),
+    ({"time": 0.5, "variable": "rov.tau_d", "action": "bias", "value": [1.0, 2.0]},
+     "needs 1 or 6 number(s)"),
+    ({"time": 2.0, "variable": "rov.tau_d", "action": "bias", "value": 1.0},
+     "must be a time within [0.0, 1.0] s"),
+])
+def test_event_mistakes(event, message):
+    data = tomllib.loads(GOOD)
+    data["events"] = [event]
+    with pytest.raises(ScenarioError) as info:
+        parse_scenario(data)
+    assert any(message in str(p) and str(p).startswith("events[1]") for p in info.value.problems)
+
+
+def test_metric_mistakes_are_reported_before_running():
+    data = tomllib.loads(GOOD)
+    data["metrics"] = [{"signal": "rov.eta[1]", "metrics": ["iea"]},
+                       {"signal": "rov.eta[1]", "metrics": ["overshoot"]},
+                       {"signal": "rov.eta", "metrics": ["iae"]}]
+    with pytest.raises(ScenarioError) as info:
+        parse_scenario(data)
+    text = [str(p) for p in info.value.problems]
+    assert any(t.startswith("metrics[1].metrics") and "unknown metric 'iea'" in t for t in text)
+    assert any(t.startswith("metrics[2].metrics") and "needs a reference" in t for t in text)
+    assert any(t.startswith("metrics[3].signal") and "one scalar element" in t for t in text)
+
+
+@pytest.mark.parametrize("path", sorted(SCENARIOS.glob("*.toml")), ids=lambda p: p.stem)
+def test_every_shipped_scenario_round_trips(path):
+    scenario = load_scenario(path)
+    text = to_toml(scenario.to_dict())
+    again = parse_scenario(tomllib.loads(text), source="again", base_dir=SCENARIOS)
+    assert again.to_dict() == scenario.to_dict()
+
+
+def test_the_cli_reports_bad_input_without_a_traceback(tmp_path):
+    bad = tmp_path / "bad.toml"
+    bad.write_text(GOOD.replace("rov.eta -> ctrl.eta", "rov.etaa -> ctrl.eta"))
+    proc = subprocess.run([sys.executable, "-m", "l1fmu.cli", "run", str(bad), "--engine", "direct",
+                           "--out", str(tmp_path / "out")], capture_output=True, text=True)
+    assert proc.returncode == 2
+    assert "connections[2] (line 4): component 'rov' has no variable 'etaa'" in proc.stderr
+    assert "Traceback" not in proc.stderr
+    assert not (tmp_path / "out" / "results.csv").exists()
