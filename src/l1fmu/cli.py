@@ -102,6 +102,16 @@ def _cmd_ssp(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_report(args: argparse.Namespace) -> int:
+    from .analysis.report import build_report
+
+    t0 = time.perf_counter()
+    path = build_report(Path(args.out), engine=args.engine, fmu_dir=Path(args.fmu_dir),
+                        progress=Progress("report", delay=0.0), scenario_dir=Path(args.scenarios))
+    print(f"wrote {path} in {time.perf_counter() - t0:.0f} s")
+    return 0
+
+
 def _cmd_components(args: argparse.Namespace) -> int:
     for name in components.names():
         cls = components.get(name)
@@ -144,6 +154,16 @@ def build_parser() -> argparse.ArgumentParser:
     ssp.add_argument("-o", "--output", required=True, help="the .ssp file to write")
     ssp.add_argument("--fmu-dir", default="fmus", help="folder of the exported FMUs (default: fmus)")
     ssp.set_defaults(func=_cmd_ssp)
+
+    rep = sub.add_parser("report", help="run the paper's experiments; write report.md, figures "
+                                        "and report.json comparing them with the paper")
+    rep.add_argument("--out", default="out/report", help="output folder (default: out/report)")
+    rep.add_argument("--engine", choices=("fmi", "direct"), default="fmi",
+                     help="fmi (default): through FMUs; direct: in-process components")
+    rep.add_argument("--fmu-dir", default="fmus", help="folder of the exported FMUs (default: fmus)")
+    rep.add_argument("--scenarios", default="scenarios",
+                     help="folder of the paper's scenario files (default: scenarios)")
+    rep.set_defaults(func=_cmd_report)
 
     comps = sub.add_parser("components", help="list the component types")
     comps.add_argument("-v", "--verbose", action="store_true", help="also list every variable")
