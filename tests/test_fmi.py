@@ -189,6 +189,11 @@ def test_state_rollback_and_serialization_are_exact(fmu_file, name):
         _close(fmu, unzipped)
 
 
+_KEEP_ALIVE: list = []
+"""fmpy's varargs logger proxy keeps a process-wide pointer to the last logger installed: a
+capture callback must outlive the test that installed it."""
+
+
 def _log_capture():
     from fmpy import calloc, free
     from fmpy.fmi2 import (fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
@@ -203,6 +208,7 @@ def _log_capture():
     callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
     callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
     addLoggerProxy(ctypes.byref(callbacks))
+    _KEEP_ALIVE.append(callbacks)
     return callbacks, lines
 
 

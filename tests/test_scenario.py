@@ -143,7 +143,7 @@ def test_metric_mistakes_are_reported_before_running():
     text = [str(p) for p in info.value.problems]
     assert any(t.startswith("metrics[1].metrics") and "unknown metric 'iea'" in t for t in text)
     assert any(t.startswith("metrics[2].metrics") and "needs a reference" in t for t in text)
-    assert any(t.startswith("metrics[3].signal") and "one scalar element" in t for t in text)
+    assert any(t.startswith("metrics[3].signal") and "one Real scalar element" in t for t in text)
 
 
 @pytest.mark.parametrize("path", sorted(SCENARIOS.glob("*.toml")), ids=lambda p: p.stem)

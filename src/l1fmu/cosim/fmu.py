@@ -10,6 +10,7 @@ time, the status and the FMU's own log lines.
 from __future__ import annotations
 
 import ctypes
+import itertools
 import re
 import shutil
 import sys
@@ -24,6 +25,30 @@ from ..errors import L1fmuError, SlaveError
 from .slave import Port, Slave
 
 _STATUS = ("OK", "Warning", "Discard", "Error", "Fatal", "Pending")
+_KEYS = itertools.count(1)
+_LOGS: dict[int, list[str]] = {}
+"""Log lines per slave key; the key is the FMU instance's componentEnvironment."""
+
+
+def _route_log(env, instance, status, category, message) -> None:
+    lines = _LOGS.get(env or 0)
+    if lines is None or len(lines) >= _MAX_LOG_LINES:
+        return
+    label = _STATUS[status] if 0 <= status < len(_STATUS) else str(status)
+    cat = category.decode(errors="replace") if category else ""
+    text = message.decode(errors="replace") if message else ""
+    lines.append(f"[{label}] {cat}: {text}")
+
+
+_LOGGER = fmi2CallbackLoggerTYPE(_route_log)
+"""One process-wide logger, never freed: fmpy's varargs proxy keeps a single target, so every
+FMU instance logs through it and the component environment says which slave a line is for."""
+
+
+def _install_logger_proxy(callbacks: fmi2CallbackFunctions) -> None:
+    from fmpy.logging import addLoggerProxy
+
+    addLoggerProxy(ctypes.byref(callbacks))
 _ELEMENT = re.compile(r"^(.*)\[(\d+)(?:,(\d+))?\]$")
 _MAX_LOG_LINES = 200
 
@@ -79,7 +104,7 @@ class FmuSlave(Slave):
         self._fmu: FMU2Slave | None = None
         self._instantiated = False
         self._initialized = False
-        self._fatal = False
+        self._broken = False
         self._buffers: dict[bytes, tuple] = {}
         try:
             self._fmu = FMU2Slave(guid=self.md.guid, unzipDirectory=self._unzipped,
@@ -104,21 +129,17 @@ class FmuSlave(Slave):
 
     # ---- logging ----------------------------------------------------------------------
     def _make_callbacks(self) -> fmi2CallbackFunctions:
+        """Callbacks whose component environment routes the FMU's log lines to this slave."""
         from fmpy import calloc, free
-        from fmpy.logging import addLoggerProxy
 
-        def logger(env, instance, status, category, message):
-            if len(self._log) < _MAX_LOG_LINES:
-                label = _STATUS[status] if 0 <= status < len(_STATUS) else str(status)
-                cat = category.decode(errors="replace") if category else ""
-                text = message.decode(errors="replace") if message else ""
-                self._log.append(f"[{label}] {cat}: {text}")
-
+        self._key = next(_KEYS)
+        _LOGS[self._key] = self._log
         callbacks = fmi2CallbackFunctions()
-        callbacks.logger = fmi2CallbackLoggerTYPE(logger)
+        callbacks.logger = _LOGGER
         callbacks.allocateMemory = fmi2CallbackAllocateMemoryTYPE(calloc)
         callbacks.freeMemory = fmi2CallbackFreeMemoryTYPE(free)
-        addLoggerProxy(ctypes.byref(callbacks))
+        callbacks.componentEnvironment = ctypes.c_void_p(self._key)
+        _install_logger_proxy(callbacks)
         return callbacks
 
     def log_lines(self) -> list[str]:
@@ -129,8 +150,8 @@ class FmuSlave(Slave):
 
     def _check(self, status: int, call: str) -> None:
         if status > 1:
-            if status >= 4:
-                self._fatal = True
+            if status >= 3:
+                self._broken = True
             label = _STATUS[status] if status < len(_STATUS) else str(status)
             raise SlaveError(self.name, call, self._time, f"fmi2{label}", self._log_text())
 
@@ -191,7 +212,9 @@ class FmuSlave(Slave):
         if status > 1:
             self._check(status, "fmi2GetReal")
         if not np.isfinite(buf).all():
-            bad = [p.name for p in self.ports.values() if p.value_reference in set(vrs[~np.isfinite(buf)])]
+            bad_vrs = set(vrs[~np.isfinite(buf)].tolist())
+            bad = [p.name for p in self.ports.values()
+                   if p.type == "Real" and p.value_reference in bad_vrs]
             raise SlaveError(self.name, "fmi2GetReal", self._time, "non-finite value",
                              f"  {', '.join(bad)} is not finite\n{self._log_text()}")
         return buf
@@ -201,6 +224,7 @@ class FmuSlave(Slave):
         status = self._do_step_c(self._component, t, h, 1)
         if status > 1:
             self._check(status, "fmi2DoStep")
+        self._time = t + h
 
     def get_state(self) -> object:
         state = ctypes.c_void_p()
@@ -217,7 +241,7 @@ class FmuSlave(Slave):
         try:
             if self._instantiated and self._fmu is not None:
                 f = self._fmu._functions
-                if self._initialized and not self._fatal:
+                if self._initialized and not self._broken:
                     f["fmi2Terminate"](self._component)
                 f["fmi2FreeInstance"](self._component)
                 self._instantiated = False
@@ -225,6 +249,7 @@ class FmuSlave(Slave):
                 self._fmu.freeLibrary()
                 self._fmu = None
         finally:
+            _LOGS.pop(getattr(self, "_key", None), None)
             if self._unzipped is not None:
                 shutil.rmtree(self._unzipped, ignore_errors=True)
                 self._unzipped = None

@@ -463,6 +463,10 @@ class _Validator:
             if found is None:
                 continue
             comp, var, ports = found
+            if any(p.type != "Real" for p in ports):
+                self.problem(f"{place}.variable", f"{target} is not a Real variable; events "
+                             "change Real inputs and parameters only", str(target))
+                continue
             kinds = {(p.causality, p.variability) for p in ports}
             if not all(c == "input" or (c == "parameter" and v == "tunable") for c, v in kinds):
                 self.problem(f"{place}.variable", f"{target} must be an input or a tunable "
@@ -519,14 +523,17 @@ class _Validator:
             ok = True
             signal = str(m.get("signal", ""))
             found = self._endpoint(signal, comps, f"{place}.signal", signal)
-            if found is None or len(found[2]) != 1:
+            if found is None or len(found[2]) != 1 or found[2][0].type != "Real":
                 if found is not None:
-                    self.problem(f"{place}.signal", f"'{signal}' must name one scalar element")
+                    self.problem(f"{place}.signal", f"'{signal}' must name one Real scalar element")
                 ok = False
             ref = m.get("reference")
             if isinstance(ref, str):
                 rfound = self._endpoint(ref, comps, f"{place}.reference", ref)
-                if rfound is None or len(rfound[2]) != 1:
+                if rfound is None or len(rfound[2]) != 1 or rfound[2][0].type != "Real":
+                    if rfound is not None:
+                        self.problem(f"{place}.reference",
+                                     f"'{ref}' must name one Real scalar element")
                     ok = False
             elif ref is not None and not _is_real(ref):
                 self.problem(f"{place}.reference", f"must be a variable or a number, got {ref!r}")
@@ -558,7 +565,11 @@ def to_toml(data: dict[str, Any]) -> str:
     arrays_of_tables = {k: v for k, v in data.items()
                         if isinstance(v, list) and v and all(isinstance(i, dict) for i in v)}
     for key, value in data.items():
-        if key not in tables and key not in arrays_of_tables and value != []:
+        if key in tables or key in arrays_of_tables or value == []:
+            continue
+        if isinstance(value, list) and all(isinstance(v, str) for v in value):
+            lines += [f"{_toml_key(key)} = [", *(f"    {_toml_value(v)}," for v in value), "]"]
+        else:
             lines.append(f"{_toml_key(key)} = {_toml_value(value)}")
     for key, value in tables.items():
         _toml_table(lines, [key], value)

@@ -52,14 +52,19 @@ def hold_namespace(namespace: dict) -> None:
     _HELD_NAMESPACES.append(namespace)
 
 
-def _arm_native_exit_fix() -> None:
-    """In a native host whose interpreter the FMU's loader started, arm pythonfmu's exit fix."""
+def _arm_exit_fix() -> None:
+    """Arm the loader's workaround for pythonfmu's double release at process exit.
+
+    pythonfmu 0.7.0 releases its interpreter state twice when the process exits (a static
+    destructor and a fini-array finalizer), which corrupts the heap: hosts then abort at exit
+    ("corrupted double-linked list"), native and Python hosts alike. The loader's handler runs
+    the finalizer once, early, so that the later calls find nothing left to release.
+    """
     try:
         lib = ctypes.CDLL(PYLOAD_LIBRARY, mode=os.RTLD_NOLOAD)
     except OSError:
         return
-    if lib.l1fmu_owns_interpreter():
-        lib.l1fmu_arm_exit_fix()
+    lib.l1fmu_arm_exit_fix()
 
 
 class ComponentSlave(Fmi2Slave):
@@ -77,7 +82,7 @@ class ComponentSlave(Fmi2Slave):
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
-        _arm_native_exit_fix()
+        _arm_exit_fix()
         cls = components.get(self.component_type)
         self.modelName = type(self).__name__
         self.guid = interface_guid(self.modelName, cls)

@@ -12,7 +12,8 @@
  *      releases the GIL (pythonfmu takes it with PyGILState_Ensure on every call).
  * l1fmu_arm_exit_fix() works around pythonfmu 0.7.0's double release at exit (issue #229):
  * it registers an atexit handler that runs the wrapper's finalizer before the static
- * destructors do. The FMU's Python code calls it when this library started the interpreter.
+ * destructors do. The FMU's Python code calls it on every instantiation, in any host (the
+ * double release corrupts the heap of Python hosts too).
  */
 #define PY_SSIZE_T_CLEAN
 #include <Python.h>
@@ -27,8 +28,6 @@
 #ifndef L1FMU_PYTHON
 #error "define L1FMU_PYTHON"
 #endif
-
-static int owns_interpreter = 0;
 
 __attribute__((constructor)) static void l1fmu_pyload(void) {
     if (!dlopen(L1FMU_LIBPYTHON, RTLD_NOW | RTLD_GLOBAL | RTLD_NOLOAD) &&
@@ -52,11 +51,8 @@ __attribute__((constructor)) static void l1fmu_pyload(void) {
                 status.err_msg ? status.err_msg : "unknown error");
         return;
     }
-    owns_interpreter = 1;
     PyEval_SaveThread();
 }
-
-int l1fmu_owns_interpreter(void) { return owns_interpreter; }
 
 static int run_finalizers(struct dl_phdr_info *info, size_t size, void *data) {
     (void)size;

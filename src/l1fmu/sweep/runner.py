@@ -1,0 +1,314 @@
+"""``run_sweep``: plan, skip finished runs, run the rest on Dask, write the results.
+
+Files in ``out``:
+
+* ``runs.jsonl``: one JSON object per finished run, appended (and flushed to disk) as each run
+  ends: ``id``, ``index``, ``parameters``, ``status`` (``ok``, ``failed``, ``timeout``),
+  ``metrics`` (per target, by metric name; empty unless ok), ``error``, ``error_type``,
+  ``wall_time`` and ``cpu_time`` (s, of the run in its worker thread), ``sim_time`` (last
+  simulated time), ``worker``,
+  ``fmu_instances`` (``new`` or ``reused``), ``finished`` (UTC time), ``l1fmu`` (version).
+* ``sweep.json``: the sweep's definition (scenario, its hash, variations, samples, seed).
+* ``results.csv``, ``summary.md``, ``plots/*.png``: rewritten at the end of every invocation
+  from the latest record of every run of the plan (see ``l1fmu.sweep.report``).
+
+Re-running the same command skips every run whose latest record is ``ok`` and runs again the
+``failed`` and ``timeout`` ones (a timeout or a crashed worker may not recur; a deterministic
+failure costs one more run and is recorded again). ``retry_failed=False`` skips those too.
+"""
+
+from __future__ import annotations
+
+import datetime as _dt
+import json
+import os
+import sys
+import time
+import uuid
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable, Sequence
+
+from .. import __version__
+from ..errors import L1fmuError
+from .spec import Plan, Run, Vary, make_plan
+
+ProgressCallback = Callable[[int, int, dict], None]
+
+
+@dataclass
+class SweepReport:
+    """Outcome of ``run_sweep``.
+
+    Attributes
+    ----------
+    out : Path
+    plan : Plan
+    records : list of dict
+        Latest record of every run of the plan, in plan order (None for a run with none, e.g.
+        after an interruption).
+    ran : int
+        Runs executed by this invocation.
+    skipped : int
+        Runs skipped because an earlier invocation finished them.
+    wall_time : float
+        Wall time of this invocation, s.
+    files : list of Path
+    """
+
+    out: Path
+    plan: Plan
+    records: list[dict | None]
+    ran: int
+    skipped: int
+    wall_time: float
+    files: list[Path] = field(default_factory=list)
+
+    def count(self, status: str) -> int:
+        return sum(1 for r in self.records if r is not None and r["status"] == status)
+
+
+class RunStore:
+    """``runs.jsonl``: append one record per finished run; read the latest record per id."""
+
+    def __init__(self, path: Path):
+        self.path = Path(path)
+
+    def load(self) -> tuple[dict[str, dict], int]:
+        """Latest record per id, and the number of unreadable lines (e.g. a cut-off last line)."""
+        latest: dict[str, dict] = {}
+        bad = 0
+        if not self.path.is_file():
+            return latest, bad
+        with self.path.open() as fh:
+            for line in fh:
+                if not line.strip():
+                    continue
+                try:
+                    rec = json.loads(line)
+                    latest[rec["id"]] = rec
+                except (ValueError, KeyError, TypeError):
+                    bad += 1
+        return latest, bad
+
+    def append(self, record: dict) -> None:
+        line = json.dumps(record, separators=(",", ":")) + "\n"
+        with self.path.open("a") as fh:
+            fh.write(line)
+            fh.flush()
+            os.fsync(fh.fileno())
+
+
+def _task(plan: Plan, run: Run, engine: str, fmus: dict[str, str], fmu_dir: str | None,
+          timeout: float | None, reuse: bool) -> dict[str, Any]:
+    return {"id": run.id, "index": run.index, "parameters": run.parameters, "text": plan.text,
+            "source": plan.source, "base_dir": str(plan.base_dir), "engine": engine,
+            "fmus": fmus, "fmu_dir": fmu_dir, "timeout": timeout, "reuse": reuse}
+
+
+def _connect(workers: int | None, scheduler: str | None, connect_timeout: float):
+    """A Dask client: on an existing scheduler (address or scheduler file) or a LocalCluster."""
+    from distributed import Client, LocalCluster
+
+    if scheduler is not None:
+        if workers is not None:
+            raise L1fmuError("give either workers (a local cluster) or a scheduler, not both")
+        try:
+            if Path(scheduler).is_file():
+                client = Client(scheduler_file=str(scheduler), timeout=connect_timeout)
+            else:
+                client = Client(scheduler, timeout=connect_timeout)
+        except (OSError, TimeoutError) as exc:
+            raise L1fmuError(f"cannot connect to the Dask scheduler at {scheduler}: "
+                             f"{exc}") from None
+        try:
+            client.wait_for_workers(1, timeout=connect_timeout)
+        except TimeoutError:
+            client.close()
+            raise L1fmuError(f"no Dask worker joined the scheduler at {scheduler} within "
+                             f"{connect_timeout:g} s (start one with `dask worker {scheduler}`)") \
+                from None
+        return client, None
+    n = 2 if workers is None else workers
+    if isinstance(n, bool) or not isinstance(n, int) or n < 1:
+        raise L1fmuError(f"workers must be a positive integer, got {workers!r}")
+    cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
+                           dashboard_address=":0")
+    return Client(cluster), cluster
+
+
+def _preflight(client, fmus: dict[str, str]) -> None:
+    from .worker import worker_info
+
+    try:
+        infos = client.run(worker_info, fmus)
+    except Exception as exc:
+        raise L1fmuError(f"a Dask worker cannot run l1fmu sweeps ({type(exc).__name__}: {exc}); "
+                         "workers need the same Python environment with l1fmu installed") from None
+    problems = []
+    for address, info in infos.items():
+        if info["version"] != __version__:
+            problems.append(f"{address} has l1fmu {info['version']}, the client {__version__}")
+        if info["missing"]:
+            problems.append(f"{address} does not see {', '.join(info['missing'])} (workers need "
+                            "the client's files, e.g. a shared file system)")
+    if problems:
+        raise L1fmuError("Dask workers not usable for this sweep:\n  " + "\n  ".join(problems))
+
+
+def run_sweep(scenario_path: str | Path, varies: Sequence[Vary | str], samples: int | None = None,
+              seed: int = 0, out: str | Path = "out/sweep", workers: int | None = None,
+              scheduler: str | None = None, timeout: float | None = None, engine: str = "fmi",
+              fmu_dir: str | Path | None = None, progress: ProgressCallback | None = None,
+              retry_failed: bool = True, reuse_instances: bool = True,
+              connect_timeout: float = 60.0, plots: bool = True) -> SweepReport:
+    """Run a parameter sweep of a scenario on Dask distributed.
+
+    Parameters
+    ----------
+    scenario_path : path
+        The scenario file.
+    varies : list of str or Vary
+        ``NAME=SPEC`` variations (see ``l1fmu.sweep.spec``).
+    samples : int, optional
+        Draws of the random variations per grid point (required if there is one).
+    seed : int
+        Seed of the random draws.
+    out : path
+        Output folder (created); see the module docstring for what is written.
+    workers : int, optional
+        Worker processes of the local cluster (default 2, one thread each).
+    scheduler : str, optional
+        Address (``tcp://host:8786``) or scheduler file of an existing Dask scheduler, instead
+        of a local cluster.
+    timeout : float, optional
+        Wall-time limit of one run, s, checked every 1000 communication steps.
+    engine : {"fmi", "direct"}
+        ``fmi``: every l1fmu component runs as its FMU (exported once here if missing or stale).
+    fmu_dir : path, optional
+        Folder of the FMUs (default ``fmus``). Workers must see it at the same path.
+    progress : callable, optional
+        ``progress(done, total, record)`` in this process after every finished run.
+    retry_failed : bool
+        Run again the runs whose latest record is failed or timeout (default), else skip them.
+    reuse_instances : bool
+        Reuse FMU instances across the runs of a worker (fmi2Reset).
+    connect_timeout : float
+        How long to wait for an existing scheduler and its first worker, s.
+    plots : bool
+        Write the PNG plots (needs matplotlib).
+
+    Returns
+    -------
+    SweepReport
+
+    Raises
+    ------
+    l1fmu.errors.ScenarioError
+        When the scenario or a variation has problems (nothing runs).
+    l1fmu.errors.L1fmuError
+        For bad arguments, or when the cluster cannot be reached or used.
+    """
+    t_start = time.perf_counter()
+    if engine not in ("fmi", "direct"):
+        raise L1fmuError(f"unknown engine '{engine}' (known: fmi, direct)")
+    if timeout is not None and not timeout > 0:
+        raise L1fmuError(f"timeout must be positive, got {timeout!r}")
+    plan = make_plan(scenario_path, varies, samples, seed)
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    store = RunStore(out / "runs.jsonl")
+    latest, bad = store.load()
+    if bad:
+        print(f"warning: {bad} unreadable line(s) in {store.path} ignored", file=sys.stderr)
+    done_status = ("ok",) if retry_failed else ("ok", "failed", "timeout")
+    todo = [r for r in plan.runs if latest.get(r.id, {}).get("status") not in done_status]
+    skipped = len(plan.runs) - len(todo)
+    _write_definition(out / "sweep.json", plan, engine)
+    ran = 0
+    try:
+        if todo:
+            ran = _execute(plan, todo, store, latest, engine, fmu_dir, timeout, workers,
+                           scheduler, progress, reuse_instances, connect_timeout)
+    except KeyboardInterrupt:
+        _finish(out, plan, store, 0, skipped, t_start, plots)  # what finished is kept
+        raise
+    return _finish(out, plan, store, ran, skipped, t_start, plots)
+
+
+def _finish(out, plan, store, ran, skipped, t_start, plots) -> SweepReport:
+    from .report import write_reports
+
+    latest, _ = store.load()
+    records = [latest.get(r.id) for r in plan.runs]
+    report = SweepReport(out, plan, records, ran, skipped, time.perf_counter() - t_start)
+    report.files = write_reports(report, plots=plots)
+    return report
+
+
+def _execute(plan, todo, store, latest, engine, fmu_dir, timeout, workers, scheduler, progress,
+             reuse, connect_timeout) -> int:
+    from distributed import as_completed
+
+    fmus: dict[str, str] = {}
+    if engine == "fmi":
+        from ..cosim.fmu import ensure_fmus
+
+        types = [c["type"] for c in plan.data.get("components", {}).values() if "type" in c]
+        fmus = {t: str(p.resolve()) for t, p in ensure_fmus(types, fmu_dir).items()}
+    client, cluster = _connect(workers, scheduler, connect_timeout)
+    futures = []
+    ran = 0
+    try:
+        from .plugin import SlavePoolPlugin
+
+        _preflight(client, fmus)
+        client.register_plugin(SlavePoolPlugin(), name=SlavePoolPlugin.name)
+        from .worker import execute
+
+        token = uuid.uuid4().hex[:8]
+        # the folder the client checked, absolute: a worker's cwd may differ from the client's
+        dir_text = str(Path(next(iter(fmus.values()))).parent) if fmus else None
+        by_key = {}
+        for run in todo:
+            fut = client.submit(execute, _task(plan, run, engine, fmus, dir_text, timeout, reuse),
+                                key=f"l1fmu-run-{run.index}-{run.id}-{token}", pure=False,
+                                priority=-run.index)
+            futures.append(fut)
+            by_key[fut.key] = run
+        for fut in as_completed(futures):
+            run = by_key[fut.key]
+            try:
+                record = fut.result()
+            except Exception as exc:  # the worker died (KilledWorker) or the task was lost
+                record = {"id": run.id, "index": run.index, "parameters": run.parameters,
+                          "status": "failed", "metrics": {}, "error": f"{type(exc).__name__}: "
+                          f"{exc}", "error_type": type(exc).__name__, "wall_time": None,
+                          "cpu_time": None, "sim_time": None, "worker": None,
+                          "fmu_instances": None}
+            record["finished"] = _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds")
+            record["l1fmu"] = __version__
+            store.append(record)
+            latest[run.id] = record
+            ran += 1
+            fut.release()
+            if progress is not None:
+                progress(ran, len(todo), record)
+    finally:
+        for fut in futures:
+            if not fut.done():
+                fut.cancel()
+        client.close()
+        if cluster is not None:
+            cluster.close()
+    return ran
+
+
+def _write_definition(path: Path, plan: Plan, engine: str) -> None:
+    import hashlib
+
+    info = {"scenario": plan.source,
+            "scenario_sha256": hashlib.sha256(plan.text.encode()).hexdigest(),
+            "varies": [v.text or v.name for v in plan.varies], "samples": plan.samples,
+            "seed": plan.seed, "runs": len(plan.runs), "engine": engine, "l1fmu": __version__}
+    path.write_text(json.dumps(info, indent=2) + "\n")

@@ -1,0 +1,316 @@
+"""What runs inside a Dask worker: one sweep run, and the per-worker pool of FMU instances.
+
+``execute(task)`` never raises for a failing run: it returns a record with status ``ok``,
+``failed`` (SimulationFailed, ScenarioError, any other error) or ``timeout``. The timeout is
+checked by the master's progress callback (every 1000 communication steps) against the run's
+wall time; it raises inside the run, the master closes its slaves, and the worker stays alive
+for the next run. A single step that never returns is not interrupted (documented).
+
+FMU instances are reused across the runs of a worker: after a run that ended without a slave
+failure (ok or timeout) every instance is terminated and reset (``fmi2Reset``: pythonfmu
+builds a fresh slave object, exactly as after ``fmi2Instantiate``); the next run sets its
+parameters again and initialises. That saves reading three modelDescriptions, unzipping and
+loading each FMU per run (~0.3 s per run for the ROV scenarios). After a slave failure the
+instances of that run are freed and their extraction folders removed; idle instances are freed
+when the worker closes (``SlavePoolPlugin.teardown``, with ``atexit`` as a fallback).
+"""
+
+from __future__ import annotations
+
+import atexit
+import threading
+import time
+import traceback
+from pathlib import Path
+from typing import Any
+
+from ..cosim.fmu import FmuSlave
+
+_MAX_IDLE = 16
+
+
+class RunTimeout(Exception):
+    """A run took longer than its wall-time limit."""
+
+
+class _PooledFmuSlave(FmuSlave):
+    """An FmuSlave whose ``close`` parks the instance (terminated) for the pool to reset.
+
+    It relies on FmuSlave's private state (``_fmu``, ``_component``, ``_instantiated``,
+    ``_initialized``, ``_time``, ``_log``, ``_broken``/``_fatal``); if those change, ``close``
+    falls back to freeing the instance and nothing is reused (the sweep tests then fail on the
+    ``reused`` check rather than silently running differently).
+    """
+
+    def __init__(self, name: str, path: Path, key: tuple):
+        super().__init__(name, path)
+        self.key = key
+        self.parked = False
+        self.healthy = True
+        self.runs = 0
+
+    def _is_broken(self) -> bool:
+        for attr in ("_broken", "_fatal"):
+            if hasattr(self, attr):
+                return bool(getattr(self, attr))
+        return True  # unknown internals: never reuse
+
+    def close(self) -> None:
+        if self.parked or getattr(self, "_fmu", None) is None:
+            return
+        try:
+            if self._instantiated and self._initialized and not self._is_broken():
+                status = self._fmu._functions["fmi2Terminate"](self._component)
+                self.healthy = self.healthy and status <= 1
+            self._initialized = False
+            self.parked = True
+        except (AttributeError, KeyError):  # FmuSlave changed: free it as FmuSlave does
+            self.healthy = False
+            FmuSlave.close(self)
+
+    def reset(self) -> bool:
+        """``fmi2Reset``; False when the instance cannot be reused."""
+        try:
+            if not (self.parked and self.healthy and self._instantiated
+                    and not self._is_broken()):
+                return False
+            if self._fmu._functions["fmi2Reset"](self._component) > 1:
+                return False
+            self._time = 0.0
+            self._log.clear()  # the same list: fmu.py routes the FMU's log lines into it
+            self._initialized = False
+        except (AttributeError, KeyError):
+            return False
+        self.parked = False
+        return True
+
+    def dispose(self) -> None:
+        """Free the instance and remove its extraction folder."""
+        self.parked = False
+        FmuSlave.close(self)
+
+
+class SlavePool:
+    """Idle FMU instances of one worker thread, by FMU file (path, size, mtime) and name."""
+
+    def __init__(self, max_idle: int = _MAX_IDLE):
+        self.max_idle = max_idle
+        self._idle: dict[tuple, list[_PooledFmuSlave]] = {}
+        self._active: list[_PooledFmuSlave] = []
+        self._lock = threading.Lock()
+        self.closed = False
+        self.created = 0
+        self.reused = 0
+
+    def acquire(self, name: str, path: Path) -> FmuSlave:
+        path = Path(path).resolve()
+        st = path.stat()
+        key = (str(path), st.st_size, st.st_mtime_ns, name)
+        with self._lock:
+            idle = self._idle.get(key)
+            slave = idle.pop() if idle else None
+        if slave is None:
+            slave = _PooledFmuSlave(name, path, key)
+            self.created += 1
+        else:
+            self.reused += 1
+        slave.runs += 1
+        with self._lock:
+            self._active.append(slave)
+        return slave
+
+    def finish(self, healthy: bool) -> None:
+        """After a run: reset its instances for reuse, or free them."""
+        with self._lock:
+            active, self._active = self._active, []
+        for slave in active:
+            if healthy and not self.closed and slave.reset():
+                with self._lock:
+                    self._idle.setdefault(slave.key, []).append(slave)
+            else:
+                slave.dispose()
+        with self._lock:
+            extra = []
+            while sum(map(len, self._idle.values())) > (0 if self.closed else self.max_idle):
+                key = next(k for k, v in self._idle.items() if v)
+                extra.append(self._idle[key].pop(0))
+        for slave in extra:
+            slave.dispose()
+
+    def close(self, include_active: bool = False) -> None:
+        """Free the idle instances (and, at exit, those of an unfinished run)."""
+        with self._lock:
+            self.closed = True
+            slaves = [s for v in self._idle.values() for s in v]
+            self._idle = {}
+            if include_active:
+                slaves += self._active
+                self._active = []
+        for slave in slaves:
+            try:
+                slave.dispose()
+            except Exception:  # pragma: no cover - best effort at shutdown
+                pass
+
+
+# ---- the hook into build_master ----------------------------------------------------------
+_local = threading.local()
+_pools: list[SlavePool] = []
+_pools_lock = threading.Lock()
+_hook_lock = threading.Lock()
+_hook_ok: bool | None = None
+
+
+def _install_hook() -> bool:
+    """Route ``build_master``'s slave creation through the pool of the running thread.
+
+    l1fmu's ``build_master`` has no slave-factory parameter; this wraps its module-level
+    ``_create_slave(spec, fmus)``. The wrapper only acts while a sweep run on this thread has
+    a pool active; everything else gets the original behaviour. If the function is missing
+    (a refactoring), instances are simply not reused.
+    """
+    global _hook_ok
+    with _hook_lock:
+        if _hook_ok is not None:
+            return _hook_ok
+        from ..cosim import scenario as scenario_module
+
+        original = getattr(scenario_module, "_create_slave", None)
+        if original is None:
+            _hook_ok = False
+            return False
+
+        def create_slave(spec, fmus):
+            pool: SlavePool | None = getattr(_local, "pool", None)
+            paths: dict | None = getattr(_local, "fmus", None)
+            if pool is not None:
+                if spec.fmu is not None:
+                    return pool.acquire(spec.name, spec.fmu)
+                if paths is not None and spec.type in paths:
+                    return pool.acquire(spec.name, paths[spec.type])
+                from ..errors import L1fmuError
+
+                raise L1fmuError(f"no FMU of component type '{spec.type}' was prepared")
+            return original(spec, fmus)
+
+        create_slave.__wrapped__ = original
+        scenario_module._create_slave = create_slave
+        _hook_ok = True
+        return True
+
+
+def _thread_pool() -> SlavePool:
+    pool = getattr(_local, "the_pool", None)
+    if pool is None or pool.closed:
+        pool = _local.the_pool = SlavePool()
+        with _pools_lock:
+            _pools.append(pool)
+    return pool
+
+
+def close_pools(include_active: bool = False) -> None:
+    """Free every idle FMU instance of this process (worker teardown; at exit also those of a
+    run that never finished). A run still going frees its own instances when it ends."""
+    with _pools_lock:
+        pools = list(_pools)
+    for pool in pools:
+        pool.close(include_active)
+
+
+atexit.register(close_pools, True)
+
+
+# ---- one run --------------------------------------------------------------------------
+def execute(task: dict[str, Any]) -> dict[str, Any]:
+    """Run one sweep run; returns its record (see ``l1fmu.sweep.runner`` for the fields)."""
+    import sys
+
+    from ..analysis.evaluate import evaluate
+    from ..cosim.master import SimulationFailed
+    from ..cosim.scenario import build_master, parse_scenario
+    from ..errors import L1fmuError, ScenarioError
+
+    if sys.version_info >= (3, 11):
+        import tomllib
+    else:  # pragma: no cover
+        import tomli as tomllib
+    from .spec import apply_parameters
+
+    t0, c0 = time.perf_counter(), time.thread_time()
+    timeout = task.get("timeout")
+    record: dict[str, Any] = {"id": task["id"], "index": task["index"],
+                              "parameters": task["parameters"], "status": "ok", "metrics": {},
+                              "error": None, "error_type": None, "wall_time": None,
+                              "cpu_time": None, "sim_time": None, "worker": _worker_name(),
+                              "fmu_instances": None}
+
+    def progress(fraction: float) -> None:
+        if timeout is not None and time.perf_counter() - t0 > timeout:
+            raise RunTimeout(f"run exceeded its time limit of {timeout:g} s "
+                             f"(stopped at {100 * fraction:.0f}% of the experiment)")
+
+    engine = task["engine"]
+    fmus = {k: Path(v) for k, v in (task.get("fmus") or {}).items()}
+    reuse = engine == "fmi" and task.get("reuse", True) and _install_hook()
+    pool = _thread_pool() if reuse else None
+    healthy = True
+    try:
+        missing = [str(p) for p in fmus.values() if not p.is_file()]
+        if missing:
+            raise FileNotFoundError("FMU file(s) not found on this worker (workers must see the "
+                                    f"client's files): {', '.join(missing)}")
+        data = apply_parameters(tomllib.loads(task["text"]), task["parameters"])
+        scenario = parse_scenario(data, task["source"], task["text"], Path(task["base_dir"]))
+        if pool is not None:
+            _local.pool, _local.fmus = pool, fmus
+            before = pool.reused
+            try:
+                # FMU paths come from the client (ensure_fmus ran there once); "direct" only
+                # stops build_master from checking the FMUs again on every run.
+                master = build_master(scenario, "direct")
+            finally:
+                _local.pool = _local.fmus = None
+            record["fmu_instances"] = "reused" if pool.reused > before else "new"
+        else:
+            master = build_master(scenario, engine, Path(task["fmu_dir"]) if task.get("fmu_dir")
+                                  else None)
+        result = master.run(progress)
+        record["sim_time"] = float(result.time[-1]) if len(result.time) else None
+        record["metrics"] = evaluate(scenario.metrics, result)
+    except SimulationFailed as exc:
+        healthy = False
+        record.update(status="failed", error=str(exc), error_type="SimulationFailed",
+                      sim_time=float(exc.result.time[-1]) if len(exc.result.time) else None)
+    except ScenarioError as exc:
+        record.update(status="failed", error=str(exc), error_type="ScenarioError")
+    except RunTimeout as exc:
+        record.update(status="timeout", error=str(exc), error_type="RunTimeout")
+    except L1fmuError as exc:
+        healthy = False
+        record.update(status="failed", error=str(exc), error_type=type(exc).__name__)
+    except Exception as exc:  # anything else is a failed run, never a dead sweep
+        healthy = False
+        record.update(status="failed", error=f"{type(exc).__name__}: {exc}\n"
+                      + "".join(traceback.format_exc(limit=8)), error_type=type(exc).__name__)
+    finally:
+        if pool is not None:
+            pool.finish(healthy)
+    record["wall_time"] = time.perf_counter() - t0
+    record["cpu_time"] = time.thread_time() - c0
+    return record
+
+
+def _worker_name() -> str | None:
+    try:
+        from distributed import get_worker
+
+        return get_worker().address
+    except Exception:
+        return None
+
+
+def worker_info(fmus: dict[str, str]) -> dict[str, Any]:
+    """Pre-flight check run on every worker: l1fmu version and missing FMU files."""
+    from .. import __version__
+
+    return {"version": __version__, "missing": [p for p in fmus.values() if not Path(p).is_file()]}

@@ -1,0 +1,254 @@
+"""A third-party plant FMU (plain C, its own variable names) in l1fmu scenarios: conformance,
+closed loop with our exported BLF controller FMU, failures mid-run (in-process and through the
+CLI) and scenario errors on FMU components.
+
+The plant is tests/fixtures/c_plant (a rotary stage J φ̈ = torque − b φ̇ − k sin φ), built by
+tests/c_plant.py with the system C compiler.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import subprocess
+import sys
+import zipfile
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import l1fmu.cosim.fmu as fmu_module
+from c_plant import build_c_plant
+from l1fmu.cosim.fmu import FmuSlave
+from l1fmu.cosim.master import SimulationFailed
+from l1fmu.cosim.scenario import load_scenario, parse_scenario, to_toml
+from l1fmu.errors import ScenarioError
+from l1fmu.fmi.check import check_fmu
+from l1fmu.runner import simulate
+
+H = 1e-3
+STEP = 0.5            # rad, the set-point
+DELTA_EX = 0.5        # rad, position-error barrier of the controller
+DELTA_EV = 0.5        # rad/s, velocity-error barrier (tighter than the blf_1dof default 1.5)
+E_X0 = 0.4            # rad, initial position error: the barrier starts 80 % used
+FAIL_AT = 0.5         # s
+FAILURES = {  # fail_mode: (call, status, time of the failure in the message, s)
+    1: ("fmi2DoStep", "fmi2Discard", "0.5"),
+    2: ("fmi2DoStep", "fmi2Error", "0.5"),
+    3: ("fmi2DoStep", "fmi2Fatal", "0.5"),
+    4: ("fmi2GetReal", "non-finite value", "0.501"),   # the output read after the 0.5 s step
+}
+
+
+@pytest.fixture(scope="session")
+def c_plant(tmp_path_factory) -> Path:
+    """The rotary-stage FMU compiled from C, once per session."""
+    return build_c_plant(tmp_path_factory.mktemp("c_plant"))
+
+
+def _scenario(plant: Path, stop: float, plant_parameters: dict | None = None) -> dict:
+    """The rotary stage under our blf_1dof controller, stepping to STEP rad at t = 0.
+
+    The plant's own names are wired to the controller's ports by the connections; the
+    controller's nominal model is the plant's datasheet (M_nom = J, D_nom = b).
+    """
+    return {
+        "title": "Third-party rotary stage (C FMU) under the BLF controller",
+        "connections": ["ref.r -> ctrl.r", "plant.angle -> ctrl.eta", "plant.rate -> ctrl.nu",
+                        "ctrl.tau -> plant.torque"],
+        "experiment": {"start": 0.0, "stop": stop, "step": H},
+        "algorithm": {"kind": "gauss-seidel", "order": ["ref", "plant", "ctrl"]},
+        "components": {
+            "ref": {"type": "reference_1", "parameters": {"offset": [STEP]}},
+            "plant": {"fmu": str(plant),
+                      "parameters": {"J": 2.0, "b": 0.8, "k": 1.5, "angle0": 0.0,
+                                     **(plant_parameters or {})}},
+            "ctrl": {"type": "blf_1dof",
+                     "parameters": {"M_nom": [2.0], "D_nom": [0.8], "delta_ex": [DELTA_EX],
+                                    "delta_ev": [DELTA_EV], "e_x0": [E_X0]}},
+        },
+    }
+
+
+def _track_slaves(monkeypatch) -> tuple[list[FmuSlave], list[str]]:
+    """Record every FmuSlave created and every folder its FMU was extracted to."""
+    slaves: list[FmuSlave] = []
+    folders: list[str] = []
+    real_extract, real_init = fmu_module.extract, FmuSlave.__init__
+
+    def extract(*args, **kwargs):
+        folders.append(real_extract(*args, **kwargs))
+        return folders[-1]
+
+    def init(self, *args, **kwargs):
+        slaves.append(self)
+        real_init(self, *args, **kwargs)
+
+    monkeypatch.setattr(fmu_module, "extract", extract)
+    monkeypatch.setattr(FmuSlave, "__init__", init)
+    return slaves, folders
+
+
+def _assert_all_closed(slaves: list[FmuSlave], folders: list[str]) -> None:
+    assert slaves and len(folders) == len(slaves)
+    for slave in slaves:
+        assert slave._unzipped is None and slave._fmu is None and not slave._instantiated
+    assert not [f for f in folders if os.path.exists(f)]
+
+
+# ---- the FMU itself ---------------------------------------------------------------------------
+def test_c_plant_is_conformant_and_contains_no_python(c_plant):
+    assert check_fmu(c_plant) == []
+    with zipfile.ZipFile(c_plant) as zf:
+        names = zf.namelist()
+        library = zf.read("binaries/linux64/rotary_stage.so")
+    assert sorted(names) == ["binaries/linux64/rotary_stage.so", "modelDescription.xml"]
+    assert not any(n.endswith((".py", ".pyc")) for n in names)
+    assert b"libpython" not in library and b"Py_Initialize" not in library
+
+
+def test_c_plant_integrates_the_stage_equation(c_plant):
+    """Open loop under a constant torque: RK4 with sub-steps of at most 1e-4 s agrees with a
+    tight reference solution, and one long step equals many short ones."""
+    from scipy.integrate import solve_ivp
+
+    J, b, k, torque, angle0, T = 2.0, 0.8, 1.5, 1.0, 0.2, 2.0
+
+    def run(h: float) -> np.ndarray:
+        slave = FmuSlave("plant", c_plant)
+        try:
+            slave.set_start({"J": J, "b": b, "k": k, "angle0": angle0})
+            slave.enter_initialization(0.0, T)
+            slave.set_real(np.array([0]), np.array([torque]))
+            slave.exit_initialization()
+            n = int(round(T / h))
+            for i in range(n):
+                slave.do_step(i * h, h)
+            return slave.get_real(np.array([1, 2])).copy()
+        finally:
+            slave.close()
+
+    exact = solve_ivp(lambda t, x: [x[1], (torque - b * x[1] - k * math.sin(x[0])) / J],
+                      (0.0, T), [angle0, 0.0], method="DOP853", rtol=1e-13, atol=1e-13).y[:, -1]
+    np.testing.assert_allclose(run(H), exact, rtol=0, atol=1e-10)
+    np.testing.assert_array_equal(run(0.1), run(1e-4))   # 0.1 s = 1000 sub-steps of 1e-4 s
+    assert abs(exact[0] - angle0) > 0.1, "the comparison must see the stage move"
+
+
+# ---- closed loop with our controller FMU --------------------------------------------------------
+def test_blf_controller_fmu_positions_the_c_plant_within_its_barriers(c_plant, fmu_dir, monkeypatch):
+    slaves, folders = _track_slaves(monkeypatch)
+    scenario = parse_scenario(_scenario(c_plant, stop=12.0))
+    result = simulate(scenario, engine="fmi", fmu_dir=fmu_dir)
+    assert {type(s).__name__ for s in slaves} == {"FmuSlave"} and len(slaves) == 3
+    _assert_all_closed(slaves, folders)
+
+    t, angle = result.time, result["plant.angle"]
+    e_x, e_v = result["ctrl.e_x[1]"], result["ctrl.e_v[1]"]
+    assert np.isfinite(result.data).all()
+    # BLF constraints at every communication point: |e_x| < Δe_x, |e_v| < Δe_v
+    assert np.abs(e_x).max() < DELTA_EX and np.abs(e_v).max() < DELTA_EV
+    usage_x, usage_v = result["ctrl.barrier_usage_x[1]"], result["ctrl.barrier_usage_v[1]"]
+    np.testing.assert_allclose(usage_x, np.abs(e_x) / DELTA_EX, rtol=1e-12)
+    assert 0.79 < usage_x.max() < 1.0, "the barrier starts 80 % used (e_x0 = 0.4 of 0.5 rad)"
+    assert usage_v.max() < 1.0
+    assert result["ctrl.violation"].max() == 0.0
+    # convergence to the set-point (measured: 2.8e-4 rad after 8 s, 5e-6 rad at 12 s)
+    assert np.abs(angle[t >= 8.0] - STEP).max() < 1e-3
+    assert abs(angle[-1] - STEP) < 1e-4
+    assert abs(result["plant.rate"][-1]) < 1e-3
+    assert angle.max() < STEP * 1.02, "at most 2 % overshoot"
+
+
+# ---- failures mid-run --------------------------------------------------------------------------
+@pytest.mark.parametrize("mode", sorted(FAILURES))
+def test_a_failing_plant_stops_the_run_with_partial_results(c_plant, fmu_dir, monkeypatch, mode):
+    call, status, when = FAILURES[mode]
+    slaves, folders = _track_slaves(monkeypatch)
+    scenario = parse_scenario(_scenario(c_plant, stop=1.0,
+                                        plant_parameters={"fail_at": FAIL_AT, "fail_mode": mode}))
+    with pytest.raises(SimulationFailed) as info:
+        simulate(scenario, engine="fmi", fmu_dir=fmu_dir)
+    err = info.value.error
+    assert (err.component, err.call, err.status) == ("plant", call, status)
+    assert err.time == pytest.approx(float(when), abs=1e-9)
+    text = str(info.value)
+    assert text.startswith(f"component 'plant' failed in {call} at t = {when} s: {status}")
+    if mode == 4:
+        assert "angle is not finite" in text
+
+    result = info.value.result
+    assert result.time[0] == 0.0 and result.time[-1] == pytest.approx(FAIL_AT, abs=1e-9)
+    assert len(result.time) == round(FAIL_AT / H) + 1
+    finite = np.isfinite(result.data)
+    assert finite[:, [c != "plant.angle" for c in result.columns]].all()
+    assert finite.all(), "the NaN is caught before it is recorded"
+    assert result["plant.angle"][-1] > 0.05, "the stage was moving before the failure"
+    _assert_all_closed(slaves, folders)
+
+
+@pytest.mark.parametrize("mode", sorted(FAILURES))
+def test_the_failure_message_carries_the_plants_own_log_line(c_plant, fmu_dir, mode):
+    scenario = parse_scenario(_scenario(c_plant, stop=1.0,
+                                        plant_parameters={"fail_at": FAIL_AT, "fail_mode": mode}))
+    with pytest.raises(SimulationFailed) as info:
+        simulate(scenario, engine="fmi", fmu_dir=fmu_dir)
+    label = {1: "Discard", 2: "Error", 3: "Fatal", 4: "Warning"}[mode]
+    assert (f"FMU log: [{label}] logStatus{label}: rotary_stage: injected failure "
+            f"(fail_mode {mode}") in str(info.value)
+
+
+@pytest.mark.parametrize("mode", sorted(FAILURES))
+def test_the_cli_reports_a_failing_plant_and_writes_the_results_so_far(c_plant, fmu_dir,
+                                                                        tmp_path, mode):
+    call, status, when = FAILURES[mode]
+    path = tmp_path / "stage.toml"
+    path.write_text(to_toml(_scenario(c_plant, stop=1.0,
+                                       plant_parameters={"fail_at": FAIL_AT, "fail_mode": mode})))
+    out, tmp = tmp_path / "out", tmp_path / "tmp"
+    tmp.mkdir()
+    env = {**os.environ, "TMPDIR": str(tmp)}   # where fmpy extracts the FMUs
+    proc = subprocess.run([sys.executable, "-m", "l1fmu.cli", "run", str(path), "--out", str(out),
+                           "--engine", "fmi", "--fmu-dir", str(fmu_dir)],
+                          capture_output=True, text=True, env=env, timeout=120)
+    assert f"component 'plant' failed in {call} at t = {when} s: {status}" in proc.stderr
+    assert "results up to t = 0.5 s are in results.csv" in proc.stderr
+    assert "Traceback" not in proc.stderr
+    with open(out / "results.csv") as fh:
+        header = fh.readline().strip().split(",")
+    data = np.loadtxt(out / "results.csv", delimiter=",", skiprows=1)
+    assert header[:4] == ["time", "ref.r[1]", "plant.angle", "plant.rate"]
+    assert data[0, 0] == 0.0 and data[-1, 0] == pytest.approx(FAIL_AT, abs=1e-9)
+    assert data.shape == (round(FAIL_AT / H) + 1, len(header)) and np.isfinite(data).all()
+    assert json.loads((out / "metrics.json").read_text()) == {}
+    assert list(tmp.iterdir()) == [], "every FMU extraction folder is removed"
+    assert proc.returncode == 1, proc.stderr
+
+
+# ---- scenario errors on FMU components ---------------------------------------------------------
+def test_wiring_mistakes_with_an_fmu_are_all_reported_with_their_place(c_plant, tmp_path):
+    data = _scenario(c_plant, stop=1.0)
+    data["connections"] += ["plant.angle -> ctrl.tau",    # output to output
+                            "plant.angel -> ctrl.eta",    # no such FMU variable
+                            "plant.rate -> ctrl.eta"]     # rad/s into rad
+    expected = [
+        ("connections[5]", "ctrl.tau[1] is an output, not an input"),
+        ("connections[6]", "component 'plant' has no variable 'angel'"),
+        ("connections[7]", "unit mismatch: plant.rate is in rad/s, ctrl.eta[1] in rad"),
+    ]
+    with pytest.raises(ScenarioError) as info:
+        parse_scenario(data, source="wiring")
+    assert [(p.place, p.message) for p in info.value.problems] == expected
+
+    path = tmp_path / "wiring.toml"
+    path.write_text(to_toml(data))
+    with pytest.raises(ScenarioError) as info:
+        load_scenario(path)
+    problems = info.value.problems
+    assert [p.message for p in problems] == [m for _, m in expected]
+    lines = path.read_text().splitlines()
+    for problem, (place, _), text in zip(problems, expected, data["connections"][4:]):
+        assert problem.place.startswith(place + " (line ")
+        assert text in lines[int(problem.place.split("line ")[1].rstrip(")")) - 1]
