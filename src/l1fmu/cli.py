@@ -14,6 +14,7 @@ from pathlib import Path
 
 from . import components
 from .errors import L1fmuError
+from .sweep.cli import add_parser as add_sweep_parser
 
 
 class Progress:
@@ -164,6 +165,8 @@ def build_parser() -> argparse.ArgumentParser:
     rep.add_argument("--scenarios", default="scenarios",
                      help="folder of the paper's scenario files (default: scenarios)")
     rep.set_defaults(func=_cmd_report)
+
+    add_sweep_parser(sub)
 
     comps = sub.add_parser("components", help="list the component types")
     comps.add_argument("-v", "--verbose", action="store_true", help="also list every variable")

@@ -236,14 +236,34 @@ class FmuSlave(Slave):
         self._check(self._fmu._functions["fmi2SetFMUstate"](self._component, state),
                     "fmi2SetFMUstate")
 
+    def terminate(self) -> bool:
+        """``fmi2Terminate`` where the state allows it (initialised, no Error or Fatal before).
+
+        Returns
+        -------
+        bool
+            Whether the instance can be reset and used for another run.
+        """
+        if not self._instantiated or self._broken:
+            return False
+        if self._initialized:
+            self._initialized = False
+            return self._fmu._functions["fmi2Terminate"](self._component) <= 1
+        return True
+
+    def reset(self) -> None:
+        """``fmi2Reset``: back to the instantiated state, ready for ``set_start``."""
+        self._check(self._fmu._functions["fmi2Reset"](self._component), "fmi2Reset")
+        self._time = 0.0
+        self._initialized = False
+        self._log.clear()
+
     def close(self) -> None:
         """Terminate (if initialised), free the instance, unload and remove the extraction."""
         try:
             if self._instantiated and self._fmu is not None:
-                f = self._fmu._functions
-                if self._initialized and not self._broken:
-                    f["fmi2Terminate"](self._component)
-                f["fmi2FreeInstance"](self._component)
+                self.terminate()
+                self._fmu._functions["fmi2FreeInstance"](self._component)
                 self._instantiated = False
             if self._fmu is not None:
                 self._fmu.freeLibrary()

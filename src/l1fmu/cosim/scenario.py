@@ -45,7 +45,7 @@ import re
 import sys
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, Callable
 
 import numpy as np
 
@@ -631,7 +631,10 @@ def _whole_steps(start: float, stop: float, step: float) -> int:
 _ELEMENT = re.compile(r"^(.*)\[(\d+(?:,\d+)?)\]$")
 
 
-def build_master(scenario: Scenario, engine: str = "direct", fmu_dir: Path | None = None) -> Master:
+def build_master(scenario: Scenario, engine: str = "direct", fmu_dir: Path | None = None, *,
+                 fmus: dict[str, Path] | None = None,
+                 slave_factory: Callable[[ComponentSpec, dict[str, Path]], Slave] | None = None
+                 ) -> Master:
     """Create the slaves of a scenario on an engine and wire them into a master.
 
     Parameters
@@ -641,20 +644,27 @@ def build_master(scenario: Scenario, engine: str = "direct", fmu_dir: Path | Non
         ``direct`` steps l1fmu components in-process; ``fmi`` runs them as FMUs through fmpy.
         Components given by an FMU file always run as FMUs.
     fmu_dir : path, optional
-        Where the FMUs of l1fmu components are (``fmi`` engine).
+        Where the FMUs of l1fmu components are (``fmi`` engine; exported when missing).
+    fmus : dict, optional
+        ``fmi`` engine: the FMU file of each l1fmu component type, already checked (skips
+        ``ensure_fmus``).
+    slave_factory : callable, optional
+        ``factory(spec, fmus) -> Slave`` instead of ``create_slave`` (e.g. to reuse instances).
     """
     names = list(scenario.components)
     if engine not in ("direct", "fmi"):
         raise L1fmuError(f"unknown engine '{engine}' (known: direct, fmi)")
-    fmus: dict[str, Path] = {}
-    if engine == "fmi":
+    if engine == "direct":
+        fmus = {}
+    elif fmus is None:
         from .fmu import ensure_fmus
 
         fmus = ensure_fmus([s.type for s in scenario.components.values() if s.type], fmu_dir)
+    factory = slave_factory or create_slave
     slaves: list[Slave] = []
     try:
         for name in names:
-            slaves.append(_create_slave(scenario.components[name], fmus))
+            slaves.append(factory(scenario.components[name], fmus))
         index = {n: i for i, n in enumerate(names)}
         for name, slave in zip(names, slaves):
             spec = scenario.components[name]
@@ -707,7 +717,9 @@ def _start_value(spec: ComponentSpec, port: Port) -> float:
     return float(port.start)
 
 
-def _create_slave(spec: ComponentSpec, fmus: dict[str, Path]) -> Slave:
+def create_slave(spec: ComponentSpec, fmus: dict[str, Path]) -> Slave:
+    """The slave of one scenario component: an FMU (a file component, or an l1fmu type listed
+    in ``fmus``) or the in-process component."""
     if spec.fmu is not None or spec.type in fmus:
         from .fmu import FmuSlave
 

@@ -1,7 +1,4 @@
-"""``l1fmu sweep``: the sub-command, ready to wire into ``l1fmu.cli.build_parser``::
-
-    from .sweep.cli import add_parser as add_sweep_parser
-    add_sweep_parser(sub)          # inside build_parser, next to the other sub-commands
+"""``l1fmu sweep``: the sub-command (added to the ``l1fmu`` parser by ``l1fmu.cli``).
 
 Exit codes follow ``l1fmu run``: 0 every run ok, 1 some runs failed or timed out (all recorded),
 2 a mistake in the input (raised as L1fmuError and printed by ``l1fmu.cli.main``).

@@ -25,6 +25,8 @@ from pathlib import Path
 from typing import Any
 
 from ..cosim.fmu import FmuSlave
+from ..cosim.scenario import create_slave
+from ..errors import SlaveError
 
 _MAX_IDLE = 16
 
@@ -34,52 +36,27 @@ class RunTimeout(Exception):
 
 
 class _PooledFmuSlave(FmuSlave):
-    """An FmuSlave whose ``close`` parks the instance (terminated) for the pool to reset.
-
-    It relies on FmuSlave's private state (``_fmu``, ``_component``, ``_instantiated``,
-    ``_initialized``, ``_time``, ``_log``, ``_broken``/``_fatal``); if those change, ``close``
-    falls back to freeing the instance and nothing is reused (the sweep tests then fail on the
-    ``reused`` check rather than silently running differently).
-    """
+    """An FmuSlave whose ``close`` only terminates the instance, parking it for the pool."""
 
     def __init__(self, name: str, path: Path, key: tuple):
         super().__init__(name, path)
         self.key = key
         self.parked = False
-        self.healthy = True
+        self.reusable = False
         self.runs = 0
 
-    def _is_broken(self) -> bool:
-        for attr in ("_broken", "_fatal"):
-            if hasattr(self, attr):
-                return bool(getattr(self, attr))
-        return True  # unknown internals: never reuse
-
     def close(self) -> None:
-        if self.parked or getattr(self, "_fmu", None) is None:
-            return
-        try:
-            if self._instantiated and self._initialized and not self._is_broken():
-                status = self._fmu._functions["fmi2Terminate"](self._component)
-                self.healthy = self.healthy and status <= 1
-            self._initialized = False
+        if not self.parked:
+            self.reusable = self.terminate()
             self.parked = True
-        except (AttributeError, KeyError):  # FmuSlave changed: free it as FmuSlave does
-            self.healthy = False
-            FmuSlave.close(self)
 
-    def reset(self) -> bool:
-        """``fmi2Reset``; False when the instance cannot be reused."""
+    def reuse(self) -> bool:
+        """``fmi2Reset`` a parked instance; False when it cannot serve another run."""
+        if not (self.parked and self.reusable):
+            return False
         try:
-            if not (self.parked and self.healthy and self._instantiated
-                    and not self._is_broken()):
-                return False
-            if self._fmu._functions["fmi2Reset"](self._component) > 1:
-                return False
-            self._time = 0.0
-            self._log.clear()  # the same list: fmu.py routes the FMU's log lines into it
-            self._initialized = False
-        except (AttributeError, KeyError):
+            self.reset()
+        except SlaveError:
             return False
         self.parked = False
         return True
@@ -101,6 +78,14 @@ class SlavePool:
         self.closed = False
         self.created = 0
         self.reused = 0
+
+    def create(self, spec, fmus: dict[str, Path]):
+        """``build_master``'s slave factory: FMU components from the pool, others as usual."""
+        if spec.fmu is not None:
+            return self.acquire(spec.name, spec.fmu)
+        if spec.type in fmus:
+            return self.acquire(spec.name, fmus[spec.type])
+        return create_slave(spec, fmus)
 
     def acquire(self, name: str, path: Path) -> FmuSlave:
         path = Path(path).resolve()
@@ -124,7 +109,7 @@ class SlavePool:
         with self._lock:
             active, self._active = self._active, []
         for slave in active:
-            if healthy and not self.closed and slave.reset():
+            if healthy and not self.closed and slave.reuse():
                 with self._lock:
                     self._idle.setdefault(slave.key, []).append(slave)
             else:
@@ -153,50 +138,9 @@ class SlavePool:
                 pass
 
 
-# ---- the hook into build_master ----------------------------------------------------------
 _local = threading.local()
 _pools: list[SlavePool] = []
 _pools_lock = threading.Lock()
-_hook_lock = threading.Lock()
-_hook_ok: bool | None = None
-
-
-def _install_hook() -> bool:
-    """Route ``build_master``'s slave creation through the pool of the running thread.
-
-    l1fmu's ``build_master`` has no slave-factory parameter; this wraps its module-level
-    ``_create_slave(spec, fmus)``. The wrapper only acts while a sweep run on this thread has
-    a pool active; everything else gets the original behaviour. If the function is missing
-    (a refactoring), instances are simply not reused.
-    """
-    global _hook_ok
-    with _hook_lock:
-        if _hook_ok is not None:
-            return _hook_ok
-        from ..cosim import scenario as scenario_module
-
-        original = getattr(scenario_module, "_create_slave", None)
-        if original is None:
-            _hook_ok = False
-            return False
-
-        def create_slave(spec, fmus):
-            pool: SlavePool | None = getattr(_local, "pool", None)
-            paths: dict | None = getattr(_local, "fmus", None)
-            if pool is not None:
-                if spec.fmu is not None:
-                    return pool.acquire(spec.name, spec.fmu)
-                if paths is not None and spec.type in paths:
-                    return pool.acquire(spec.name, paths[spec.type])
-                from ..errors import L1fmuError
-
-                raise L1fmuError(f"no FMU of component type '{spec.type}' was prepared")
-            return original(spec, fmus)
-
-        create_slave.__wrapped__ = original
-        scenario_module._create_slave = create_slave
-        _hook_ok = True
-        return True
 
 
 def _thread_pool() -> SlavePool:
@@ -251,7 +195,7 @@ def execute(task: dict[str, Any]) -> dict[str, Any]:
 
     engine = task["engine"]
     fmus = {k: Path(v) for k, v in (task.get("fmus") or {}).items()}
-    reuse = engine == "fmi" and task.get("reuse", True) and _install_hook()
+    reuse = engine == "fmi" and task.get("reuse", True)
     pool = _thread_pool() if reuse else None
     healthy = True
     try:
@@ -262,14 +206,9 @@ def execute(task: dict[str, Any]) -> dict[str, Any]:
         data = apply_parameters(tomllib.loads(task["text"]), task["parameters"])
         scenario = parse_scenario(data, task["source"], task["text"], Path(task["base_dir"]))
         if pool is not None:
-            _local.pool, _local.fmus = pool, fmus
             before = pool.reused
-            try:
-                # FMU paths come from the client (ensure_fmus ran there once); "direct" only
-                # stops build_master from checking the FMUs again on every run.
-                master = build_master(scenario, "direct")
-            finally:
-                _local.pool = _local.fmus = None
+            # FMU paths come from the client, where ensure_fmus ran once for the sweep
+            master = build_master(scenario, "fmi", fmus=fmus, slave_factory=pool.create)
             record["fmu_instances"] = "reused" if pool.reused > before else "new"
         else:
             master = build_master(scenario, engine, Path(task["fmu_dir"]) if task.get("fmu_dir")
