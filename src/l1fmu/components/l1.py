@@ -305,6 +305,27 @@ def _advance(t, x, h, nsub, inp, p, q, out):
 
 
 @njit(cache=True)
+def _matched_sigma(x, mats, n_x, m, o_bp, o_sf, o_sg):
+    """σ̂_m = B⁺σ̂ (the matched part the filter compensates), in place in ``x``."""
+    for i in range(m):
+        sm = 0.0
+        for r in range(n_x):
+            sm += mats[o_bp + i * n_x + r] * x[o_sf + r]
+        x[o_sg + i] = sm
+
+
+@njit(cache=True)
+def _sample_sigma(x, xm, mats, n_x, m, o_g, o_bp, o_sf, o_sg):
+    """The sampled law's update ``σ̂ = −Φ(T)⁻¹ e^{A_m T} x̃`` and its matched part, in place."""
+    for r in range(n_x):
+        s = 0.0
+        for c in range(n_x):
+            s -= mats[o_g + r * n_x + c] * (x[c] - xm[c])
+        x[o_sf + r] = s
+    _matched_sigma(x, mats, n_x, m, o_bp, o_sf, o_sg)
+
+
+@njit(cache=True)
 def _advance_pwc(x, inp, p, q, mats, at_end, out):
     """One sample of the piecewise-constant law (exact discretisation).
 
@@ -328,17 +349,10 @@ def _advance_pwc(x, inp, p, q, mats, at_end, out):
     xt = x[:n_x] - xm
     if not at_end:
         # the measurement belongs to the start of the step: update σ̂ first
-        for r in range(n_x):
-            s = 0.0
-            for c in range(n_x):
-                s -= mats[o_g + r * n_x + c] * (x[c] - xm[c])
-            x[o_sf + r] = s
-    # filter over the step, driven by the σ̂ held over it
-    for i in range(m):
-        sm = 0.0
-        for r in range(n_x):
-            sm += mats[o_bp + i * n_x + r] * x[o_sf + r]
-        x[o_sg + i] = sm
+        _sample_sigma(x, xm, mats, n_x, m, o_g, o_bp, o_sf, o_sg)
+    else:
+        # filter over the step, driven by the σ̂ held over it
+        _matched_sigma(x, mats, n_x, m, o_bp, o_sf, o_sg)
     xh = x[:n_x].copy()
     # x̂ ← E x̂ + Φ (B ω₀ u + σ̂)
     drive = np.empty(n_x)
@@ -359,16 +373,7 @@ def _advance_pwc(x, inp, p, q, mats, at_end, out):
     if at_end:
         # the measurement belongs to the end of the step: new σ̂ from x̃(t + h)
         xt = x[:n_x] - xm
-        for r in range(n_x):
-            s = 0.0
-            for c in range(n_x):
-                s -= mats[o_g + r * n_x + c] * (x[c] - xm[c])
-            x[o_sf + r] = s
-        for i in range(m):
-            sm = 0.0
-            for r in range(n_x):
-                sm += mats[o_bp + i * n_x + r] * x[o_sf + r]
-            x[o_sg + i] = sm
+        _sample_sigma(x, xm, mats, n_x, m, o_g, o_bp, o_sf, o_sg)
     _write_outputs(xm, x, xt, ref, q, n_x, m, pd, out)
     return x
 
