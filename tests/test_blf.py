@@ -2,7 +2,7 @@
 refusal of starts outside the barriers, tracking, swapping blocks by scenario edits, and the
 kernel's analytic derivatives.
 
-The Lyapunov function of control-spec 3.7 needs the true θ, σ, μ, which only the test knows:
+The Lyapunov function of docs/paper-notes.md needs the true θ, σ, μ, which only the test knows:
 
 * single link, ``uncertainty = "constant"``: with ``τ = ω̄ u_ad`` (K_m = 0) and
   ``μ = 1/(ω ω̄)``, ``μ(φ̈ − A'_m φ̇) = u_ad + θᵀ[φ, φ̇] + σ`` exactly, with
@@ -95,7 +95,7 @@ def _single_link_V(res):
 
 
 def test_single_link_constant_uncertainty_V_never_increases():
-    """Case I plant with constant θ, σ: V of control-spec 3.7 is non-increasing.
+    """Case I plant with constant θ, σ: V of docs/paper-notes.md is non-increasing.
 
     Start with e_x(0) = 0.3 rad and e_v(0) = k_x e_x(0) + 0.5 = 0.8 rad/s (inside 0.5 and 1.5).
     Tolerance 1e-9 V(0): at a 0.5 ms communication step the largest rise measured is at
@@ -358,7 +358,7 @@ def test_snapshot_restores_the_trajectory_exactly():
 
 @pytest.mark.parametrize("task", ["position", "velocity"])
 def test_control_and_adaptation_laws_match_an_independent_evaluation(task):
-    """u_ad, τ and the estimate rates against control-spec 3.5-3.6 written out in numpy."""
+    """u_ad, τ and the estimate rates against docs/paper-notes.md written out in numpy."""
     from l1fmu.components.l1_blf import _evaluate
     from l1fmu.math.gnc import Jzyx
 

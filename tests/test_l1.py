@@ -74,7 +74,7 @@ def test_case1_tracking_error_small_and_metrics(case1):
     """φ tracks the ideal design response y_id = c(sI − A_m)⁻¹b K_g r (ζ = 0.7, ω_n = 1) to within
     0.03 at all times: the uncertainty enters through (1 − C(s)), about |s/(s + 90)| ≈ 0.035 at
     the π rad/s of σ(t), so its residual is a ripple of ~0.017 rad. Step metrics (30 s,
-    1 ms): overshoot 5.9 %, 2 % settling 6.2 s, IAE 1.76 (control-spec 4 prototype: 5.85 %,
+    1 ms): overshoot 5.9 %, 2 % settling 6.2 s, IAE 1.76 (docs/paper-notes.md prototype: 5.85 %,
     6.19 s, 1.75)."""
     t, y = case1.time, case1["plant.eta[1]"]
     system = scipy.signal.StateSpace(A_M, B.reshape(2, 1), [[1.0, 0.0]], [[0.0]])

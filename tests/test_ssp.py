@@ -134,7 +134,7 @@ def rov_run(fmu_dir, tmp_path_factory):
 
 # ---- the package ----------------------------------------------------------------------------
 def _schema(name: str):
-    etree = pytest.importorskip("lxml.etree")
+    from lxml import etree
     import fmpy
 
     return etree, etree.XMLSchema(file=str(Path(fmpy.__file__).parent / "ssp" / "schema" / name))
