@@ -197,3 +197,19 @@ def test_decimated_recording_is_the_full_recording_subsampled():
     decimated = build_master(decimated_scenario).run()
     assert np.array_equal(decimated.data, full.data[::3])
     assert np.array_equal(decimated.time, full.time[::3])
+
+
+def test_ctrl_c_keeps_the_results_and_closes_every_slave():
+    class Interrupting(Mock):
+        def do_step(self, t, h):
+            if t >= 0.3 - 1e-12:
+                raise KeyboardInterrupt
+            super().do_step(t, h)
+
+    plant = Interrupting("plant", "integrator", x0=1.0)
+    rec = Recording({0: np.array([1])}, ["plant.y"])
+    with pytest.raises(SimulationFailed) as info:
+        Master([plant], [], 0.0, 1.0, 0.1, recording=rec).run()
+    assert info.value.error.status == "interrupted"
+    assert info.value.result.time[-1] == pytest.approx(0.3) and len(info.value.result.time) == 4
+    assert plant.closed == 1

@@ -256,7 +256,7 @@ class Master:
         Raises
         ------
         SimulationFailed
-            When a slave fails; it carries the results recorded up to the failure.
+            When a slave fails, or on Ctrl-C; it carries the results recorded until then.
         """
         wall0 = _time.perf_counter()
         rec = self.recording
@@ -311,6 +311,10 @@ class Master:
                     progress((k + 1) / self.n_steps)
         except SlaveError as err:
             raise SimulationFailed(err, results()) from err
+        except KeyboardInterrupt as exc:
+            t_stop = float(full_times[done - 1]) if done else self.start
+            raise SimulationFailed(SlaveError("(master)", "run", t_stop, "interrupted",
+                                              "  stopped by the user (Ctrl-C)"), results()) from exc
         finally:
             self.close()
             self.timing.total = _time.perf_counter() - wall0
