@@ -7,7 +7,10 @@ disturbance, ROV plant and BLF controller, at a 1 ms communication step. Measure
 * l1fmu's master, in-process engine (components stepped directly);
 * l1fmu's master, FMU engine (all four as FMUs through fmpy), Gauss-Seidel as the scenario says;
 * l1fmu's master, FMU engine, Jacobi (libcosim's ordering);
-* libcosimpy on the same FMUs (``l1fmu ssp`` package, Jacobi).
+* libcosimpy on the same FMUs (``l1fmu ssp`` package, Jacobi);
+* the in-process and FMU engines again with the two sources at a 10 ms step (step multiple 10:
+  the set-point table changes on the 10 ms grid, so the reference is exactly the same; the
+  slow disturbance is held for 10 ms).
 
 It prints wall time, real-time factor, the ratios the co-simulation issue targets, and a per-step
 breakdown of the FMU engine (time inside setReal / doStep / getReal vs in the master).
@@ -44,11 +47,12 @@ DISTURBANCE = {"type": "disturbance_6", "parameters": {
                [1.5707963267948966, 0, 0], [0.0, 0, 0]]}}
 
 
-def scenario(stop: float, algorithm: str):
-    """The benchmark scenario with the given horizon (s) and ordering."""
+def scenario(stop: float, algorithm: str, source_multiple: int = 1):
+    """The benchmark scenario with the given horizon (s), ordering and sources' step multiple."""
     data = tomllib.loads((ROOT / "scenarios" / "rov_xy_sequence_blf.toml").read_text())
     data["experiment"]["stop"] = stop
-    data["components"]["dist"] = DISTURBANCE
+    data["components"]["dist"] = dict(DISTURBANCE, step_multiple=source_multiple)
+    data["components"]["ref"]["step_multiple"] = source_multiple
     data["connections"].append("dist.tau_d -> rov.tau_d")
     data["algorithm"] = {"kind": algorithm}
     data.pop("metrics", None)
@@ -95,16 +99,22 @@ def main() -> None:
         fmi, timing = run_master(gs, "fmi", fmu_dir)
         fmi_jacobi, _ = run_master(jac, "fmi", fmu_dir)
         cosim = run_libcosim(jac, fmu_dir, fmu_dir)
+        slow_sources = scenario(args.stop, "gauss-seidel", source_multiple=10)
+        direct_mr, _ = run_master(slow_sources, "direct", fmu_dir)
+        fmi_mr, _ = run_master(slow_sources, "fmi", fmu_dir)
     sim = args.stop
     print(f"x/y step sequence + disturbance, {sim:g} s at 1 ms ({steps} steps), 4 blocks:")
     rows = [("l1fmu master, in-process", direct), ("l1fmu master, FMUs (Gauss-Seidel)", fmi),
-            ("l1fmu master, FMUs (Jacobi)", fmi_jacobi), ("libcosimpy, same FMUs (Jacobi)", cosim)]
+            ("l1fmu master, FMUs (Jacobi)", fmi_jacobi), ("libcosimpy, same FMUs (Jacobi)", cosim),
+            ("in-process, sources at 10 ms", direct_mr), ("FMUs, sources at 10 ms", fmi_mr)]
     for label, wall in rows:
         print(f"  {label:36s} {wall:7.2f} s  {sim / wall:6.1f}x real time  "
               f"{wall / steps * 1e6:7.1f} us/step")
     print(f"  FMU engine / in-process         {fmi / direct:5.2f}  (target <= 2)")
     print(f"  FMU engine (Jacobi) / libcosim  {fmi_jacobi / cosim:5.2f}  (target <= 1)")
-    print(f"  FMU engine real-time factor     {sim / fmi:5.1f}  (target >= 10)")
+    print(f"  FMU engine real-time factor     {sim / fmi:5.1f}  (target >= 10); with the "
+          f"reference and disturbance at a 10 ms step: {sim / fmi_mr:.1f} "
+          f"({fmi_mr / direct_mr:.2f} x in-process)")
     per = {k: getattr(timing, k) / steps * 1e6 for k in ("set_real", "do_step", "get_real")}
     master_us = timing.master / steps * 1e6
     print("  FMU engine per step: " + ", ".join(f"{k} {v:.1f} us" for k, v in per.items())
