@@ -214,7 +214,7 @@ def test_the_cli_reports_a_failing_plant_and_writes_the_results_so_far(c_plant, 
                            "--engine", "fmi", "--fmu-dir", str(fmu_dir)],
                           capture_output=True, text=True, env=env, timeout=120)
     assert f"component 'plant' failed in {call} at t = {when} s: {status}" in proc.stderr
-    assert "results up to t = 0.5 s are in results.csv" in proc.stderr
+    assert f"results up to t = 0.5 s are in {out / 'results.csv'}" in proc.stderr
     assert "Traceback" not in proc.stderr
     with open(out / "results.csv") as fh:
         header = fh.readline().strip().split(",")

@@ -52,16 +52,16 @@ def _cmd_run(args: argparse.Namespace) -> int:
     out = Path(args.out)
     report = run_to_folder(args.scenario, out, engine=args.engine, fmu_dir=Path(args.fmu_dir),
                            progress=Progress(Path(args.scenario).stem))
+    if report.failure is not None:
+        last = report.result.time[-1] if len(report.result.time) else report.scenario.start
+        print(f"error: {report.failure}", file=sys.stderr)
+        print(f"results up to t = {last:.6g} s are in {out / 'results.csv'}", file=sys.stderr)
+        return 1
     print(format_summary(report.metrics))
     print(f"\n{report.scenario.title or Path(args.scenario).stem}: {report.steps} steps in "
           f"{report.wall_time:.2f} s wall ({report.real_time_factor:.1f}x real time), "
           f"engine {args.engine}")
     print(f"wrote {out / 'results.csv'} and {out / 'metrics.json'}")
-    if report.failure is not None:
-        print(f"error: {report.failure}", file=sys.stderr)
-        print(f"results up to t = {report.result.time[-1] if len(report.result.time) else 0:.6g} s "
-              "are in results.csv", file=sys.stderr)
-        return 1
     return 0
 
 

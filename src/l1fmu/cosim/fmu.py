@@ -215,8 +215,10 @@ class FmuSlave(Slave):
             bad_vrs = set(vrs[~np.isfinite(buf)].tolist())
             bad = [p.name for p in self.ports.values()
                    if p.type == "Real" and p.value_reference in bad_vrs]
+            shown = ", ".join(bad[:6]) + (f" and {len(bad) - 6} more" if len(bad) > 6 else "")
             raise SlaveError(self.name, "fmi2GetReal", self._time, "non-finite value",
-                             f"  {', '.join(bad)} is not finite\n{self._log_text()}")
+                             f"  {shown} {'is' if len(bad) == 1 else 'are'} not finite\n"
+                             f"{self._log_text()}")
         return buf
 
     def do_step(self, t: float, h: float) -> None:

@@ -194,8 +194,11 @@ class ComponentSlave(Fmi2Slave):
         return positions
 
     def get_real(self, vrs):
+        positions = self._positions_of(vrs)
+        if self._outputs.isdisjoint(vrs):
+            return self.component.values[positions].tolist()
         try:
-            return self.component.get_values(self._positions_of(vrs)).tolist()
+            return self.component.get_values(positions).tolist()
         except Exception as exc:
             self._fail(f"getReal failed: {type(exc).__name__}: {exc}")
             return [math.nan] * len(vrs)
