@@ -3,7 +3,6 @@ several instances in one process, state rollback, refused calls and export deter
 
 from __future__ import annotations
 
-import os
 import shutil
 import subprocess
 import zipfile
@@ -18,7 +17,7 @@ from fmpy.fmi2 import FMU2Slave
 
 from l1fmu import components
 from l1fmu.fmi.check import check_fmu
-from l1fmu.fmi.export import export, fmu_path
+from l1fmu.fmi.export import export
 from l1fmu.fmi.model_description import interface_guid
 from l1fmu.components.base import Variable
 

@@ -7,7 +7,6 @@ non-zero exit code, never a traceback.
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 import time
 from pathlib import Path

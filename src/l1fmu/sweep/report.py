@@ -226,13 +226,11 @@ def _first_cause(text: str, width: int = 240) -> str:
 
 # ---- plots ----------------------------------------------------------------------------
 def write_plots(folder: Path, plan, records: list[dict], groups: dict) -> list[Path]:
-    try:
-        from matplotlib.backends.backend_agg import FigureCanvasAgg
-        from matplotlib.figure import Figure
-    except ImportError:  # pragma: no cover - matplotlib is optional
-        return []
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+
     series = []
-    for title, group in groups.items():
+    for group in groups.values():
         for kind, label in KINDS:
             agg = per_run(records, group, kind)
             if agg:
