@@ -400,7 +400,9 @@ def _build_layout(variables: tuple[Variable, ...]) -> _Layout:
     by_name = {s.name: s for s in scalars}
     inputs: np.ndarray | slice = np.array(
         [s.offset for s in scalars if s.variable.causality == "input" and s.offset >= 0], dtype=np.intp)
-    if len(inputs) and np.array_equal(inputs, np.arange(inputs[0], inputs[0] + len(inputs))):
+    if not len(inputs):
+        inputs = slice(0, 0)
+    elif np.array_equal(inputs, np.arange(inputs[0], inputs[0] + len(inputs))):
         inputs = slice(int(inputs[0]), int(inputs[0]) + len(inputs))
     offsets = np.array([s.offset for s in scalars], dtype=np.intp)
     return _Layout(by_var, slices, scalars, by_name, offset, inputs, offsets)

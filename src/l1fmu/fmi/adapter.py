@@ -67,6 +67,13 @@ def _arm_exit_fix() -> None:
     lib.l1fmu_arm_exit_fix()
 
 
+def _as_slice(offsets: np.ndarray) -> np.ndarray | slice:
+    """A contiguous run of offsets as a slice (a view, no copy), else the offsets."""
+    if len(offsets) and np.array_equal(offsets, np.arange(offsets[0], offsets[0] + len(offsets))):
+        return slice(int(offsets[0]), int(offsets[0]) + len(offsets))
+    return offsets
+
+
 class ComponentSlave(Fmi2Slave):
     """An FMI 2.0 co-simulation slave around one l1fmu component.
 
@@ -99,11 +106,12 @@ class ComponentSlave(Fmi2Slave):
         self._fixed = frozenset(s.value_reference for s in scalars
                                 if s.variable.causality == "parameter"
                                 and s.variable.variability == "fixed")
-        self._output_offsets = np.array([s.offset for s in scalars if s.variable.causality == "output"
-                                         and s.offset >= 0], dtype=np.intp)
+        self._output_offsets = _as_slice(np.array(
+            [s.offset for s in scalars if s.variable.causality == "output" and s.offset >= 0],
+            dtype=np.intp))
         self._positions: dict[tuple, np.ndarray] = {}
         self._t0 = 0.0
-        self._stop = math.inf
+        self._stop = self._stop_limit = math.inf
         self._failure: str | None = None
         self._refused: str | None = None
 
@@ -141,6 +149,7 @@ class ComponentSlave(Fmi2Slave):
     def setup_experiment(self, start_time, stop_time, tolerance):
         self._t0 = float(start_time)
         self._stop = float(stop_time) if stop_time is not None else math.inf
+        self._stop_limit = self._stop + _TIME_EPS * max(1.0, abs(self._stop))
 
     def enter_initialization_mode(self):
         self.component.enter_initialization(self._t0)
@@ -164,7 +173,7 @@ class ComponentSlave(Fmi2Slave):
         if abs(current_time - now) > _TIME_EPS * max(1.0, abs(now)):
             return self._refuse_call(f"doStep refused: it starts at t = {current_time!r} but the "
                                      f"FMU is at t = {now!r}")
-        if current_time + step_size > self._stop + _TIME_EPS * max(1.0, abs(self._stop)):
+        if current_time + step_size > self._stop_limit:
             return self._refuse_call(f"doStep refused: t + h = {current_time + step_size!r} is "
                                      f"past the stop time {self._stop!r}")
         try:
@@ -224,10 +233,12 @@ class ComponentSlave(Fmi2Slave):
 
     # ---- state ------------------------------------------------------------------------------
     def _get_fmu_state(self):
-        return (self.component.get_state(), self._t0, self._stop, self._failure, self._refused)
+        return (self.component.get_state(), self._t0, self._stop, self._stop_limit, self._failure,
+                self._refused)
 
     def _set_fmu_state(self, state):
-        component_state, self._t0, self._stop, self._failure, self._refused = state
+        (component_state, self._t0, self._stop, self._stop_limit, self._failure,
+         self._refused) = state
         self.component.set_state(component_state)
 
     @staticmethod
