@@ -204,7 +204,10 @@ def test_failing_run_recorded_and_rerun_skips_finished(scenario, fmus, cluster, 
     assert third.ran == 0 and third.skipped == 4 and len(records(out)) == 6
 
 
-def test_timeout_recorded_and_worker_survives(scenario, fmus, cluster, tmp_path):
+def test_timeout_recorded_and_worker_survives(fmus, cluster, tmp_path):
+    # the full 20 s task (20 000 steps, several seconds a run): far beyond a 0.05 s limit on any
+    # machine, yet a timed-out run stops at the first check (step 1000)
+    scenario = ROOT / "scenarios" / "rov_position_blf.toml"
     varies = ["ctrl.gamma_theta=5e4,5e5"]
     out = tmp_path / "out"
     first = run_sweep(scenario, varies, out=out, scheduler=cluster.scheduler_address,
