@@ -312,3 +312,10 @@ def test_native_host_runs_the_fmu_without_preloading_python(native_host, fmu_fil
     expected = comp.values[comp.real_offsets(np.array(outputs))]
     np.testing.assert_allclose(got, expected, rtol=0, atol=1e-12)
     assert np.abs(expected).max() > 0
+
+
+def test_check_reports_files_that_are_no_fmu(tmp_path):
+    text = tmp_path / "plant.fmu"
+    text.write_text("not a zip")
+    assert check_fmu(text) == [f"{text} is not an FMU: an FMU is a zip archive"]
+    assert check_fmu(tmp_path / "missing.fmu") == [f"no such file: {tmp_path / 'missing.fmu'}"]

@@ -1,4 +1,5 @@
-"""The ``l1fmu`` command line.
+"""l1fmu: L1 adaptive and BLF back-stepping controllers, ROV and single-link plants as FMI 2.0
+co-simulation FMUs, and a co-simulation master for them.
 
 Mistakes of the user (bad scenario, unknown names, failing runs) end in a clear message and a
 non-zero exit code, never a traceback.
@@ -126,7 +127,7 @@ def _cmd_components(args: argparse.Namespace) -> int:
 
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of the ``l1fmu`` command."""
-    parser = argparse.ArgumentParser(prog="l1fmu", description=__doc__.splitlines()[0])
+    parser = argparse.ArgumentParser(prog="l1fmu", description=" ".join(__doc__.split("\n\n")[0].split()))
     sub = parser.add_subparsers(dest="command", required=True)
 
     run = sub.add_parser("run", help="simulate a scenario file; write results.csv and metrics.json")

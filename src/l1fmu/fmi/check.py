@@ -25,6 +25,8 @@ def check_fmu(path: str | Path) -> list[str]:
     path = Path(path)
     if not path.is_file():
         return [f"no such file: {path}"]
+    if not zipfile.is_zipfile(path):
+        return [f"{path} is not an FMU: an FMU is a zip archive"]
     problems = list(validate_fmu(str(path)))
     if problems:
         return problems
