@@ -14,7 +14,7 @@ from __future__ import annotations
 import difflib
 import math
 from dataclasses import dataclass
-from typing import ClassVar, Iterator, Literal
+from typing import ClassVar, Literal
 
 import numpy as np
 
@@ -448,8 +448,3 @@ def _coerce_option(name: str, var: Variable, value: object) -> object:
         raise ParameterError(f"'{name}' expects an integer, got {value!r}")
     _check_bounds(name, var, float(value))
     return int(value)
-
-
-def iter_outputs(component: type[Component]) -> Iterator[Variable]:
-    """Output declarations of a component class, in order."""
-    return (v for v in component.VARIABLES if v.causality == "output")

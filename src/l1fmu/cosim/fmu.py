@@ -61,6 +61,11 @@ def read_ports(path: Path) -> tuple[dict[str, Port], dict[str, list[str]]]:
     L1fmuError
         If the file is not a readable FMI 2.0 co-simulation FMU.
     """
+    return _ports(_read_description(path))
+
+
+def _read_description(path: Path):
+    """The FMU's model description, checked to be FMI 2.0 co-simulation."""
     try:
         md = read_model_description(str(path))
     except Exception as exc:
@@ -68,6 +73,10 @@ def read_ports(path: Path) -> tuple[dict[str, Port], dict[str, list[str]]]:
     if md.fmiVersion != "2.0" or md.coSimulation is None:
         raise L1fmuError(f"{path} is not an FMI 2.0 co-simulation FMU "
                          f"(fmiVersion {md.fmiVersion})")
+    return md
+
+
+def _ports(md) -> tuple[dict[str, Port], dict[str, list[str]]]:
     ports: dict[str, Port] = {}
     members: dict[str, list[tuple[tuple[int, int], str]]] = {}
     for v in md.modelVariables:
@@ -96,8 +105,8 @@ class FmuSlave(Slave):
     def __init__(self, name: str, path: Path):
         self.name = name
         self.path = Path(path)
-        self.ports, self.groups = read_ports(self.path)
-        self.md = read_model_description(str(self.path))
+        self.md = _read_description(self.path)
+        self.ports, self.groups = _ports(self.md)
         self._time = 0.0
         self._log: list[str] = []
         self._unzipped: str | None = extract(str(self.path))
@@ -141,9 +150,6 @@ class FmuSlave(Slave):
         callbacks.componentEnvironment = ctypes.c_void_p(self._key)
         _install_logger_proxy(callbacks)
         return callbacks
-
-    def log_lines(self) -> list[str]:
-        return list(self._log)
 
     def _log_text(self) -> str:
         return "\n".join(f"  FMU log: {line}" for line in self._log[-20:])

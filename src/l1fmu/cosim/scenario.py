@@ -199,6 +199,14 @@ class _Validator:
         line = self._line_of(needle, after) if needle else None
         self.problems.append(Problem(f"{place} (line {line})" if line else place, message))
 
+    def known_keys(self, table: dict, place: str, known, needle: str | None = None) -> None:
+        """One problem per key of ``table`` not in ``known`` (``place``: where the table is)."""
+        for key in table:
+            if key not in known:
+                self.problem(f"{place}.{key}" if place else key,
+                             f"unknown key (known: {', '.join(known)})",
+                             needle if needle is not None else key)
+
     def _line_of(self, needle: str, after: int = 0) -> int | None:
         """First line after line ``after`` that contains ``needle`` (1-based), or None."""
         for i, line in enumerate(self.lines[after:], after + 1):
@@ -207,9 +215,7 @@ class _Validator:
         return None
 
     def run(self, data: dict[str, Any]) -> Scenario:
-        for key in data:
-            if key not in TOP_KEYS:
-                self.problem(key, f"unknown key (known: {', '.join(sorted(TOP_KEYS))})", key)
+        self.known_keys(data, "", sorted(TOP_KEYS))
         start, stop, step = self._experiment(data.get("experiment"))
         comps = self._components(data.get("components"))
         n_steps = _whole_steps(start, stop, step)
@@ -235,9 +241,7 @@ class _Validator:
         if not isinstance(exp, dict):
             self.problem("experiment", "missing [experiment] table with start, stop and step")
             return 0.0, 0.0, 0.0
-        for key in exp:
-            if key not in ("start", "stop", "step"):
-                self.problem(f"experiment.{key}", "unknown key (known: start, stop, step)", key)
+        self.known_keys(exp, "experiment", ("start", "stop", "step"))
         vals = {}
         for key, default in (("start", 0.0), ("stop", None), ("step", None)):
             value = exp.get(key, default)
@@ -271,10 +275,7 @@ class _Validator:
                 self.problem(place, "must be a table", needle)
                 self.invalid.add(name)
                 continue
-            for key in spec:
-                if key not in COMPONENT_KEYS:
-                    self.problem(f"{place}.{key}",
-                                 f"unknown key (known: {', '.join(sorted(COMPONENT_KEYS))})", needle)
+            self.known_keys(spec, place, sorted(COMPONENT_KEYS), needle)
             multiple = spec.get("step_multiple", 1)
             if isinstance(multiple, bool) or not isinstance(multiple, int) or multiple < 1:
                 self.problem(f"{place}.step_multiple",
@@ -338,9 +339,7 @@ class _Validator:
         if not isinstance(alg, dict):
             self.problem("algorithm", "must be a table")
             return "gauss-seidel", None
-        for key in alg:
-            if key not in ("kind", "order"):
-                self.problem(f"algorithm.{key}", "unknown key (known: kind, order)", key)
+        self.known_keys(alg, "algorithm", ("kind", "order"))
         kind = alg.get("kind", "gauss-seidel")
         if kind not in ALGORITHMS:
             self.problem("algorithm.kind", f"{kind!r} is not one of {', '.join(ALGORITHMS)}", "kind")
@@ -447,9 +446,7 @@ class _Validator:
             if not isinstance(ev, dict):
                 self.problem(place, "must be a table")
                 continue
-            for key in ev:
-                if key not in ("time", "variable", "action", "value"):
-                    self.problem(f"{place}.{key}", "unknown key (known: time, variable, action, value)")
+            self.known_keys(ev, place, ("time", "variable", "action", "value"), "")
             t = ev.get("time")
             if not _is_real(t) or not start <= float(t) <= stop:
                 self.problem(f"{place}.time", f"must be a time within [{start}, {stop}] s, got {t!r}")
@@ -486,9 +483,7 @@ class _Validator:
         if not isinstance(rec, dict):
             self.problem("record", "must be a table")
             return [], 1
-        for key in rec:
-            if key not in ("variables", "decimation"):
-                self.problem(f"record.{key}", "unknown key (known: variables, decimation)")
+        self.known_keys(rec, "record", ("variables", "decimation"), "")
         decimation = rec.get("decimation", 1)
         if isinstance(decimation, bool) or not isinstance(decimation, int) or decimation < 1:
             self.problem("record.decimation", f"must be a positive integer, got {decimation!r}")

@@ -101,10 +101,6 @@ class Slave(ABC):
     def close(self) -> None:
         """Terminate and free; safe to call more than once and after a failure."""
 
-    def log_lines(self) -> list[str]:
-        """The slave's own log messages so far (for error reports)."""
-        return []
-
 
 def resolve_ports(ports: dict[str, Port], groups: dict[str, list[str]], name: str) -> list[Port]:
     """Ports named by an element name (``eta[2]``) or a base name (``eta``: all elements).
