@@ -24,8 +24,9 @@ def _scaled(v: np.ndarray, radius: float) -> np.ndarray:
 
 
 @settings(max_examples=300, deadline=None)
-@given(vectors(3), vectors(3), st.floats(0.0, 1.0), st.floats(0.1, 50.0))
+@given(vectors(3), vectors(3), st.floats(0.0, 0.999), st.floats(0.1, 50.0))
 def test_identity_inside_the_inner_set(direction, y, fraction, theta_max):
+    # strictly inside: on the inner boundary itself f(θ) = 0 holds only up to rounding
     theta = _scaled(direction, fraction * theta_max / np.sqrt(1 + EPS))
     assert np.array_equal(proj(theta, y, theta_max, EPS), y)
 

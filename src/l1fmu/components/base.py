@@ -19,6 +19,7 @@ from typing import ClassVar, Literal
 import numpy as np
 
 from ..errors import ParameterError
+from .kernel import KernelFailure
 
 Causality = Literal["parameter", "input", "output"]
 Variability = Literal["fixed", "tunable", "continuous", "discrete"]
@@ -151,12 +152,23 @@ class Component:
     """Base class of every l1fmu block.
 
     Subclasses set ``type_name``, ``summary`` and ``VARIABLES`` and implement ``_initialize`` and
-    ``_step``; ``initial_feedthrough`` says whether outputs at the start time depend on the
+    ``kernel``; ``initial_feedthrough`` says whether outputs at the start time depend on the
     inputs (a controller's first command does; a plant's initial state does not). Outputs never
     depend directly on inputs between steps: they are states or values held from the last step. All Real variables live in one float64 array ``values`` (views by name through
     ``v(name)``), Integer/Boolean/String parameters in ``options``, and all internal numeric state
     (integrator states, estimates, filters, flags) in ``x``. That is the whole state: copying
-    ``values``, ``options`` and ``x`` is an exact snapshot.
+    ``values``, ``options``, ``x`` and the time is an exact snapshot. Everything else (the
+    kernel's ``p``, caches) is derived from it by ``_prepare``, at initialisation and after a
+    state is restored.
+
+    The buffers are never re-bound while the component is initialised (``values`` never at
+    all): the FMU's native data plane holds raw pointers into them, so every change is
+    written into them in place.
+
+    Subclasses implement ``_prepare`` (returns ``p``; raises ``ParameterError`` for a bad
+    parameter combination) and ``_initialize`` (sets ``x`` and the outputs at ``t0``), and set
+    ``kernel`` (the compiled step, ``kernel(t, h, values, x, p) -> status``) and
+    ``native_kernel`` (the same as a C callback).
 
     Parameters
     ----------
@@ -170,6 +182,8 @@ class Component:
     VARIABLES: ClassVar[tuple[Variable, ...]] = ()
     default_step: ClassVar[float] = 1e-3
     initial_feedthrough: ClassVar[bool] = False
+    kernel: ClassVar = None
+    native_kernel: ClassVar = None
     _layouts: ClassVar[dict[type, _Layout]] = {}
 
     def __init__(self, **parameters: object) -> None:
@@ -177,7 +191,8 @@ class Component:
         self.values = np.zeros(self._layout.n_real)
         self.options: dict[str, object] = {}
         self.x = np.zeros(0)
-        self.time = 0.0
+        self.p = np.zeros(0)
+        self.clock = np.zeros(1)
         self.initialized = False
         self._in_init = False
         self._dirty = False
@@ -192,6 +207,15 @@ class Component:
             layout = _build_layout(cls.VARIABLES)
             Component._layouts[cls] = layout
         return layout
+
+    @property
+    def time(self) -> float:
+        """Current time (s), kept in ``clock[0]`` where the native data plane advances it."""
+        return float(self.clock[0])
+
+    @time.setter
+    def time(self, value: float) -> None:
+        self.clock[0] = value
 
     # ---- description -------------------------------------------------------------------
     @classmethod
@@ -291,6 +315,7 @@ class Component:
         master propagates outputs to inputs.
         """
         self.time = float(t0)
+        self.p = self._prepare()
         self._initialize(self.time)
 
     def enter_initialization(self, t0: float) -> None:
@@ -346,33 +371,51 @@ class Component:
         self.advance(t, h)
 
     def advance(self, t: float, h: float) -> None:
-        """``step`` without ``check_step``, for callers that have checked already."""
-        self._step(float(t), float(h))
-        self.time = float(t) + float(h)
+        """``step`` without ``check_step``, for callers that have checked already.
+
+        Raises
+        ------
+        KernelFailure
+            If the kernel reports a failure (the state is then undefined).
+        """
+        t, h = float(t), float(h)
+        self._before_step(h)
+        status = self.kernel(t, h, self.values, self.x, self.p)
+        if status:
+            self._kernel_failed(status, t)
+        self.time = t + h
+
+    def _before_step(self, h: float) -> None:
+        """Bring ``p`` up to date for a step of ``h`` s (for kernels that depend on h)."""
+
+    def _kernel_failed(self, status: int, t: float) -> None:
+        raise KernelFailure(status, t)
 
     def get_state(self) -> tuple:
-        """Exact snapshot of everything that evolves: values, options, internal state, time."""
+        """Exact snapshot: values (parameters included), options, internal state, time."""
         return (self.values.copy(), dict(self.options), self.x.copy(), self.time, self.initialized)
 
     def set_state(self, state: tuple) -> None:
-        """Restore a snapshot taken by ``get_state``."""
+        """Restore a snapshot taken by ``get_state``, into this or a fresh instance of the
+        same type; derived data is prepared again from the restored parameters."""
         values, options, x, time, initialized = state
         self.values[:] = values
         self.options = dict(options)
         self.x = np.array(x, dtype=float)
         self.time = float(time)
         self.initialized = bool(initialized)
+        if self.initialized:
+            self.p = self._prepare()
 
-    def substeps(self, h: float) -> int:
-        """Number of RK4 sub-steps for a step of ``h`` s, from the ``rk4_step`` parameter."""
-        dt = float(self.values[self._layout.slices["rk4_step"]][0])
-        return max(1, math.ceil(h / dt - 1e-9))
+    def offset(self, name: str) -> int:
+        """Position of the first element of a Real variable in ``values``."""
+        return self._layout.slices[name].start
 
     # ---- to implement ---------------------------------------------------------------------
-    def _initialize(self, t0: float) -> None:
+    def _prepare(self) -> np.ndarray:
         raise NotImplementedError
 
-    def _step(self, t: float, h: float) -> None:
+    def _initialize(self, t0: float) -> None:
         raise NotImplementedError
 
 

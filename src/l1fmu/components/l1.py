@@ -59,12 +59,15 @@ import math
 
 import numpy as np
 import scipy.linalg
-from numba import njit
+from numba import carray, cfunc
 
 from ..errors import ParameterError
 from ..math.integrators import make_rk4
+from ..math.jit import jit
 from ..math.projection import proj, proj_channels
 from .base import RK4_STEP, Component, Variable
+from .kernel import (KERNEL_OPTIONS, KERNEL_SIGNATURE, STATUS_BAD_SUBSTEP,
+                     STATUS_NEEDS_PREPARATION, finite_status, substeps)
 
 _FORCE = ("N", "N", "N", "N.m", "N.m", "N.m")
 _POSE = ("m", "m", "m", "rad", "rad", "rad")
@@ -82,7 +85,7 @@ _HEADER = 8  # p = [N, m, pd, mode, Γθ, Γσ, Γω, ε, A, B, PB, k, θmax, σ
 
 
 # ---- compiled kernels ----------------------------------------------------------------------
-@njit(cache=True)
+@jit
 def _regressor(xm, mode):
     if mode == 0:
         return xm.copy()
@@ -91,7 +94,7 @@ def _regressor(xm, mode):
     return phi
 
 
-@njit(cache=True)
+@jit
 def _clamp(x, p):
     """Put estimates beyond their projection set back on its boundary, in place (θ̂_i
     radially, σ̂ and ω̂ by clipping).
@@ -123,7 +126,7 @@ def _clamp(x, p):
         x[o_om + i] = min(max(x[o_om + i], p[o_wl + i]), p[o_wu + i])
 
 
-@njit(cache=True)
+@jit
 def _rhs(t, x, u, p):
     """Continuous L1 law. ``x = [x̂ (N), θ̂ (m·pd), σ̂ (m), ω̂ (m), u_ad (m)]``,
     ``u = [x measured (N), K_g r (m), u_ad applied over the step (m)]``."""
@@ -195,7 +198,7 @@ def _rhs(t, x, u, p):
 _rk4 = make_rk4(_rhs)
 
 
-@njit(cache=True)
+@jit
 def _measure_and_reference(inp, q):
     """Measured design state and the (possibly outer-loop) reference of the L1 loop.
 
@@ -237,7 +240,7 @@ def _measure_and_reference(inp, q):
     return xm, ref
 
 
-@njit(cache=True)
+@jit
 def _write_outputs(xm, x, xt, ref, q, n_x, m, pd, out):
     """``out = [tau (m), x_hat (N), x_tilde (N), theta_hat (m·N), sigma_hat (m), omega_hat (m),
     r_inner (m)]``; θ̂_i fills the first ``pd`` columns of row ``i``; ``xt`` is x̃."""
@@ -275,7 +278,7 @@ def _write_outputs(xm, x, xt, ref, q, n_x, m, pd, out):
         k += 1
 
 
-@njit(cache=True)
+@jit
 def _reference_gain(ref, q, n_x, m):
     n = int(q[0])
     o_kg = 3 + n + m * n_x
@@ -288,7 +291,7 @@ def _reference_gain(ref, q, n_x, m):
     return rg
 
 
-@njit(cache=True)
+@jit
 def _advance(t, x, h, nsub, inp, p, q, out):
     """One communication step of the continuous law: RK4 over ``h`` then the outputs."""
     n_x, m, pd = int(p[0]), int(p[1]), int(p[2])
@@ -304,7 +307,7 @@ def _advance(t, x, h, nsub, inp, p, q, out):
     return x
 
 
-@njit(cache=True)
+@jit
 def _matched_sigma(x, mats, n_x, m, o_bp, o_sf, o_sg):
     """σ̂_m = B⁺σ̂ (the matched part the filter compensates), in place in ``x``."""
     for i in range(m):
@@ -314,7 +317,7 @@ def _matched_sigma(x, mats, n_x, m, o_bp, o_sf, o_sg):
         x[o_sg + i] = sm
 
 
-@njit(cache=True)
+@jit
 def _sample_sigma(x, xm, mats, n_x, m, o_g, o_bp, o_sf, o_sg):
     """The sampled law's update ``σ̂ = −Φ(T)⁻¹ e^{A_m T} x̃`` and its matched part, in place."""
     for r in range(n_x):
@@ -325,7 +328,7 @@ def _sample_sigma(x, xm, mats, n_x, m, o_g, o_bp, o_sf, o_sg):
     _matched_sigma(x, mats, n_x, m, o_bp, o_sf, o_sg)
 
 
-@njit(cache=True)
+@jit
 def _advance_pwc(x, inp, p, q, mats, at_end, out):
     """One sample of the piecewise-constant law (exact discretisation).
 
@@ -527,12 +530,57 @@ def _common_variables(n, n_x, x_units, sigma_unit, theta_shape, tau_unit, eta_un
     )
 
 
+# Layout of the kernel's p: a header, then the law's parameters, the controller constants and
+# (piecewise-constant law) the step matrices, each as long as the header says.
+(K_PWC, K_AT_END, K_RK4, K_IN, K_OUT, K_NPUB, K_NOUT, K_MATS_H, K_LP, K_LQ, K_LM,
+ K_HEADER) = range(12)
+
+
+@jit
+def kernel(t, h, values, x, p):
+    """One communication step of the controller (see ``kernel.py`` for the contract).
+
+    The piecewise-constant law needs matrices for the step ``h``; for another ``h`` than the
+    one they were computed for it returns ``STATUS_NEEDS_PREPARATION`` with nothing changed.
+    """
+    pwc = p[K_PWC] != 0.0
+    if pwc and p[K_MATS_H] != h:
+        return STATUS_NEEDS_PREPARATION
+    o_p = K_HEADER
+    o_q = o_p + int(p[K_LP])
+    o_m = o_q + int(p[K_LQ])
+    law, q, mats = p[o_p:o_q], p[o_q:o_m], p[o_m:o_m + int(p[K_LM])]
+    o_in = int(p[K_IN])
+    inp = values[o_in:o_in + 3 * int(q[0])]
+    out = np.empty(int(p[K_NOUT]))
+    if pwc:
+        xn = _advance_pwc(x, inp, law, q, mats, p[K_AT_END] != 0.0, out)
+    else:
+        steps = substeps(h, values[int(p[K_RK4])])
+        if steps == 0:
+            return STATUS_BAD_SUBSTEP
+        xn = _advance(t, x, h, steps, inp, law, q, out)
+    x[:] = xn
+    o_out, n_pub = int(p[K_OUT]), int(p[K_NPUB])
+    published = values[o_out:o_out + n_pub]
+    published[:] = out[:n_pub]
+    return finite_status(x, published)
+
+
+@cfunc(KERNEL_SIGNATURE, **KERNEL_OPTIONS)
+def native_kernel(t, h, values, n_values, x, n_x, p, n_p):
+    """``kernel`` as a C callback for the FMU's native data plane."""
+    return kernel(t, h, carray(values, n_values), carray(x, n_x), carray(p, n_p))
+
+
 class _L1Controller(Component):
     """Shared machinery; subclasses define ``_design``."""
 
     n = 1
     default_step = 1e-3
     initial_feedthrough = True
+    kernel = staticmethod(kernel)
+    native_kernel = native_kernel
 
     def _design(self) -> dict:
         raise NotImplementedError
@@ -588,7 +636,9 @@ class _L1Controller(Component):
                    for f in np.linspace(0.0, 1.0, points))
 
     # ---- life cycle -------------------------------------------------------------------------
-    def _pack(self, d) -> None:
+    def _prepare(self) -> np.ndarray:
+        d = self.design()
+        self._design_cache = d
         A, B = d["A"], d["B"]
         n_x, m = B.shape
         pd = n_x if self.options["regressor"] == "state" else 1
@@ -596,42 +646,42 @@ class _L1Controller(Component):
         header = [n_x, m, pd, _REGRESSORS[self.options["regressor"]],
                   self.v("gamma_theta")[0], self.v("gamma_sigma")[0], self.v("gamma_omega")[0],
                   self.v("eps")[0]]
-        sm = self.v("sigma_max")
-        self._p = np.concatenate([header, A.ravel(), B.ravel(), (d["P"] @ B).ravel(), d["k"],
-                                  self.v("theta_max"), sm, self.v("omega_min"),
-                                  self.v("omega_max")]).astype(float)
-        self._q = np.concatenate([[self.n, d["xsel"], d["task"]], d["kp"], d["K_m"].ravel(),
-                                  d["K_g"].ravel()]).astype(float)
+        law = np.concatenate([header, A.ravel(), B.ravel(), (d["P"] @ B).ravel(), d["k"],
+                              self.v("theta_max"), self.v("sigma_max"), self.v("omega_min"),
+                              self.v("omega_max")]).astype(float)
+        q = np.concatenate([[self.n, d["xsel"], d["task"]], d["kp"], d["K_m"].ravel(),
+                            d["K_g"].ravel()]).astype(float)
         sl = self._layout.slices
-        self._in_idx = np.r_[sl["eta"], sl["nu"], sl["r"]]
-        names = ["tau", "x_hat", "x_tilde", "theta_hat", "sigma_hat", "omega_hat"]
-        if "nu_ref" in sl:
-            names.append("nu_ref")
-        self._out_idx = np.concatenate([np.arange(sl[nm].start, sl[nm].stop) for nm in names])
-        self._out = np.empty(len(self._out_idx) + (0 if "nu_ref" in sl else m))
+        last = "nu_ref" if "nu_ref" in sl else "omega_hat"
+        n_pub = sl[last].stop - sl["tau"].start
+        pwc = self.options["adaptation"] == "piecewise_constant"
+        n_mats = 3 * n_x * n_x + 2 * n_x * m + 2 * m if pwc else 0
+        kp = np.concatenate([
+            [float(pwc), float(self.options["sample_timing"] == "end"), self.offset("rk4_step"),
+             self.offset("eta"), self.offset("tau"), n_pub, n_pub + (0 if "nu_ref" in sl else m),
+             math.nan, len(law), len(q), n_mats], law, q, np.zeros(n_mats)])
+        self._p = kp[K_HEADER:K_HEADER + len(law)]
+        self._q = kp[K_HEADER + len(law):K_HEADER + len(law) + len(q)]
+        self._mats = kp[K_HEADER + len(law) + len(q):]
+        return kp
 
     def _initialize(self, t0: float) -> None:
-        d = self.design()
-        self._design_cache = d
-        self._pack(d)
+        d = self._design_cache
         n_x, m, pd = self._dims
-        inp = self.values[self._in_idx]
-        xm, ref = _measure_and_reference(inp, self._q)
+        o_in = self.offset("eta")
+        xm, ref = _measure_and_reference(self.values[o_in:o_in + 3 * self.n], self._q)
         x = np.concatenate([xm, np.full(m * pd, self.v("theta0")[0]), self.v("sigma0"),
                             self.v("omega0"), np.zeros(m)])
-        self._pwc = self.options["adaptation"] == "piecewise_constant"
-        if self._pwc:
+        if self.p[K_PWC]:
             x = np.concatenate([x, d["B"] @ self.v("sigma0")])
-        self._mats_h = None
         self.x = x
-        _write_outputs(xm, self.x, self.x[:n_x] - xm, ref, self._q, n_x, m, pd, self._out)
-        self._publish()
+        out = np.empty(int(self.p[K_NOUT]))
+        _write_outputs(xm, self.x, self.x[:n_x] - xm, ref, self._q, n_x, m, pd, out)
+        o_out, n_pub = self.offset("tau"), int(self.p[K_NPUB])
+        self.values[o_out:o_out + n_pub] = out[:n_pub]
 
-    def _publish(self) -> None:
-        self.values[self._out_idx] = self._out[:len(self._out_idx)]
-
-    def _pwc_matrices(self, h: float) -> np.ndarray:
-        if self._mats_h != h:
+    def _before_step(self, h: float) -> None:
+        if self.p[K_PWC] and self.p[K_MATS_H] != h:
             d = self._design_cache
             A, B = d["A"], d["B"]
             E = scipy.linalg.expm(A * h)
@@ -639,19 +689,9 @@ class _L1Controller(Component):
             G = np.linalg.solve(Phi, E)
             w0 = self.v("omega0").copy()
             decay = np.exp(-d["k"] * w0 * h)
-            self._mats = np.concatenate([E.ravel(), Phi.ravel(), G.ravel(), B.ravel(),
-                                         np.linalg.pinv(B).ravel(), decay, w0])
-            self._mats_h = h
-        return self._mats
-
-    def _step(self, t: float, h: float) -> None:
-        inp = self.values[self._in_idx]
-        if self._pwc:
-            self.x = _advance_pwc(self.x, inp, self._p, self._q, self._pwc_matrices(h),
-                                  self.options["sample_timing"] == "end", self._out)
-        else:
-            self.x = _advance(t, self.x, h, self.substeps(h), inp, self._p, self._q, self._out)
-        self._publish()
+            self._mats[:] = np.concatenate([E.ravel(), Phi.ravel(), G.ravel(), B.ravel(),
+                                            np.linalg.pinv(B).ravel(), decay, w0])
+            self.p[K_MATS_H] = h
 
 
 class L1Controller1(_L1Controller):

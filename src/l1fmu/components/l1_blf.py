@@ -43,12 +43,15 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
+from numba import carray, cfunc
 
 from ..errors import ConstraintViolation, ParameterError
 from ..math.integrators import make_rk4
+from ..math.jit import jit
 from ..math.projection import proj, proj_scalar
 from .base import RK4_STEP, Component, Variable
+from .kernel import (KERNEL_OPTIONS, KERNEL_SIGNATURE, STATUS_BAD_SUBSTEP, STATUS_BARRIER,
+                     finite_status, substeps)
 
 _ACC = ("m/s2", "m/s2", "m/s2", "rad/s2", "rad/s2", "rad/s2")
 
@@ -60,6 +63,9 @@ _REGRESSORS = {"nu_inf": 0.0, "x_inf": 1.0, "state": 2.0}
 
 # ---- layout of the flat parameter vector p -------------------------------------------------
 P_N, P_TASK, P_REG, P_KG, P_WBAR, P_GTH, P_GSI, P_GMU, P_EPS, P_THMAX, P_KIN, P_M = range(12)
+P_RK4, P_IN, P_OUT, P_STOP = range(12, 16)
+"""The kernel's slots: offsets in values of rk4_step, of [eta, nu, r] and of the outputs from
+tau on, and stop_on_violation."""
 P_ARR = 16
 """Per-axis arrays start here, each n long, in the order of ``_ARRAYS``."""
 _ARRAYS = ("k_x", "k_v", "A_m", "K_p", "Lam", "F", "K_m", "K_g", "sig_max", "mu_lo", "mu_hi",
@@ -72,14 +78,14 @@ _OUT_VECTORS = ("tau", "e_x", "e_v", "barrier_usage_x", "barrier_usage_v", "thet
                 "position_error_coefficient")
 
 
-@njit(cache=True)
+@jit
 def _arr(p, k, i):
     """Element ``i`` of per-axis array ``k`` of ``p``."""
     n = int(p[P_N])
     return p[P_ARR + k * n + i]
 
 
-@njit(cache=True)
+@jit
 def _mv(a, v):
     """``a @ v`` for a small square matrix, without a BLAS call (which dominates at n = 6)."""
     n = v.shape[0]
@@ -92,7 +98,7 @@ def _mv(a, v):
     return out
 
 
-@njit(cache=True)
+@jit
 def _kinematics(eta, nu, J, Jinv, dJinv):
     """Fill ``J(η)``, ``J(η)⁻¹`` and ``d/dt J⁻¹`` (6x6, zyx Euler) for body velocity ``ν``.
 
@@ -146,7 +152,7 @@ def _kinematics(eta, nu, J, Jinv, dJinv):
         dJinv[2, b] = -(w0 * r1 - w1 * r0)
 
 
-@njit(cache=True)
+@jit
 def _evaluate(x, u, p, dx, out):
     """The controller at one instant: state derivative into ``dx``, outputs into ``out``.
 
@@ -305,7 +311,7 @@ def _evaluate(x, u, p, dx, out):
     return clamped
 
 
-@njit(cache=True)
+@jit
 def _rhs(t, x, u, p):
     """``ẋ`` of the controller's internal ODE (inputs ``u`` held)."""
     dx = np.empty(x.shape[0])
@@ -314,7 +320,7 @@ def _rhs(t, x, u, p):
     return dx
 
 
-@njit(cache=True)
+@jit
 def _out_size(p):
     n = int(p[P_N])
     return 13 * n + n * int(p[P_M]) + 2
@@ -323,7 +329,7 @@ def _out_size(p):
 _rk4 = make_rk4(_rhs)
 
 
-@njit(cache=True)
+@jit
 def _bounds_exceeded(out, p):
     """Whether any ``|e_x,i| ≥ Δe_x,i`` or ``|e_v,i| ≥ Δe_v,i`` (from the usage outputs)."""
     n = int(p[P_N])
@@ -333,7 +339,7 @@ def _bounds_exceeded(out, p):
     return False
 
 
-@njit(cache=True)
+@jit
 def _clip(x, p):
     """Put the estimates back into their admissible sets after an RK4 sub-step.
 
@@ -361,7 +367,7 @@ def _clip(x, p):
         x[o_mu + i] = min(_arr(p, A_MUHI, i), max(_arr(p, A_MULO, i), x[o_mu + i]))
 
 
-@njit(cache=True)
+@jit
 def advance(t, x, h, steps, u, p, out):
     """RK4 over ``[t, t + h]`` with ``u`` held, then the outputs at ``t + h`` into ``out``.
 
@@ -381,6 +387,29 @@ def advance(t, x, h, steps, u, p, out):
         x[-1] = 1.0
         out[out.shape[0] - 1] = x[-2]
     return x
+
+
+@jit
+def kernel(t, h, values, x, p):
+    """One communication step of the controller (see ``kernel.py`` for the contract)."""
+    steps = substeps(h, values[int(p[P_RK4])])
+    if steps == 0:
+        return STATUS_BAD_SUBSTEP
+    n = int(p[P_N])
+    o_in, o_out = int(p[P_IN]), int(p[P_OUT])
+    out = values[o_out:o_out + _out_size(p)]
+    before = x[x.shape[0] - 2]
+    x[:] = advance(t, x, h, steps, values[o_in:o_in + 3 * n], p, out)
+    status = finite_status(x, out)
+    if status == 0 and p[P_STOP] != 0.0 and x[x.shape[0] - 2] > before:
+        return STATUS_BARRIER
+    return status
+
+
+@cfunc(KERNEL_SIGNATURE, **KERNEL_OPTIONS)
+def native_kernel(t, h, values, n_values, x, n_x, p, n_p):
+    """``kernel`` as a C callback for the FMU's native data plane."""
+    return kernel(t, h, carray(values, n_values), carray(x, n_x), carray(p, n_p))
 
 
 def _declare(n: int, pose_unit, rate_unit, force_unit, mass_unit, defaults: dict,
@@ -481,12 +510,16 @@ class _BlfController(Component):
     kinematics = 0.0
     initial_feedthrough = True      # tau(t0) is computed from eta, nu, r at t0
 
+    kernel = staticmethod(kernel)
+    native_kernel = native_kernel
+
     def __init__(self, **parameters: object) -> None:
         super().__init__(**parameters)
         sl = self._layout.slices
         self._u_index = np.r_[sl["eta"], sl["nu"], sl["r"]]
         self._out_slice = slice(sl["tau"].start, sl["violation"].stop)
         assert self._out_slice.stop - self._out_slice.start == 13 * self.n + self.n * self.m + 2
+        assert sl["r"].stop - sl["eta"].start == 3 * self.n
 
     # ---- parameters ---------------------------------------------------------------------
     def _params(self) -> np.ndarray:
@@ -521,6 +554,8 @@ class _BlfController(Component):
                                          ("gamma_theta", "gamma_sigma", "gamma_mu"))
         p[P_EPS] = float(v("proj_eps")[0])
         p[P_THMAX] = float(v("theta_max")[0])
+        p[P_RK4], p[P_IN], p[P_OUT] = self.offset("rk4_step"), self.offset("eta"), self.offset("tau")
+        p[P_STOP] = 1.0 if self.options["stop_on_violation"] else 0.0
         for k, name in enumerate(_ARRAYS):
             p[P_ARR + k * n:P_ARR + (k + 1) * n] = arrays[name]
         return p
@@ -534,9 +569,12 @@ class _BlfController(Component):
                 "mu_lower": get["mu_lo"], "mu_upper": get["mu_hi"]}
 
     # ---- life cycle ---------------------------------------------------------------------
+    def _prepare(self) -> np.ndarray:
+        self._p = self._params()
+        return self._p
+
     def _initialize(self, t0: float) -> None:
         n, m = self.n, self.m
-        self._p = self._params()
         u = self.values[self._u_index]
         eta, nu = u[:n], u[n:2 * n]
         J = np.eye(n)
@@ -571,18 +609,14 @@ class _BlfController(Component):
                 + "; ".join(bad) + ". Reduce e_x0/dv0 (e_v(0) = k_x J^-1 e_x0 + dv0) or widen "
                 "the barriers.")
 
-    def _step(self, t: float, h: float) -> None:
-        if getattr(self, "_p", None) is None:
-            self._p = self._params()
-        out = self.values[self._out_slice]
-        before = self.x[-2]
-        self.x = advance(t, self.x, h, self.substeps(h), self.values[self._u_index], self._p, out)
-        if self.x[-2] > before and self.options["stop_on_violation"]:
-            n = self.n
-            worst = np.max(out[3 * n:5 * n])
-            raise ConstraintViolation(
-                f"{self.type_name}: barrier constraint violated at t = {t + h:.6g} s "
-                f"(max |e|/Δ = {worst:.6g})")
+    def _kernel_failed(self, status: int, t: float) -> None:
+        if status != STATUS_BARRIER:
+            super()._kernel_failed(status, t)
+        n = self.n
+        worst = np.max(self.values[self._out_slice][3 * n:5 * n])
+        raise ConstraintViolation(
+            f"{self.type_name}: barrier constraint violated in the step from t = {t:.6g} s "
+            f"(max |e|/Δ = {worst:.6g})")
 
 
 _M_NOM_MINERVA = (460.0 + 0.7 * 293.0, 460.0 + 0.7 * 302.0, 460.0 + 0.7 * 326.0,

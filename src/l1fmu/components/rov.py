@@ -42,11 +42,13 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from numba import njit
+from numba import carray, cfunc
 
 from ..math.gnc import Smtrx, euler2q
 from ..math.integrators import make_rk4
 from .base import RK4_STEP, Component, Variable
+from ..math.jit import jit
+from .kernel import KERNEL_OPTIONS, KERNEL_SIGNATURE, STATUS_BAD_SUBSTEP, finite_status, substeps
 
 GRAVITY = 9.81
 """Acceleration of gravity (m/s^2)."""
@@ -167,7 +169,7 @@ def pack_parameters(model: RovModel, added_mass_scale: float = 1.0,
     return p
 
 
-@njit(cache=True)
+@jit
 def rhs(t, x, u, p):
     """State derivative of the plant.
 
@@ -233,7 +235,7 @@ def rhs(t, x, u, p):
 _rk4 = make_rk4(rhs)
 
 
-@njit(cache=True)
+@jit
 def _outputs(x, out):
     """Write ``eta``, ``nu`` and ``eta_dot`` (18 values) of state ``x`` into ``out``."""
     q0, q1, q2, q3 = x[3], x[4], x[5], x[6]
@@ -262,7 +264,7 @@ def _outputs(x, out):
     out[17] = (sphi * wq + cphi * wr) / ctheta
 
 
-@njit(cache=True)
+@jit
 def advance(t, x, h, n, u, p, out):
     """``n`` RK4 sub-steps over ``h`` s with renormalisation, then the outputs into ``out``.
 
@@ -276,6 +278,29 @@ def advance(t, x, h, n, u, p, out):
             x[k] /= norm
     _outputs(x, out)
     return x
+
+
+# Layout of the kernel's p: offsets of rk4_step, [tau, tau_d] and [eta, nu, eta_dot] in values,
+# then the packed parameters.
+K_RK4, K_U, K_OUT, K_PACKED = 0, 1, 2, 3
+
+
+@jit
+def kernel(t, h, values, x, p):
+    """One communication step of the plant (see ``kernel.py`` for the contract)."""
+    n = substeps(h, values[int(p[K_RK4])])
+    if n == 0:
+        return STATUS_BAD_SUBSTEP
+    o_u, o_out = int(p[K_U]), int(p[K_OUT])
+    out = values[o_out:o_out + 18]
+    x[:] = advance(t, x, h, n, values[o_u:o_u + 12], p[K_PACKED:], out)
+    return finite_status(x, out)
+
+
+@cfunc(KERNEL_SIGNATURE, **KERNEL_OPTIONS)
+def native_kernel(t, h, values, n_values, x, n_x, p, n_p):
+    """``kernel`` as a C callback for the FMU's native data plane."""
+    return kernel(t, h, carray(values, n_values), carray(x, n_x), carray(p, n_p))
 
 
 class RovPlant(Component):
@@ -328,7 +353,10 @@ class RovPlant(Component):
                              "are unbounded near theta = +-90 deg)"),
     )
 
-    def _initialize(self, t0: float) -> None:
+    kernel = staticmethod(kernel)
+    native_kernel = native_kernel
+
+    def _prepare(self) -> np.ndarray:
         slices = self._layout.slices
         self._u = self.values[slices["tau"].start:slices["tau_d"].stop]
         self._out = self.values[slices["eta"].start:slices["eta_dot"].stop]
@@ -336,10 +364,12 @@ class RovPlant(Component):
         scalar = {name: float(self.v(name)[0]) for name in (
             "added_mass_scale", "linear_damping_scale", "quadratic_damping_scale",
             "net_buoyancy_scale", "buoyancy_offset", "restoring_scale", "input_gain")}
-        self._p = pack_parameters(self.model, **scalar)
+        p = np.concatenate([[self.offset("rk4_step"), self.offset("tau"), self.offset("eta")],
+                            pack_parameters(self.model, **scalar)])
+        self._p = p[K_PACKED:]
+        return p
+
+    def _initialize(self, t0: float) -> None:
         eta0 = self.v("eta0")
         self.x = np.concatenate([eta0[:3], euler2q(*eta0[3:]), self.v("nu0")])
         _outputs(self.x, self._out)
-
-    def _step(self, t: float, h: float) -> None:
-        self.x = advance(t, self.x, h, self.substeps(h), self._u, self._p, self._out)

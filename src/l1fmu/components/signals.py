@@ -9,11 +9,76 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
+from numba import carray, cfunc
 
+from ..math.jit import jit
 from .base import Component, Variable
+from .kernel import KERNEL_OPTIONS, KERNEL_SIGNATURE, finite_status
 
 GENERALISED_FORCE_UNITS = ("N", "N", "N", "N.m", "N.m", "N.m")
+
+
+@jit
+def _reference(t, count, offset, amplitude, frequency, phase, step_times, step_values, r):
+    """Write ``r(t)`` of a reference generator (see ``ReferenceGenerator``) into ``r``."""
+    j = -1
+    for k in range(count):
+        if step_times[k] <= t:
+            j = k
+    for i in range(r.shape[0]):
+        value = offset[i] + amplitude[i] * math.sin(frequency[i] * t + phase[i])
+        if j >= 0:
+            value += step_values[i, j]
+        r[i] = value
+
+
+@jit
+def _disturbance(t, amplitude, bias, amplitudes, frequencies, phases, tau_d):
+    """Write ``d(t)`` of a disturbance generator (see ``DisturbanceGenerator``) into ``tau_d``."""
+    for i in range(tau_d.shape[0]):
+        total = bias[i]
+        for k in range(amplitudes.shape[1]):
+            total += amplitudes[i, k] * math.sin(frequencies[i, k] * t + phases[i, k])
+        tau_d[i] = amplitude[0] * total
+
+
+@jit
+def reference_kernel(t, h, values, x, p):
+    """Outputs of a reference generator at ``t + h``; ``p`` = [channels, table, step_count,
+    offsets of offset, amplitude, frequency, phase, step_times, step_values, r]."""
+    n, k, count = int(p[0]), int(p[1]), int(p[2])
+    o = p[3:].astype(np.int64)
+    r = values[o[6]:o[6] + n]
+    _reference(t + h, count, values[o[0]:o[0] + n], values[o[1]:o[1] + n], values[o[2]:o[2] + n],
+               values[o[3]:o[3] + n], values[o[4]:o[4] + k],
+               values[o[5]:o[5] + n * k].reshape((n, k)), r)
+    return finite_status(r, x)
+
+
+@jit
+def disturbance_kernel(t, h, values, x, p):
+    """Outputs of a disturbance generator at ``t + h``; ``p`` = [channels, terms, offsets of
+    amplitude, bias, amplitudes, frequencies, phases, tau_d]."""
+    n, k = int(p[0]), int(p[1])
+    o = p[2:].astype(np.int64)
+    tau_d = values[o[5]:o[5] + n]
+    _disturbance(t + h, values[o[0]:o[0] + 1], values[o[1]:o[1] + n],
+                 values[o[2]:o[2] + n * k].reshape((n, k)),
+                 values[o[3]:o[3] + n * k].reshape((n, k)),
+                 values[o[4]:o[4] + n * k].reshape((n, k)), tau_d)
+    return finite_status(tau_d, x)
+
+
+@cfunc(KERNEL_SIGNATURE, **KERNEL_OPTIONS)
+def native_reference_kernel(t, h, values, n_values, x, n_x, p, n_p):
+    """``reference_kernel`` as a C callback for the FMU's native data plane."""
+    return reference_kernel(t, h, carray(values, n_values), carray(x, n_x), carray(p, n_p))
+
+
+@cfunc(KERNEL_SIGNATURE, **KERNEL_OPTIONS)
+def native_disturbance_kernel(t, h, values, n_values, x, n_x, p, n_p):
+    """``disturbance_kernel`` as a C callback for the FMU's native data plane."""
+    return disturbance_kernel(t, h, carray(values, n_values), carray(x, n_x), carray(p, n_p))
 
 
 class ReferenceGenerator(Component):
@@ -50,21 +115,20 @@ class ReferenceGenerator(Component):
             Variable("r", "output", "", 0.0, (n,), description="Reference per channel"),
         )
 
-    def _initialize(self, t0: float) -> None:
+    kernel = staticmethod(reference_kernel)
+    native_kernel = native_reference_kernel
+
+    def _prepare(self) -> np.ndarray:
         count = int(self.options["step_count"])
         times = self.v("step_times")[:count]
         if np.any(np.diff(times) < 0):
             raise ValueError("step_times must be ascending")
-        self._views = tuple(self.v(name) for name in
-                            ("offset", "amplitude", "frequency", "phase", "step_times",
-                             "step_values", "r"))
-        self._evaluate(t0)
+        return np.array([self.channels, self.table, count, *(self.offset(name) for name in (
+            "offset", "amplitude", "frequency", "phase", "step_times", "step_values", "r"))],
+            dtype=float)
 
-    def _step(self, t: float, h: float) -> None:
-        self._evaluate(t + h)
-
-    def _evaluate(self, t: float) -> None:
-        _reference(t, int(self.options["step_count"]), *self._views)
+    def _initialize(self, t0: float) -> None:
+        reference_kernel(t0, 0.0, self.values, self.x, self.p)
 
 
 class DisturbanceGenerator(Component):
@@ -101,40 +165,15 @@ class DisturbanceGenerator(Component):
                      description="Disturbance force/torque per channel (N or N m)"),
         )
 
+    kernel = staticmethod(disturbance_kernel)
+    native_kernel = native_disturbance_kernel
+
+    def _prepare(self) -> np.ndarray:
+        return np.array([self.channels, self.terms, *(self.offset(name) for name in (
+            "amplitude", "bias", "amplitudes", "frequencies", "phases", "tau_d"))], dtype=float)
+
     def _initialize(self, t0: float) -> None:
-        self._views = tuple(self.v(name) for name in
-                            ("amplitude", "bias", "amplitudes", "frequencies", "phases", "tau_d"))
-        self._evaluate(t0)
-
-    def _step(self, t: float, h: float) -> None:
-        self._evaluate(t + h)
-
-    def _evaluate(self, t: float) -> None:
-        _disturbance(t, *self._views)
-
-
-@njit(cache=True)
-def _reference(t, count, offset, amplitude, frequency, phase, step_times, step_values, r):
-    """Write ``r(t)`` of a reference generator (see ``ReferenceGenerator``) into ``r``."""
-    j = -1
-    for k in range(count):
-        if step_times[k] <= t:
-            j = k
-    for i in range(r.shape[0]):
-        value = offset[i] + amplitude[i] * math.sin(frequency[i] * t + phase[i])
-        if j >= 0:
-            value += step_values[i, j]
-        r[i] = value
-
-
-@njit(cache=True)
-def _disturbance(t, amplitude, bias, amplitudes, frequencies, phases, tau_d):
-    """Write ``d(t)`` of a disturbance generator (see ``DisturbanceGenerator``) into ``tau_d``."""
-    for i in range(tau_d.shape[0]):
-        total = bias[i]
-        for k in range(amplitudes.shape[1]):
-            total += amplitudes[i, k] * math.sin(frequencies[i, k] * t + phases[i, k])
-        tau_d[i] = amplitude[0] * total
+        disturbance_kernel(t0, 0.0, self.values, self.x, self.p)
 
 
 def _variant(base: type[Component], name: str, channels: int, size: int) -> type[Component]:

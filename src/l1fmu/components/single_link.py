@@ -18,16 +18,18 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from numba import njit
+from numba import carray, cfunc
 
 from ..math.integrators import make_rk4
+from ..math.jit import jit
 from .base import RK4_STEP, Component, Variable
+from .kernel import KERNEL_OPTIONS, KERNEL_SIGNATURE, STATUS_BAD_SUBSTEP, finite_status, substeps
 
 _TIME_VARYING, _CONSTANT = 0.0, 1.0
 _MODES = {"time_varying": _TIME_VARYING, "constant": _CONSTANT}
 
 
-@njit(cache=True)
+@jit
 def _uncertainty(t, phi, p):
     """True ``(θ1, θ2, σ)`` at time ``t`` and angle ``phi``; ``p`` as built by ``_params``."""
     if p[0] == _CONSTANT:
@@ -38,7 +40,7 @@ def _uncertainty(t, phi, p):
     return theta1, theta2, sigma
 
 
-@njit(cache=True)
+@jit
 def _rhs(t, x, u, p):
     """``ẋ`` for ``x = [φ, φ̇]``, ``u = [τ, τ_d]``, ``p = [mode, ω, θ_c1, θ_c2, σ_c]``."""
     theta1, theta2, sigma = _uncertainty(t, x[0], p)
@@ -49,7 +51,7 @@ def _rhs(t, x, u, p):
     return dx
 
 
-@njit(cache=True)
+@jit
 def _outputs(t, x, p):
     """Outputs ``[φ, φ̇, θ1, θ2, σ]`` at time ``t``."""
     theta1, theta2, sigma = _uncertainty(t, x[0], p)
@@ -57,6 +59,32 @@ def _outputs(t, x, p):
 
 
 _rk4 = make_rk4(_rhs)
+
+# Layout of the kernel's p: the uncertainty mode, then the offsets in values of omega,
+# theta_const, sigma_const, rk4_step, [tau, tau_d] and [eta, nu, theta_true, sigma_true].
+K_MODE, K_OMEGA, K_THETA, K_SIGMA, K_RK4, K_U, K_Y = range(7)
+
+
+@jit
+def kernel(t, h, values, x, p):
+    """One communication step of the plant (see ``kernel.py`` for the contract); the tunable
+    ω, θ and σ are read from ``values`` at every step."""
+    n = substeps(h, values[int(p[K_RK4])])
+    if n == 0:
+        return STATUS_BAD_SUBSTEP
+    o_theta, o_u, o_y = int(p[K_THETA]), int(p[K_U]), int(p[K_Y])
+    q = np.array([p[K_MODE], values[int(p[K_OMEGA])], values[o_theta], values[o_theta + 1],
+                  values[int(p[K_SIGMA])]])
+    x[:] = _rk4(t, x, h, n, values[o_u:o_u + 2], q)
+    y = values[o_y:o_y + 5]
+    y[:] = _outputs(t + h, x, q)
+    return finite_status(x, y)
+
+
+@cfunc(KERNEL_SIGNATURE, **KERNEL_OPTIONS)
+def native_kernel(t, h, values, n_values, x, n_x, p, n_p):
+    """``kernel`` as a C callback for the FMU's native data plane."""
+    return kernel(t, h, carray(values, n_values), carray(x, n_x), carray(p, n_p))
 
 
 class SingleLinkPlant(Component):
@@ -97,21 +125,16 @@ class SingleLinkPlant(Component):
                  description="True σ at the output time"),
     )
 
-    def __init__(self, **parameters: object) -> None:
-        super().__init__(**parameters)
-        sl = self._layout.slices
-        self._p_index = np.r_[sl["omega"], sl["theta_const"], sl["sigma_const"]]
-        self._u_index = np.r_[sl["tau"], sl["tau_d"]]
-        self._y_index = np.r_[sl["eta"], sl["nu"], sl["theta_true"], sl["sigma_true"]]
+    kernel = staticmethod(kernel)
+    native_kernel = native_kernel
 
-    def _params(self) -> np.ndarray:
-        return np.concatenate(((_MODES[self.options["uncertainty"]],), self.values[self._p_index]))
+    def _prepare(self) -> np.ndarray:
+        return np.array([_MODES[self.options["uncertainty"]], *(self.offset(name) for name in (
+            "omega", "theta_const", "sigma_const", "rk4_step", "tau", "eta"))], dtype=float)
 
     def _initialize(self, t0: float) -> None:
         self.x = np.array([self.v("phi0")[0], self.v("phi_dot0")[0]])
-        self.values[self._y_index] = _outputs(t0, self.x, self._params())
-
-    def _step(self, t: float, h: float) -> None:
-        p = self._params()
-        self.x = _rk4(t, self.x, h, self.substeps(h), self.values[self._u_index], p)
-        self.values[self._y_index] = _outputs(t + h, self.x, p)
+        q = np.array([self.p[K_MODE], self.v("omega")[0], *self.v("theta_const"),
+                      self.v("sigma_const")[0]])
+        o_y = int(self.p[K_Y])
+        self.values[o_y:o_y + 5] = _outputs(t0, self.x, q)

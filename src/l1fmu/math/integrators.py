@@ -25,7 +25,7 @@ def make_rk4(rhs):
         ``step(t, x, h, n, u, p)``: the state after ``n`` equal sub-steps covering ``h`` seconds.
     """
 
-    @njit
+    @njit(error_model="numpy")
     def step(t, x, h, n, u, p):
         dt = h / n
         for i in range(n):

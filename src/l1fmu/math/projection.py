@@ -9,10 +9,10 @@ With ``f(θ) = ((ε + 1) θᵀθ − θ_max²) / (ε θ_max²)`` the set ``f ≤
 from __future__ import annotations
 
 import numpy as np
-from numba import njit
+from .jit import jit
 
 
-@njit(cache=True)
+@jit
 def proj(theta, y, theta_max, eps):
     """Projection of the update direction ``y`` for the estimate ``theta`` (vectors).
 
@@ -40,7 +40,7 @@ def proj(theta, y, theta_max, eps):
     return y.copy()
 
 
-@njit(cache=True)
+@jit
 def proj_scalar(theta, y, centre, half_width, eps):
     """Projection of a scalar update onto the interval ``centre ± half_width``."""
     d = theta - centre
@@ -51,7 +51,7 @@ def proj_scalar(theta, y, centre, half_width, eps):
     return y
 
 
-@njit(cache=True)
+@jit
 def proj_channels(theta, y, lower, upper, eps):
     """Element-wise interval projection: channel ``i`` is kept in ``[lower[i], upper[i]]``.
 
