@@ -211,7 +211,16 @@ def _log_capture():
     return callbacks, lines
 
 
-def test_bad_calls_are_refused_with_a_log_message_and_the_process_survives(fmu_file):
+def _refused(call, *args) -> None:
+    """``call(*args)`` returns fmi2Error (not Discard, not Fatal)."""
+    with pytest.raises(FMICallException) as info:
+        call(*args)
+    assert info.value.status == 3, f"status {info.value.status}, expected fmi2Error"
+
+
+@pytest.mark.parametrize("plane", ["native", "python"])
+def test_bad_calls_return_error_with_a_log_message_and_change_nothing(fmu_file, monkeypatch, plane):
+    monkeypatch.setenv("L1FMU_DATA_PLANE", plane)
     path = fmu_file("rov")
     md = read_model_description(str(path))
     unzipped = extract(str(path))
@@ -219,31 +228,33 @@ def test_bad_calls_are_refused_with_a_log_message_and_the_process_survives(fmu_f
     fmu = FMU2Slave(guid=md.guid, unzipDirectory=unzipped,
                     modelIdentifier=md.coSimulation.modelIdentifier, instanceName="bad")
     fmu.instantiate(callbacks=callbacks, loggingOn=True)
-    tau1 = components.get("rov").resolve("tau[1]")[0].value_reference
-    mass_scale = components.get("rov").resolve("added_mass_scale")[0].value_reference
-    eta1 = components.get("rov").resolve("eta[1]")[0].value_reference
+    rov = components.get("rov")
+    tau1, mass_scale, eta1, pset = (rov.resolve(n)[0].value_reference for n in (
+        "tau[1]", "added_mass_scale", "eta[1]", "parameter_set"))
     try:
+        _refused(fmu.setReal, [mass_scale], [-5.0])
+        assert "added_mass_scale = -5.0 refused: outside its range [0.0, inf]" in lines[-1]
+        _refused(fmu.setString, [pset], ["nosuchset"])
+        assert "not one of minerva" in lines[-1]
+        assert fmu.getReal([mass_scale]) == [1.0] and fmu.getString([pset]) == [b"minerva"]
         fmu.setupExperiment(startTime=0.0, stopTime=0.01)
         fmu.enterInitializationMode()
         fmu.exitInitializationMode()
         for h, needle in ((0.0, "must be positive"), (-1e-3, "must be positive"),
                           (0.02, "past the stop time")):
-            with pytest.raises(FMICallException):
-                fmu.doStep(0.0, h)
+            _refused(fmu.doStep, 0.0, h)
             assert needle in lines[-1]
+        _refused(fmu.doStep, 0.5, 1e-3)
+        assert "FMU is at t = 0.0" in lines[-1]
         fmu.setReal([tau1], [float("nan")])
-        with pytest.raises(FMICallException):
-            fmu.doStep(0.0, 1e-3)
+        _refused(fmu.doStep, 0.0, 1e-3)
         assert "tau[1]" in lines[-1] and "not finite" in lines[-1]
         fmu.setReal([tau1], [10.0])
-        fmu.setReal([mass_scale], [2.0])
+        _refused(fmu.setReal, [mass_scale], [2.0])
         assert "fixed parameters" in lines[-1]
-        with pytest.raises(FMICallException):
-            fmu.doStep(0.0, 1e-3)
-        fmu.setReal([eta1], [5.0])
+        _refused(fmu.setReal, [eta1], [5.0])
         assert "outputs cannot be set" in lines[-1]
-        with pytest.raises(FMICallException):
-            fmu.doStep(0.0, 1e-3)
+        assert fmu.getReal([mass_scale, eta1]) == [1.0, 0.0], "refused calls change nothing"
         fmu.doStep(0.0, 1e-3)
         assert fmu.getReal([eta1])[0] > 0.0, "a valid step after refused calls works"
     finally:

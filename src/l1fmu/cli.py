@@ -68,9 +68,8 @@ def _cmd_run(args: argparse.Namespace) -> int:
 def _cmd_export(args: argparse.Namespace) -> int:
     from .fmi.export import export
 
-    for fmu in export(args.names or None, Path(args.out), native=not args.no_native):
-        loader = "" if fmu.native else "  (no native-host loader)"
-        print(f"{fmu.path}  {fmu.guid}{loader}")
+    for fmu in export(args.names or None, Path(args.out)):
+        print(f"{fmu.path}  {fmu.guid}")
     return 0
 
 
@@ -142,8 +141,6 @@ def build_parser() -> argparse.ArgumentParser:
     exp = sub.add_parser("export", help="build FMI 2.0 co-simulation FMUs of the components")
     exp.add_argument("names", nargs="*", help="component types (default: all; see `l1fmu components`)")
     exp.add_argument("--out", default="fmus", help="destination folder (default: fmus)")
-    exp.add_argument("--no-native", action="store_true",
-                     help="skip the loader that lets native (non-Python) hosts run the FMUs")
     exp.set_defaults(func=_cmd_export)
 
     chk = sub.add_parser("check", help="run conformance checks on FMU files (any FMI 2.0 FMU)")

@@ -405,6 +405,7 @@ class Component:
         self.time = float(time)
         self.initialized = bool(initialized)
         if self.initialized:
+            self._in_init = self._dirty = False
             self.p = self._prepare()
 
     def offset(self, name: str) -> int:

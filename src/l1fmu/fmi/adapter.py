@@ -1,28 +1,30 @@
 """The one generic adapter from an l1fmu component to pythonfmu's ``Fmi2Slave``.
 
 Every FMU that ``l1fmu export`` builds contains a two-line module that subclasses
-``ComponentSlave`` and names its component type; everything else is here. Values move
-between the FMI calls and the component's arrays in one vectorised operation per call.
+``ComponentSlave`` and names its component type; everything else is here. The FMU's binary is
+l1fmu's native layer (``native/layer.c``), which forwards the control plane to pythonfmu and so
+to this class, and serves the data plane (fmi2SetReal of inputs, fmi2GetReal, fmi2DoStep)
+itself through the ``Plane`` this class registers: the component's buffers and its compiled
+kernel. Every refusal and its message are made here; the layer only reports a failing kernel.
 
-pythonfmu turns any escaping Python exception into fmi2Fatal, and it cannot return fmi2Error
-at all. So nothing escapes: a failing call is logged through the FMI logger with status Error
-and the FMU enters a failed state in which every ``fmi2DoStep`` returns fmi2Discard (the only
-non-OK status pythonfmu lets Python return) and logs the cause again. Such failures are a
-failing initialisation (e.g. a controller started outside its bounds) and an exception or a
-non-finite output inside a step.
+Statuses: nothing escapes to pythonfmu (it would return fmi2Fatal). A call that fails or is
+refused is logged through the FMI logger with status Error and returns fmi2Error: the layer
+reads the control block's error flag, since pythonfmu itself can only return OK or Discard.
 
-Refused calls change nothing and are logged with status Error: a step with h ≤ 0 or not
-finite, starting elsewhere than the current time, ending past the stop time, or with a
-non-finite input returns fmi2Discard at once; setting an output, or a fixed parameter after
-initialisation, is ignored (pythonfmu setters cannot return a status) and the next
-``fmi2DoStep`` returns fmi2Discard.
+* Refused, nothing changed: a step with h ≤ 0 or not finite, from another time than the
+  FMU's, past the stop time, or with a non-finite input; setting an output, a fixed parameter
+  after initialisation, a value outside the variable's declared min/max, a String outside its
+  choices; a state of another FMU.
+* Failed, every later doStep refused: a failing initialisation (e.g. a controller started
+  outside its bounds) and a kernel failure or non-finite output inside a step.
+
+Every message passes through ``fmi_text``: pythonfmu hands it to the logger as a printf
+format, so a ``%`` in a user's string must not reach it unescaped.
 """
 
 from __future__ import annotations
 
-import ctypes
 import math
-import os
 import pickle
 from typing import ClassVar
 
@@ -31,12 +33,19 @@ from pythonfmu import Fmi2Slave
 from pythonfmu.enums import Fmi2Status
 
 from .. import components
+from ..components.kernel import MESSAGES
 from ..errors import ParameterError
 from .model_description import LOG_CATEGORIES, interface_guid, model_description
+from .native import CTL_ERROR, CTL_FAST, CTL_KERNEL_STATUS, CTL_STOP_LIMIT, CTL_TIME, Registration
 
-PYLOAD_LIBRARY = "libl1fmu_pyload.so"
 _TIME_EPS = 1e-9
+_STATE_MAGIC = b"l1fmu-state-1\n"
 _HELD_NAMESPACES: list[dict] = []
+
+
+def fmi_text(message: str) -> str:
+    """``message`` as an FMI 2.0 log format that prints it verbatim (every ``%`` doubled)."""
+    return message.replace("%", "%%")
 
 
 def hold_namespace(namespace: dict) -> None:
@@ -50,28 +59,6 @@ def hold_namespace(namespace: dict) -> None:
     release is balanced before it happens.
     """
     _HELD_NAMESPACES.append(namespace)
-
-
-def _arm_exit_fix() -> None:
-    """Arm the loader's workaround for pythonfmu's double release at process exit.
-
-    pythonfmu 0.7.0 releases its interpreter state twice when the process exits (a static
-    destructor and a fini-array finalizer), which corrupts the heap: hosts then abort at exit
-    ("corrupted double-linked list"), native and Python hosts alike. The loader's handler runs
-    the finalizer once, early, so that the later calls find nothing left to release.
-    """
-    try:
-        lib = ctypes.CDLL(PYLOAD_LIBRARY, mode=os.RTLD_NOLOAD)
-    except OSError:
-        return
-    lib.l1fmu_arm_exit_fix()
-
-
-def _as_slice(offsets: np.ndarray) -> np.ndarray | slice:
-    """A contiguous run of offsets as a slice (a view, no copy), else the offsets."""
-    if len(offsets) and np.array_equal(offsets, np.arange(offsets[0], offsets[0] + len(offsets))):
-        return slice(int(offsets[0]), int(offsets[0]) + len(offsets))
-    return offsets
 
 
 class ComponentSlave(Fmi2Slave):
@@ -89,7 +76,6 @@ class ComponentSlave(Fmi2Slave):
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
-        _arm_exit_fix()
         cls = components.get(self.component_type)
         self.modelName = type(self).__name__
         self.guid = interface_guid(self.modelName, cls)
@@ -106,52 +92,91 @@ class ComponentSlave(Fmi2Slave):
         self._fixed = frozenset(s.value_reference for s in scalars
                                 if s.variable.causality == "parameter"
                                 and s.variable.variability == "fixed")
-        self._output_offsets = _as_slice(np.array(
-            [s.offset for s in scalars if s.variable.causality == "output" and s.offset >= 0],
-            dtype=np.intp))
+        self._bounded = {s.value_reference: s.variable for s in scalars if s.variable.type == "Real"
+                         and (s.variable.min is not None or s.variable.max is not None)}
+        inputs = [s for s in scalars if s.variable.causality == "input" and s.offset >= 0]
+        outputs = np.array([s.offset for s in scalars
+                            if s.variable.causality == "output" and s.offset >= 0], dtype=np.int64)
+        self._output_offsets = outputs
+        settable = np.full(len(scalars), -1, dtype=np.int64)
+        for s in inputs:
+            if s.value_reference not in self._bounded:
+                settable[s.value_reference] = s.offset
+        self._plane = Registration(self.resources, self.modelName, self._offsets, settable,
+                                   np.array([s.offset for s in inputs], dtype=np.int64), outputs,
+                                   MESSAGES)
+        self._ctl = self._plane.ctl
+        self.component.clock = self._ctl[CTL_TIME:CTL_TIME + 1]
         self._positions: dict[tuple, np.ndarray] = {}
         self._t0 = 0.0
-        self._stop = self._stop_limit = math.inf
+        self._stop = math.inf
         self._failure: str | None = None
-        self._refused: str | None = None
 
     # ---- description -------------------------------------------------------------------
     def to_xml(self, model_options=None):
         """The modelDescription element (l1fmu's own, see ``model_description``)."""
         return model_description(type(self.component), self.modelName)
 
-    # ---- failures -------------------------------------------------------------------------
+    # ---- statuses ---------------------------------------------------------------------------
+    def _log_error(self, message: str) -> None:
+        """Log ``message`` with status Error; the current FMI call returns fmi2Error."""
+        self._ctl[CTL_ERROR] = 1.0
+        self.log(fmi_text(message), status=Fmi2Status.error, category="logStatusError")
+
     def _fail(self, message: str) -> None:
+        """Enter the failed state: the data plane stops, every later doStep is refused."""
         if self._failure is None:
             self._failure = message
-        self.log(message, status=Fmi2Status.error, category="logStatusError")
+        self._ctl[CTL_FAST] = 0.0
+        self._log_error(message)
 
     def _refuse_call(self, message: str) -> bool:
-        self.log(message, status=Fmi2Status.error, category="logStatusError")
+        self._log_error(message)
         return False
 
-    def _refuse_set(self, vrs) -> bool:
-        """Whether ``vrs`` include an output, or a fixed parameter after initialisation (logged)."""
-        if self._outputs.isdisjoint(vrs) and not (self.component.initialized
-                                                   and not self._fixed.isdisjoint(vrs)):
-            return False
+    def _failed(self) -> str | None:
+        """Why the FMU failed, also when its kernel failed in the native layer."""
+        status = int(self._ctl[CTL_KERNEL_STATUS])
+        if self._failure is None and status:
+            self._failure = f"a step failed: {MESSAGES.get(status, f'kernel status {status}')}"
+        return self._failure
+
+    def _activate(self) -> None:
+        """Hand the data plane to the native layer (after initialisation or a state restore)."""
+        comp = self.component
+        self._plane.register(comp.values, comp.x, comp.p, type(comp).native_kernel)
+        self._ctl[CTL_FAST] = 1.0 if self._failed() is None else 0.0
+
+    def _refuse_set(self, vrs, values=None) -> bool:
+        """Whether setting ``vrs`` (to ``values``) is refused; refusals are logged."""
         outputs = [self._names[vr] for vr in vrs if vr in self._outputs]
         if outputs:
-            self._refused = f"setting {', '.join(outputs)} refused: outputs cannot be set"
-        else:
+            return not self._refuse_call(f"setting {', '.join(outputs)} refused: outputs cannot "
+                                         "be set")
+        if self.component.initialized:
             fixed = [self._names[vr] for vr in vrs if vr in self._fixed]
-            self._refused = (f"setting {', '.join(fixed)} refused: fixed parameters cannot change "
-                             "after initialisation")
-        self.log(self._refused, status=Fmi2Status.error, category="logStatusError")
-        return True
+            if fixed:
+                return not self._refuse_call(f"setting {', '.join(fixed)} refused: fixed "
+                                             "parameters cannot change after initialisation")
+        if values is not None and self._bounded:
+            for vr, value in zip(vrs, values):
+                var = self._bounded.get(vr)
+                if var is not None and ((var.min is not None and value < var.min)
+                                        or (var.max is not None and value > var.max)):
+                    return not self._refuse_call(
+                        f"setting {self._names[vr]} = {value!r} refused: outside its range "
+                        f"[{var.min if var.min is not None else '-inf'}, "
+                        f"{var.max if var.max is not None else 'inf'}]")
+        return False
 
     # ---- life cycle -------------------------------------------------------------------------
     def setup_experiment(self, start_time, stop_time, tolerance):
         self._t0 = float(start_time)
         self._stop = float(stop_time) if stop_time is not None else math.inf
-        self._stop_limit = self._stop + _TIME_EPS * max(1.0, abs(self._stop))
+        self._ctl[CTL_STOP_LIMIT] = self._stop + _TIME_EPS * max(1.0, abs(self._stop))
 
     def enter_initialization_mode(self):
+        self._ctl[CTL_FAST] = 0.0
         self.component.enter_initialization(self._t0)
 
     def exit_initialization_mode(self):
@@ -159,21 +184,19 @@ class ComponentSlave(Fmi2Slave):
             self.component.exit_initialization()
         except Exception as exc:
             self._fail(f"initialisation failed: {type(exc).__name__}: {exc}")
+            return
+        self._activate()
 
     def do_step(self, current_time, step_size):
-        if self._failure is not None:
-            self.log(f"doStep at t = {current_time} refused: the FMU failed earlier: "
-                     f"{self._failure}", status=Fmi2Status.discard, category="logStatusDiscard")
-            return False
-        if self._refused is not None:
-            message, self._refused = self._refused, None
-            return self._refuse_call(f"doStep at t = {current_time!r} refused after an earlier "
-                                     f"refused call: {message}")
+        failure = self._failed()
+        if failure is not None:
+            return self._refuse_call(f"doStep at t = {current_time!r} refused: the FMU failed "
+                                     f"earlier: {failure}")
         now = self.component.time
         if abs(current_time - now) > _TIME_EPS * max(1.0, abs(now)):
             return self._refuse_call(f"doStep refused: it starts at t = {current_time!r} but the "
                                      f"FMU is at t = {now!r}")
-        if current_time + step_size > self._stop_limit:
+        if current_time + step_size > self._ctl[CTL_STOP_LIMIT]:
             return self._refuse_call(f"doStep refused: t + h = {current_time + step_size!r} is "
                                      f"past the stop time {self._stop!r}")
         try:
@@ -213,7 +236,7 @@ class ComponentSlave(Fmi2Slave):
             return [math.nan] * len(vrs)
 
     def set_real(self, vrs, values):
-        if not self._refuse_set(vrs):
+        if not self._refuse_set(vrs, values):
             self.component.set_values(self._positions_of(vrs), values)
 
     def _get_options(self, vrs):
@@ -226,25 +249,48 @@ class ComponentSlave(Fmi2Slave):
             try:
                 self.component.set_parameter(self._option_of[vr].name, value)
             except (ParameterError, KeyError) as exc:
-                self._fail(f"setting {self._names[vr]} refused: {exc}")
+                self._refuse_call(f"setting {self._names[vr]} refused: {exc}")
 
     get_integer = get_boolean = get_string = _get_options
     set_integer = set_boolean = set_string = _set_options
 
     # ---- state ------------------------------------------------------------------------------
     def _get_fmu_state(self):
-        return (self.component.get_state(), self._t0, self._stop, self._stop_limit, self._failure,
-                self._refused)
+        return (self.guid, pickle.dumps((self.component.get_state(), self._t0, self._stop,
+                                         self._ctl[CTL_STOP_LIMIT], self._failed()),
+                                        protocol=pickle.HIGHEST_PROTOCOL))
 
     def _set_fmu_state(self, state):
-        (component_state, self._t0, self._stop, self._stop_limit, self._failure,
-         self._refused) = state
-        self.component.set_state(component_state)
+        guid, payload = state if isinstance(state, tuple) and len(state) == 2 else (None, None)
+        if guid != self.guid:
+            self._refuse_call("setFMUstate refused: the state was not saved by this FMU "
+                              f"({self.modelName}, interface {self.guid})"
+                              + (f" but by one with interface {guid}" if guid else ""))
+            return
+        component_state, t0, stop, stop_limit, failure = pickle.loads(payload)
+        try:
+            self.component.set_state(component_state)
+        except Exception as exc:
+            self._fail(f"setFMUstate failed: {type(exc).__name__}: {exc}")
+            return
+        self._t0, self._stop, self._failure = t0, stop, failure
+        self._ctl[CTL_STOP_LIMIT] = stop_limit
+        self._ctl[CTL_KERNEL_STATUS] = 0.0
+        if self.component.initialized:
+            self._activate()
+        else:
+            self._ctl[CTL_FAST] = 0.0
 
     @staticmethod
     def _fmu_state_to_bytes(state) -> bytes:
-        return pickle.dumps(state, protocol=pickle.HIGHEST_PROTOCOL)
+        guid, payload = state
+        return _STATE_MAGIC + guid.encode() + b"\n" + payload
 
     @staticmethod
     def _fmu_state_from_bytes(data: bytes):
-        return pickle.loads(data)
+        """The (guid, payload) of a serialized state; anything else gives a state that
+        ``_set_fmu_state`` refuses (nothing is unpickled before its GUID matches)."""
+        if not data.startswith(_STATE_MAGIC) or b"\n" not in data[len(_STATE_MAGIC):]:
+            return (None, None)
+        guid, payload = data[len(_STATE_MAGIC):].split(b"\n", 1)
+        return (guid.decode(errors="replace"), payload)

@@ -6,9 +6,12 @@ identifier are unique per FMU and any set of them loads in one process), then po
 
 * ``modelDescription.xml`` is replaced by l1fmu's own (units, output dependencies,
   InitialUnknowns, DefaultExperiment, a GUID derived from the interface);
-* for native hosts, a small loader library (``libl1fmu_pyload.so``, compiled from ``pyload.c``
-  against this environment's libpython) is added next to the binary and made a DT_NEEDED entry
-  of it with runpath ``$ORIGIN`` (patchelf): see the README, "How the FMUs find Python";
+* the binary ``binaries/linux64/<id>.so`` is l1fmu's native layer (``native/layer.c``,
+  compiled once per export against this environment's libpython); pythonfmu's library goes
+  beside it as ``l1fmu_pythonfmu.so``, and pythonfmu's other platforms (win64) are left out,
+  since the FMU's Python side runs only where it was exported;
+* every compiled kernel is compiled and cached before the FMUs are written, so that the
+  first instantiation does not compile;
 * ``documentation/`` gets an index and ``externalDependencies.txt``;
 * the archive is written deterministically (sorted entries, fixed timestamps), so the same
   source and environment give the same FMU file.
@@ -21,19 +24,18 @@ from __future__ import annotations
 
 import html
 import importlib.metadata
-import shutil
-import subprocess
 import sys
 import sysconfig
 import tempfile
+import time
 import zipfile
 from dataclasses import dataclass
 from pathlib import Path
 
 from .. import __version__, components
 from ..errors import L1fmuError
-from .adapter import PYLOAD_LIBRARY
 from .model_description import interface_guid, model_description_xml
+from .native import WRAPPED_LIBRARY, BuildError, build_layer
 
 PREFIX = "l1fmu_"
 _ZIP_DATE = (1980, 1, 1, 0, 0, 0)
@@ -47,7 +49,6 @@ class ExportedFmu:
     component_type: str
     path: Path
     guid: str
-    native: bool
 
 
 def model_identifier(component_type: str) -> str:
@@ -60,8 +61,7 @@ def fmu_path(component_type: str, folder: Path) -> Path:
     return Path(folder) / f"{model_identifier(component_type)}.fmu"
 
 
-def export(names: list[str] | None = None, out: Path = Path("fmus"),
-           native: bool = True) -> list[ExportedFmu]:
+def export(names: list[str] | None = None, out: Path = Path("fmus")) -> list[ExportedFmu]:
     """Build FMUs of the named component types (default: all).
 
     Parameters
@@ -70,16 +70,14 @@ def export(names: list[str] | None = None, out: Path = Path("fmus"),
         Component types (see ``l1fmu components``).
     out : path
         Destination folder, created if needed.
-    native : bool
-        Add the loader that lets native (non-Python) hosts run the FMU. Needs a C compiler,
-        Python's headers, a shared libpython and patchelf; without them the FMUs still run in
-        Python hosts (fmpy, libcosimpy) and a warning says why native loading is missing.
 
     Raises
     ------
     L1fmuError
-        For an unknown component type or a failed build.
+        For an unknown component type, or a failed build (the native layer needs a C
+        compiler, Python's headers and a shared libpython).
     """
+    from fmpy import __file__ as fmpy_init
     from pythonfmu import FmuBuilder
 
     names = list(names) if names else components.names()
@@ -92,7 +90,11 @@ def export(names: list[str] | None = None, out: Path = Path("fmus"),
     results = []
     with tempfile.TemporaryDirectory(prefix="l1fmu_export_") as tmp:
         tmp = Path(tmp)
-        loader = _build_loader(tmp) if native else None
+        try:
+            layer = build_layer(tmp / "layer.so", Path(fmpy_init).parent / "c-code")
+        except BuildError as exc:
+            raise L1fmuError(f"cannot export FMUs: {exc}") from None
+        _compile_kernels(names)
         for name in names:
             mid = model_identifier(name)
             cls = components.get(name)
@@ -104,7 +106,7 @@ def export(names: list[str] | None = None, out: Path = Path("fmus"),
             docs = work / "documentation"
             docs.mkdir()
             (docs / "index.html").write_text(_index_html(cls, mid))
-            (docs / "externalDependencies.txt").write_text(_external_dependencies(loader is not None))
+            (docs / "externalDependencies.txt").write_text(_external_dependencies())
             try:
                 built = FmuBuilder.build_FMU(script, dest=work / "build", documentation_folder=docs)
             except Exception as exc:
@@ -112,9 +114,24 @@ def export(names: list[str] | None = None, out: Path = Path("fmus"),
             finally:
                 sys.modules.pop(mid, None)
             target = fmu_path(name, out)
-            _post_process(Path(built), target, cls, mid, loader, work)
-            results.append(ExportedFmu(name, target, guid, loader is not None))
+            _post_process(Path(built), target, cls, mid, layer.read_bytes())
+            results.append(ExportedFmu(name, target, guid))
     return results
+
+
+def _compile_kernels(names: list[str]) -> None:
+    """Initialise and step each component once in-process, so that numba compiles (or loads)
+    every kernel into its cache, where the FMUs' interpreter finds it; say so if it is slow."""
+    started = time.monotonic()
+    announced = False
+    for name in names:
+        if not announced and time.monotonic() - started > 2.0:
+            print("compiling the components' kernels (once per installation) ...", file=sys.stderr)
+            announced = True
+        comp = components.create(name)
+        comp.enter_initialization(0.0)
+        comp.exit_initialization()
+        comp.step(0.0, comp.default_step)
 
 
 def _script(name: str, mid: str, guid: str) -> str:
@@ -144,14 +161,14 @@ def _index_html(cls, mid: str) -> str:
             "</th><th>description</th></tr>\n" + "\n".join(rows) + "\n</table>\n</body></html>\n")
 
 
-def _external_dependencies(native: bool) -> str:
+def _external_dependencies() -> str:
     versions = []
     for dist in ("l1fmu", *_DEPENDENCIES):
         try:
             versions.append(f"  {dist} {importlib.metadata.version(dist)}")
         except importlib.metadata.PackageNotFoundError:
             versions.append(f"  {dist} (not installed)")
-    lines = [
+    return "\n".join([
         "This FMU runs Python code. It needs:",
         f"* CPython {sys.version_info.major}.{sys.version_info.minor} (exported with "
         f"{sys.version.split()[0]} at {sys.executable})",
@@ -160,77 +177,29 @@ def _external_dependencies(native: bool) -> str:
         "The FMU contains no model code of its own: its module imports the installed l1fmu,",
         "and refuses to instantiate if that l1fmu describes a different interface (re-export).",
         "",
-        "Python hosts (fmpy, libcosimpy, ...) run it with their own interpreter.",
-    ]
-    if native:
-        lines += [
-            "Native hosts (C programs, fmusim, ...): binaries/linux64/" + PYLOAD_LIBRARY + " is a",
-            "DT_NEEDED entry of the FMU binary; it loads libpython "
-            f"({sysconfig.get_config_var('LIBDIR')}/{sysconfig.get_config_var('INSTSONAME')})",
-            "and starts the interpreter of the exporting environment "
-            f"({sys.executable}); set the environment variable L1FMU_PYTHON to another",
-            "python executable (with l1fmu installed) to use that one instead.",
-        ]
-    else:
-        lines += ["Native hosts are not supported by this build (exported without the loader)."]
-    return "\n".join(lines) + "\n"
+        "Platforms: linux64 only (the Python side runs where it was exported).",
+        "binaries/linux64/<id>.so is l1fmu's native layer: it serves fmi2SetReal, fmi2GetReal",
+        "and fmi2DoStep without Python and forwards the rest to pythonfmu's library",
+        f"(binaries/linux64/{WRAPPED_LIBRARY}).",
+        "Python hosts (fmpy, libcosimpy, ...) run it with their own interpreter. Native hosts",
+        "(C programs, fmusim, ...): the layer loads libpython "
+        f"({sysconfig.get_config_var('LIBDIR')}/{sysconfig.get_config_var('INSTSONAME')})",
+        "and starts the interpreter of the exporting environment "
+        f"({sys.executable}); set the environment variable L1FMU_PYTHON to another",
+        "python executable (with l1fmu installed) to use that one instead.",
+        "L1FMU_DATA_PLANE=python sends every call through Python (for comparisons).",
+    ]) + "\n"
 
 
-def _build_loader(tmp: Path) -> Path | None:
-    """Compile ``pyload.c`` for this interpreter; None (with a warning) where that is impossible."""
-    libdir = sysconfig.get_config_var("LIBDIR")
-    soname = sysconfig.get_config_var("INSTSONAME")
-    cc = shutil.which("cc") or shutil.which("gcc")
-    patchelf = _patchelf()
-    missing = []
-    if not sys.platform.startswith("linux"):
-        missing.append("a Linux platform")
-    if not sysconfig.get_config_var("Py_ENABLE_SHARED"):
-        missing.append("a shared libpython")
-    if cc is None:
-        missing.append("a C compiler")
-    if patchelf is None:
-        missing.append("patchelf")
-    if missing:
-        print(f"warning: FMUs will not load in native hosts: this environment lacks "
-              f"{', '.join(missing)}", file=sys.stderr)
-        return None
-    library = sysconfig.get_config_var("LDLIBRARY")
-    link_name = library[3:].split(".so")[0] if library.startswith("lib") else "python3"
-    target = tmp / PYLOAD_LIBRARY
-    cmd = [cc, "-shared", "-fPIC", "-O2", f"-I{sysconfig.get_paths()['include']}",
-           f'-DL1FMU_LIBPYTHON="{soname}"', f'-DL1FMU_PYTHON="{sys.executable}"',
-           str(Path(__file__).with_name("pyload.c")), "-o", str(target),
-           "-Wl,--no-as-needed", f"-L{libdir}", f"-l{link_name}",
-           f"-Wl,--enable-new-dtags,-rpath,{libdir}", "-ldl"]
-    proc = subprocess.run(cmd, capture_output=True, text=True)
-    if proc.returncode:
-        print(f"warning: FMUs will not load in native hosts: compiling the loader failed:\n"
-              f"{proc.stderr.strip()}", file=sys.stderr)
-        return None
-    return target
-
-
-def _patchelf() -> str | None:
-    found = shutil.which("patchelf")
-    if found:
-        return found
-    candidate = Path(sys.executable).parent / "patchelf"
-    return str(candidate) if candidate.exists() else None
-
-
-def _post_process(built: Path, target: Path, cls, mid: str, loader: Path | None, work: Path) -> None:
+def _post_process(built: Path, target: Path, cls, mid: str, layer: bytes) -> None:
     with zipfile.ZipFile(built) as zin:
-        entries = {info.filename: zin.read(info) for info in zin.infolist() if not info.is_dir()}
+        entries = {info.filename: zin.read(info) for info in zin.infolist()
+                   if not info.is_dir() and (not info.filename.startswith("binaries/")
+                                             or info.filename.startswith("binaries/linux64/"))}
     entries["modelDescription.xml"] = model_description_xml(cls, mid)
-    if loader is not None:
-        binary = f"binaries/linux64/{mid}.so"
-        patched = work / f"{mid}.so"
-        patched.write_bytes(entries[binary])
-        subprocess.run([_patchelf(), "--add-needed", PYLOAD_LIBRARY, "--set-rpath", "$ORIGIN",
-                        str(patched)], check=True, capture_output=True)
-        entries[binary] = patched.read_bytes()
-        entries[f"binaries/linux64/{PYLOAD_LIBRARY}"] = loader.read_bytes()
+    binary = f"binaries/linux64/{mid}.so"
+    entries[f"binaries/linux64/{WRAPPED_LIBRARY}"] = entries.pop(binary)
+    entries[binary] = layer
     tmp_target = target.with_suffix(".fmu.tmp")
     with zipfile.ZipFile(tmp_target, "w", zipfile.ZIP_DEFLATED) as zout:
         for name in sorted(entries):
