@@ -2,8 +2,11 @@
 
 from __future__ import annotations
 
+import shutil
+import subprocess
 from pathlib import Path
 
+import fmpy
 import pytest
 
 from l1fmu.fmi.export import export, fmu_path
@@ -21,3 +24,17 @@ def fmu_dir(tmp_path_factory) -> Path:
 def fmu_file(fmu_dir):
     """Path of the exported FMU of a component type."""
     return lambda component_type: fmu_path(component_type, fmu_dir)
+
+
+@pytest.fixture(scope="session")
+def native_host(tmp_path_factory) -> Path:
+    """The C host of tests/fixtures/fmi_host.c, compiled with the system C compiler."""
+    cc = shutil.which("cc") or shutil.which("gcc")
+    if cc is None:
+        pytest.fail("no C compiler on this machine: the native-host tests need one")
+    out = tmp_path_factory.mktemp("host") / "fmi_host"
+    headers = Path(fmpy.__file__).parent / "c-code"
+    subprocess.run([cc, "-O2", "-std=c99", "-Wall", "-Wextra", "-Werror", f"-I{headers}", "-o",
+                    str(out), str(Path(__file__).parent / "fixtures" / "fmi_host.c"), "-ldl",
+                    "-lpthread", "-lm"], check=True)
+    return out

@@ -1,0 +1,394 @@
+"""The native data plane of the FMUs: the same results as the Python path, honest statuses in a
+native host, safe log messages, threads, states that travel between processes, kernels that
+never need the interpreter, and whole processes that exit cleanly."""
+
+from __future__ import annotations
+
+import ctypes
+import json
+import os
+import shutil
+import subprocess
+import sys
+import threading
+import time
+import zipfile
+from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
+
+import numpy as np
+import pytest
+from fmpy import read_model_description
+from fmpy.fmi1 import FMICallException
+from numba import cfunc
+
+from l1fmu import components
+from l1fmu.components.kernel import KERNEL_SIGNATURE, MESSAGES, STATUS_NONFINITE
+from l1fmu.fmi.native import DATA_PLANE_VARIABLE
+
+from fmu_helpers import (H, SOURCE_PARAMETERS, close_fmu, log_capture, open_fmu,
+                         output_vrs, run_fmu, run_in_process)
+
+ROOT = Path(__file__).resolve().parents[1]
+FIXTURES = Path(__file__).parent / "fixtures"
+NATIVE_ENV = {"PATH": "/usr/bin:/bin"}
+"""What a native host gets: no LD_PRELOAD, no PYTHONPATH, no virtual environment."""
+
+
+def _vr(name: str, element: str) -> int:
+    return components.get(name).resolve(element)[0].value_reference
+
+
+@pytest.mark.parametrize("name", components.names())
+def test_native_and_python_data_planes_give_bit_identical_outputs(fmu_file, monkeypatch, name):
+    cls = components.get(name)
+    runs = {}
+    for plane in ("native", "python"):
+        monkeypatch.setenv(DATA_PLANE_VARIABLE, plane)
+        fmu, unzipped = open_fmu(fmu_file(name))
+        try:
+            runs[plane] = run_fmu(fmu, cls, 300, SOURCE_PARAMETERS.get(name, {}))
+        finally:
+            close_fmu(fmu, unzipped)
+    np.testing.assert_array_equal(runs["native"], runs["python"])
+    expected = run_in_process(cls, 300, SOURCE_PARAMETERS.get(name, {}))
+    np.testing.assert_allclose(runs["native"], expected, rtol=0, atol=1e-12)
+    assert np.ptp(expected, axis=0).max() > 0
+
+
+def test_a_paper_scenario_is_bit_identical_on_both_data_planes(fmu_dir, monkeypatch, tmp_path):
+    from l1fmu.cosim.scenario import load_scenario
+    from l1fmu.runner import simulate
+
+    text = (ROOT / "scenarios" / "rov_position_blf.toml").read_text()
+    path = tmp_path / "short.toml"
+    path.write_text(text.replace("stop = 20.0", "stop = 2.0"))
+    results = {}
+    for plane in ("native", "python"):
+        monkeypatch.setenv(DATA_PLANE_VARIABLE, plane)
+        results[plane] = simulate(load_scenario(path), engine="fmi", fmu_dir=fmu_dir)
+    native, python = results["native"], results["python"]
+    assert native.columns == python.columns and len(native.time) == len(python.time) > 100
+    np.testing.assert_array_equal(native.data, python.data)
+    direct = simulate(load_scenario(path), engine="direct")
+    np.testing.assert_allclose(native.data, direct.data, rtol=0, atol=1e-12)
+
+
+@pytest.mark.parametrize("plane,message", [
+    ("native", f"doStep at t = 0 failed: {MESSAGES[STATUS_NONFINITE]}"),
+    ("python", "doStep at t = 0.0 failed: KernelFailure: step from t = 0 s: "
+               f"{MESSAGES[STATUS_NONFINITE]}"),
+])
+def test_a_failing_kernel_returns_error_and_the_fmu_stays_failed(fmu_file, monkeypatch, plane,
+                                                                 message):
+    # the two paths word the failure differently, which also shows which one stepped
+    monkeypatch.setenv(DATA_PLANE_VARIABLE, plane)
+    callbacks, lines = log_capture()
+    fmu, unzipped = open_fmu(fmu_file("rov"), callbacks=callbacks)
+    try:
+        fmu.setupExperiment(startTime=0.0, stopTime=1.0)
+        fmu.enterInitializationMode()
+        fmu.exitInitializationMode()
+        fmu.setReal([_vr("rov", "tau[1]")], [1e308])
+        for _ in range(2):
+            with pytest.raises(FMICallException) as info:
+                fmu.doStep(0.0, H)
+            assert info.value.status == 3
+        assert lines[-2] == message
+        assert "the FMU failed earlier" in lines[-1]
+    finally:
+        close_fmu(fmu, unzipped)
+
+
+HOSTILE = "%s%n%%%d %08x ünïcødé ✓"
+
+
+def test_log_messages_reach_the_host_verbatim_whatever_they_contain(fmu_file):
+    callbacks, lines = log_capture()
+    fmu, unzipped = open_fmu(fmu_file("rov"), callbacks=callbacks)
+    try:
+        with pytest.raises(FMICallException):
+            fmu.setString([_vr("rov", "parameter_set")], [HOSTILE])
+        assert f"'parameter_set' = {HOSTILE!r} is not one of" in lines[-1]
+    finally:
+        close_fmu(fmu, unzipped)
+
+
+def test_fmpy_with_its_own_logger_survives_a_hostile_string(fmu_file):
+    script = (
+        "import sys\nfrom fmpy import simulate_fmu\n"
+        "try:\n"
+        f"    simulate_fmu(sys.argv[1], stop_time=0.01, step_size=0.001, debug_logging=True,\n"
+        f"                 start_values={{'parameter_set': {HOSTILE!r}}})\n"
+        "except Exception as exc:\n"
+        "    print('refused:', exc)\n")
+    proc = subprocess.run([sys.executable, "-c", script, str(fmu_file("rov"))],
+                          capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    assert HOSTILE in proc.stdout and "refused: fmi2SetString failed with status 3" in proc.stdout
+
+
+def _extract(fmu: Path, tmp: Path) -> tuple[Path, str, str]:
+    folder = tmp / fmu.stem
+    with zipfile.ZipFile(fmu) as zf:
+        zf.extractall(folder)
+    md = read_model_description(str(fmu))
+    return folder, md.coSimulation.modelIdentifier, md.guid
+
+
+def _host(host: Path, *args) -> subprocess.CompletedProcess:
+    return subprocess.run([str(host), *map(str, args)], capture_output=True, text=True,
+                          env=NATIVE_ENV, timeout=120)
+
+
+def test_a_controller_started_outside_its_barrier_fails_initialisation_with_error(
+        native_host, fmu_file, tmp_path):
+    folder, mid, guid = _extract(fmu_file("blf_6dof"), tmp_path)
+    proc = _host(native_host, "--expect-init-error", folder, mid, guid, H, 10,
+                 _vr("blf_6dof", "e_x0[1]"), 2.0)
+    assert proc.returncode == 0, proc.stderr
+    assert "start is outside the barrier constraints" in proc.stderr
+    inside = _host(native_host, "--expect-init-error", folder, mid, guid, H, 10,
+                   _vr("blf_6dof", "e_x0[1]"), 0.5)
+    assert inside.returncode == 4, "a start inside the barrier initialises: OK, not Error"
+
+
+def test_a_native_host_gets_error_for_nan_inputs_and_bad_steps(native_host, fmu_file, tmp_path):
+    folder, mid, guid = _extract(fmu_file("rov"), tmp_path)
+    proc = _host(native_host, f"--bad-calls={_vr('rov', 'tau[1]')}", folder, mid, guid, H, 20,
+                 "--", _vr("rov", "eta[1]"))
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stderr.count("logStatusError] doStep") == 3
+    assert "input tau[1] is not finite" in proc.stderr
+
+
+def test_two_threads_of_a_native_host_step_two_instances_correctly(native_host, fmu_file,
+                                                                    tmp_path):
+    folder, mid, guid = _extract(fmu_file("rov"), tmp_path)
+    outputs = output_vrs(components.get("rov"))
+    args = [folder, mid, guid, H, 500, _vr("rov", "tau[1]"), 200.0, _vr("rov", "tau[6]"), 30.0,
+            "--", *outputs]
+    one = _host(native_host, "--threads=1", *args)
+    two = _host(native_host, "--threads=2", *args)
+    assert one.returncode == 0 and two.returncode == 0, one.stderr + two.stderr
+    single = np.array(one.stdout.split(), dtype=float)
+    both = np.array(two.stdout.split(), dtype=float).reshape(2, -1)
+    np.testing.assert_array_equal(both[0], single)
+    np.testing.assert_array_equal(both[1], single)
+    comp = components.create("rov")
+    comp.enter_initialization(0.0)
+    comp.exit_initialization()
+    comp.v("tau")[[0, 5]] = [200.0, 30.0]
+    for k in range(500):
+        comp.step(k * H, H)
+    np.testing.assert_allclose(single, comp.values[comp.real_offsets(np.array(outputs))],
+                               rtol=0, atol=1e-12)
+
+
+def test_two_python_threads_step_two_instances_each_with_its_own_result(fmu_file):
+    rov = components.get("rov")
+    parameters = {"a": {"nu0": [0.2, 0, 0, 0, 0, 0.1]},
+                  "b": {"nu0": [1.0, 0.5, 0, 0, 0, -0.3], "parameter_set": "rexrov"}}
+    results, errors = {}, []
+
+    def work(label: str) -> None:
+        try:
+            fmu, unzipped = open_fmu(fmu_file("rov"), label)
+            try:
+                results[label] = run_fmu(fmu, rov, 2000, parameters[label])
+            finally:
+                close_fmu(fmu, unzipped)
+        except Exception as exc:   # noqa: BLE001 - reported by the assertion below
+            errors.append(exc)
+
+    threads = [threading.Thread(target=work, args=(label,)) for label in parameters]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join(timeout=300)
+    assert not errors and set(results) == set(parameters)
+    for label, params in parameters.items():
+        np.testing.assert_allclose(results[label], run_in_process(rov, 2000, params),
+                                   rtol=0, atol=1e-12)
+    assert not np.allclose(results["a"], results["b"])
+
+
+_STATE_SCRIPT = r'''
+import json, sys
+import numpy as np
+sys.path.insert(0, sys.argv[1])
+from fmpy.fmi2 import FMU2Slave
+from fmpy import extract, read_model_description
+from l1fmu import components
+from fmu_helpers import H, input_pattern, output_vrs, set_parameters
+
+mode, path, name, k1, k2, state_file = sys.argv[2:8]
+parameters = json.loads(sys.argv[8])
+k1, k2 = int(k1), int(k2)
+cls = components.get(name)
+md = read_model_description(path)
+fmu = FMU2Slave(guid=md.guid, unzipDirectory=extract(path),
+                modelIdentifier=md.coSimulation.modelIdentifier, instanceName=mode)
+fmu.instantiate()
+out = output_vrs(cls)
+
+
+def advance(k0, k1):
+    for k in range(k0, k1):
+        fmu.setReal(*input_pattern(cls, k))
+        fmu.doStep(k * H, H)
+
+
+if mode != "fresh":
+    set_parameters(fmu, cls, parameters)
+    fmu.setupExperiment(startTime=0.0, stopTime=k2 * H)
+    fmu.enterInitializationMode()
+    fmu.setReal(*input_pattern(cls, 0))
+    fmu.exitInitializationMode()
+if mode == "save":
+    advance(0, k1)
+    with open(state_file, "wb") as f:
+        f.write(bytes(fmu.serializeFMUstate(fmu.getFMUstate())))
+else:
+    with open(state_file, "rb") as f:
+        blob = f.read()
+    try:
+        fmu.setFMUstate(fmu.deSerializeFMUstate(blob))
+    except Exception as exc:
+        print(json.dumps({"refused": str(exc)}))
+        sys.exit(0)
+advance(k1, k2)
+print(json.dumps({"outputs": fmu.getReal(out)}))
+fmu.terminate()
+fmu.freeInstance()
+'''
+
+
+def _state_run(tmp_path: Path, mode: str, fmu: Path, name: str, state: Path,
+               parameters: dict | None = None, k1: int = 150, k2: int = 400) -> dict:
+    script = tmp_path / "state.py"
+    script.write_text(_STATE_SCRIPT)
+    proc = subprocess.run([sys.executable, str(script), str(Path(__file__).parent), mode, str(fmu),
+                           name, str(k1), str(k2), str(state), json.dumps(parameters or {})],
+                          capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    return json.loads(proc.stdout.strip().splitlines()[-1])
+
+
+@pytest.mark.parametrize("name", components.names())
+def test_a_state_saved_in_one_process_continues_bit_identically_in_a_fresh_one(fmu_file, tmp_path,
+                                                                               name):
+    state = tmp_path / "state.bin"
+    parameters = SOURCE_PARAMETERS.get(name, {})
+    saved = _state_run(tmp_path, "save", fmu_file(name), name, state, parameters)
+    restored = _state_run(tmp_path, "fresh", fmu_file(name), name, state)
+    assert restored == saved
+    assert saved["outputs"] != _state_run(tmp_path, "save", fmu_file(name), name, state,
+                                          parameters, k1=150, k2=380)["outputs"]
+
+
+def test_a_state_restores_its_own_fixed_parameters_and_a_foreign_state_is_refused(fmu_file,
+                                                                                 tmp_path):
+    state = tmp_path / "rexrov.bin"
+    rexrov = {"parameter_set": "rexrov", "nu0": [0.5, 0, 0.1, 0, 0, 0.2]}
+    saved = _state_run(tmp_path, "save", fmu_file("rov"), "rov", state, rexrov)
+    into_minerva = _state_run(tmp_path, "initialised", fmu_file("rov"), "rov", state,
+                              {"parameter_set": "minerva"})
+    assert into_minerva == saved
+    minerva = _state_run(tmp_path, "save", fmu_file("rov"), "rov", tmp_path / "m.bin",
+                         {"parameter_set": "minerva", "nu0": rexrov["nu0"]})
+    assert minerva != saved, "the vehicles differ, so restoring the parameters mattered"
+    foreign = _state_run(tmp_path, "fresh", fmu_file("blf_6dof"), "blf_6dof", state)
+    assert "fmi2SetFMUstate failed with status 3" in foreign["refused"]
+    garbage = tmp_path / "garbage.bin"
+    garbage.write_bytes(b"not a state")
+    assert "status 3" in _state_run(tmp_path, "fresh", fmu_file("rov"), "rov", garbage)["refused"]
+
+
+@pytest.fixture(scope="module")
+def call_in_thread(tmp_path_factory):
+    """``call_in_thread`` of tests/fixtures/kernel_thread.c, loaded with the GIL held (PyDLL)."""
+    cc = shutil.which("cc") or shutil.which("gcc")
+    out = tmp_path_factory.mktemp("kernel_thread") / "kernel_thread.so"
+    subprocess.run([cc, "-shared", "-fPIC", "-O2", "-std=c99", "-Wall", "-Wextra", "-Werror", "-o",
+                    str(out), str(FIXTURES / "kernel_thread.c"), "-lpthread"], check=True)
+    fn = ctypes.PyDLL(str(out)).call_in_thread
+    P = ctypes.POINTER(ctypes.c_double)
+    fn.argtypes = [ctypes.c_void_p, ctypes.c_double, ctypes.c_double, P, ctypes.c_int64, P,
+                   ctypes.c_int64, P, ctypes.c_int64, ctypes.c_double,
+                   ctypes.POINTER(ctypes.c_int32)]
+    fn.restype = ctypes.c_int
+
+    def call(address: int, t: float, h: float, values, x, p, timeout: float = 10.0) -> int | None:
+        status = ctypes.c_int32(99)
+        arrays = [np.ascontiguousarray(a, dtype=float) for a in (values, x, p)]
+        ptrs = [a.ctypes.data_as(P) for a in arrays]
+        rc = fn(address, t, h, ptrs[0], len(arrays[0]), ptrs[1], len(arrays[1]), ptrs[2],
+                len(arrays[2]), timeout, ctypes.byref(status))
+        return status.value if rc == 0 else None
+
+    return call
+
+
+@cfunc(KERNEL_SIGNATURE)
+def _raising_kernel(t, h, values, n_values, x, n_x, p, n_p):
+    return int(1.0 / (values[0] * 0.0))
+
+
+@pytest.mark.filterwarnings("ignore::pytest.PytestUnraisableExceptionWarning")
+def test_the_thread_check_sees_a_kernel_that_needs_the_interpreter(call_in_thread):
+    # numba's default error model raises ZeroDivisionError, which takes the GIL: the call times out
+    assert call_in_thread(_raising_kernel.address, 0.0, H, np.ones(1), np.zeros(1), np.zeros(1),
+                          timeout=1.0) is None
+    time.sleep(0.5)   # the stray thread gets the GIL now and reports its exception in this test
+
+
+@pytest.mark.parametrize("name", components.names())
+def test_every_kernel_returns_a_status_from_another_thread_while_the_gil_is_held(call_in_thread,
+                                                                                 name):
+    comp = components.create(name)
+    comp.enter_initialization(0.0)
+    comp.exit_initialization()
+    address = type(comp).native_kernel.address
+    for fill in (np.nan, np.inf, 0.0):
+        values = np.full_like(comp.values, fill)
+        status = call_in_thread(address, 0.0, H, values, comp.x.copy(), comp.p.copy())
+        assert status is not None, f"{name}: the kernel did not return with {fill} inputs"
+        again = type(comp).kernel(0.0, H, np.full_like(comp.values, fill), comp.x.copy(),
+                                  comp.p.copy())
+        assert status == again, "the C callback and the Python call agree"
+        if fill != 0.0 or "rk4_step" in comp._layout.slices:
+            assert status != 0, f"{name}: {fill} everywhere must be reported as a failure"
+
+
+def _short_scenario(tmp_path: Path) -> Path:
+    text = (ROOT / "scenarios" / "rov_position_blf.toml").read_text()
+    path = tmp_path / "short.toml"
+    path.write_text(text.replace("stop = 20.0", "stop = 0.05"))
+    return path
+
+
+def test_a_hundred_runs_through_fmus_all_exit_cleanly(fmu_dir, tmp_path):
+    scenario = _short_scenario(tmp_path)
+    exe = Path(sys.executable).with_name("l1fmu")
+
+    def run(k: int) -> tuple[int, str]:
+        proc = subprocess.run([str(exe), "run", str(scenario), "--out", str(tmp_path / f"o{k}"),
+                               "--fmu-dir", str(fmu_dir)], capture_output=True, text=True,
+                              timeout=300)
+        return proc.returncode, proc.stderr[-500:]
+
+    with ThreadPoolExecutor(os.cpu_count() or 2) as pool:
+        outcomes = list(pool.map(run, range(100)))
+    failed = [(k, rc, err) for k, (rc, err) in enumerate(outcomes) if rc != 0]
+    assert not failed, f"{len(failed)} of 100 runs failed, first: {failed[0]}"
+
+
+def test_a_hundred_native_host_processes_all_exit_cleanly(native_host, fmu_file, tmp_path):
+    folder, mid, guid = _extract(fmu_file("rov"), tmp_path)
+    args = [folder, mid, guid, H, 50, _vr("rov", "tau[1]"), 10.0, "--", _vr("rov", "eta[1]")]
+    with ThreadPoolExecutor(os.cpu_count() or 2) as pool:
+        outcomes = list(pool.map(lambda _: _host(native_host, *args), range(100)))
+    codes = [p.returncode for p in outcomes]
+    assert codes == [0] * 100, f"exit codes {sorted(set(codes))}: {outcomes[codes.index(max(codes, key=abs))].stderr[-500:]}"
+    assert len({p.stdout for p in outcomes}) == 1
