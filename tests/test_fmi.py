@@ -4,6 +4,7 @@ several instances in one process, state rollback, refused calls and export deter
 from __future__ import annotations
 
 
+import fmpy
 import numpy as np
 import pytest
 from fmpy import extract, read_model_description
@@ -22,6 +23,7 @@ from fmu_helpers import (H, SOURCE_PARAMETERS, close_fmu, input_pattern, log_cap
 @pytest.mark.parametrize("name", components.names())
 def test_fmu_is_conformant(fmu_file, name):
     assert check_fmu(fmu_file(name)) == []
+    assert fmpy.supported_platforms(str(fmu_file(name))) == ["linux64"]
 
 
 @pytest.mark.parametrize("name", components.names())

@@ -26,6 +26,7 @@ from __future__ import annotations
 
 import math
 import pickle
+import time
 from typing import ClassVar
 
 import numpy as np
@@ -76,7 +77,9 @@ class ComponentSlave(Fmi2Slave):
 
     def __init__(self, **kwargs):
         super().__init__(**kwargs)
+        started = time.monotonic()
         cls = components.get(self.component_type)
+        loading = time.monotonic() - started
         self.modelName = type(self).__name__
         self.guid = interface_guid(self.modelName, cls)
         if self.built_guid and self.built_guid != self.guid:
@@ -111,6 +114,11 @@ class ComponentSlave(Fmi2Slave):
         self._t0 = 0.0
         self._stop = math.inf
         self._failure: str | None = None
+        if loading > 2.0:
+            self.log(fmi_text(f"loading the kernels of {self.component_type} took {loading:.1f} s: "
+                              "numba compiled them because its cache was empty or stale "
+                              "(`l1fmu export` fills it)"),
+                     status=Fmi2Status.warning, category="logStatusWarning")
 
     # ---- description -------------------------------------------------------------------
     def to_xml(self, model_options=None):
