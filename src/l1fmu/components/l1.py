@@ -62,9 +62,9 @@ import scipy.linalg
 from numba import carray, cfunc
 
 from ..errors import ParameterError
-from ..math.integrators import make_rk4
+from ..math.integrators import make_rk4_into
 from ..math.jit import jit
-from ..math.projection import proj, proj_channels
+from ..math.projection import proj_1, proj_interval, proj_into
 from .base import RK4_STEP, Component, Variable
 from .kernel import (KERNEL_OPTIONS, KERNEL_SIGNATURE, STATUS_BAD_SUBSTEP,
                      STATUS_NEEDS_PREPARATION, finite_status, substeps)
@@ -86,12 +86,21 @@ _HEADER = 8  # p = [N, m, pd, mode, Γθ, Γσ, Γω, ε, A, B, PB, k, θmax, σ
 
 # ---- compiled kernels ----------------------------------------------------------------------
 @jit
-def _regressor(xm, mode):
+def _regressor(u, n_x, mode, w, o):
+    """The regressor ``φ`` of the measured state ``u[:n_x]`` into ``w[o:]``: the state itself
+    (mode 0) or ``‖x‖∞`` (mode 1, with ``np.max``'s NaN propagation)."""
     if mode == 0:
-        return xm.copy()
-    phi = np.empty(1)
-    phi[0] = np.max(np.abs(xm))
-    return phi
+        for c in range(n_x):
+            w[o + c] = u[c]
+        return
+    big = abs(u[0])
+    for c in range(1, n_x):
+        if math.isnan(big):
+            break
+        v = abs(u[c])
+        if math.isnan(v) or v > big:
+            big = v
+    w[o] = big
 
 
 @jit
@@ -127,10 +136,12 @@ def _clamp(x, p):
 
 
 @jit
-def _rhs(t, x, u, p):
-    """Continuous L1 law. ``x = [x̂ (N), θ̂ (m·pd), σ̂ (m), ω̂ (m), u_ad (m)]``,
-    ``u = [x measured (N), K_g r (m), u_ad applied over the step (m)]``."""
-    n_x, m, pd, mode = int(p[0]), int(p[1]), int(p[2]), int(p[3])
+def _rhs(t, x, u, p, dx, w):
+    """Continuous L1 law into ``dx``. ``x = [x̂ (N), θ̂ (m·pd), σ̂ (m), ω̂ (m), u_ad (m)]``,
+    ``u = [x measured (N), K_g r (m), u_ad applied over the step (m)]``; ``w`` is scratch of
+    ``len(x) + 3 pd + 2 m``: room for the clamped ``x``, the regressor φ of ``u`` (set by the
+    caller with ``_regressor``), then room for θ̂ᵀφ + σ̂, g (m each) and the projection (2 pd)."""
+    n_x, m, pd = int(p[0]), int(p[1]), int(p[2])
     g_th, g_sg, g_om, eps = p[4], p[5], p[6], p[7]
     o_a = _HEADER
     o_b = o_a + n_x * n_x
@@ -140,67 +151,73 @@ def _rhs(t, x, u, p):
     o_sm = o_tm + m
     o_wl = o_sm + m
     o_wu = o_wl + m
-    xm = u[:n_x]
-    rg = u[n_x:n_x + m]
-    ua = u[n_x + m:n_x + 2 * m]
+    o_rg = n_x
+    o_ua = n_x + m
     o_th = n_x
     o_sg = o_th + m * pd
     o_om = o_sg + m
     o_u = o_om + m
-    phi = _regressor(xm, mode)
-    dx = np.zeros_like(x)
+    n = x.shape[0]
+    o_phi = n
+    o_est = o_phi + pd
+    o_g = o_est + m
+    o_y = o_g + m
+    o_grad = o_y + pd
     # an RK4 stage may leave the projection sets: evaluate the law at the nearest admissible
-    # estimates, so that the boundary acts as saturation instead of a stiff inward kick
-    x = x.copy()
-    _clamp(x, p)
+    # estimates, w[:len(x)], so that the boundary acts as saturation instead of a stiff inward
+    # kick (_clamp touches only the first len(x) entries)
+    for j in range(n):
+        w[j] = x[j]
+    _clamp(w, p)
     # estimated lumped input per channel: θ̂ᵀφ + σ̂ (without the ω̂ u term)
-    est = np.empty(m)
     for i in range(m):
-        s = x[o_sg + i]
+        s = w[o_sg + i]
         for j in range(pd):
-            s += x[o_th + i * pd + j] * phi[j]
-        est[i] = s
+            s += w[o_th + i * pd + j] * w[o_phi + j]
+        w[o_est + i] = s
     # predictor
     for r in range(n_x):
         s = 0.0
         for c in range(n_x):
-            s += p[o_a + r * n_x + c] * x[c]
+            s += p[o_a + r * n_x + c] * w[c]
         for i in range(m):
-            s += p[o_b + r * m + i] * (x[o_om + i] * ua[i] + est[i])
+            s += p[o_b + r * m + i] * (w[o_om + i] * u[o_ua + i] + w[o_est + i])
         dx[r] = s
     # g = (x̃ᵀ P B)ᵀ
-    g = np.zeros(m)
     for i in range(m):
         s = 0.0
         for r in range(n_x):
-            s += (x[r] - xm[r]) * p[o_pb + r * m + i]
-        g[i] = s
+            s += (w[r] - u[r]) * p[o_pb + r * m + i]
+        w[o_g + i] = s
     # θ̂: ball per channel
     for i in range(m):
-        th_i = x[o_th + i * pd:o_th + (i + 1) * pd].copy()
-        y = -g[i] * phi
-        d = proj(th_i, y, p[o_tm + i], eps)
-        for j in range(pd):
-            dx[o_th + i * pd + j] = g_th * d[j]
-    sig = x[o_sg:o_sg + m].copy()
-    om = x[o_om:o_om + m].copy()
-    sm = p[o_sm:o_sm + m]
-    dsg = proj_channels(sig, -g, -sm, sm, eps)
-    dom = proj_channels(om, -g * ua, p[o_wl:o_wl + m].copy(), p[o_wu:o_wu + m].copy(), eps)
+        g = w[o_g + i]
+        if pd == 1:
+            # the scalar form of proj_into, without array views
+            dx[o_th + i] = g_th * proj_1(w[o_th + i], -g * w[o_phi], p[o_tm + i], eps)
+        else:
+            for j in range(pd):
+                w[o_y + j] = -g * w[o_phi + j]
+            proj_into(w[o_th + i * pd:o_th + (i + 1) * pd], w[o_y:o_y + pd], p[o_tm + i], eps,
+                      w[o_grad:o_grad + pd])
+            for j in range(pd):
+                dx[o_th + i * pd + j] = g_th * w[o_y + j]
     for i in range(m):
-        dx[o_sg + i] = g_sg * dsg[i]
-        dx[o_om + i] = g_om * dom[i]
-        uf = x[o_u + i]
-        dx[o_u + i] = -p[o_k + i] * (om[i] * uf + est[i] - rg[i])
-    return dx
+        g = w[o_g + i]
+        sm = p[o_sm + i]
+        om = w[o_om + i]
+        dx[o_sg + i] = g_sg * proj_interval(w[o_sg + i], -g, -sm, sm, eps)
+        dx[o_om + i] = g_om * proj_interval(om, -g * u[o_ua + i], p[o_wl + i], p[o_wu + i], eps)
+        dx[o_u + i] = -p[o_k + i] * (om * w[o_u + i] + w[o_est + i] - u[o_rg + i])
 
 
-_rk4 = make_rk4(_rhs)
+_rk4 = make_rk4_into(_rhs)
 
 
 @jit
-def _measure_and_reference(inp, q):
-    """Measured design state and the (possibly outer-loop) reference of the L1 loop.
+def _measure_and_reference(inp, q, xm, ref):
+    """Measured design state into ``xm`` and the (possibly outer-loop) reference of the L1
+    loop into ``ref``.
 
     ``inp = [eta (n), nu (n), r (n)]``; ``q = [n, xsel, task, kp (n), K_m (m·N), K_g (m·m)]``.
     ``xsel``: 0 → x = [eta, nu]; 1 → x = nu. ``task``: 0 → r as is; 1 → ROV outer loop
@@ -208,36 +225,39 @@ def _measure_and_reference(inp, q):
     """
     n = int(q[0])
     xsel, task = int(q[1]), int(q[2])
-    eta = inp[:n]
-    nu = inp[n:2 * n]
-    r = inp[2 * n:3 * n]
     if xsel == 0:
-        xm = np.concatenate((eta, nu))
+        for i in range(2 * n):
+            xm[i] = inp[i]
     else:
-        xm = nu.copy()
+        for i in range(n):
+            xm[i] = inp[n + i]
     if task == 0:
-        return xm, r.copy()
-    kp = q[3:3 + n]
-    e = np.empty(6)
-    for i in range(6):
-        e[i] = r[i] - eta[i]
-    for i in range(3, 6):
-        e[i] = math.atan2(math.sin(e[i]), math.cos(e[i]))
-    for i in range(6):
-        e[i] *= kp[i]
-    cf, sf = math.cos(eta[3]), math.sin(eta[3])
-    ct, st = math.cos(eta[4]), math.sin(eta[4])
-    cp, sp = math.cos(eta[5]), math.sin(eta[5])
-    R = np.array([[cp * ct, -sp * cf + cp * st * sf, sp * sf + cp * cf * st],
-                  [sp * ct, cp * cf + sf * st * sp, -cp * sf + st * sp * cf],
-                  [-st, ct * sf, ct * cf]])
-    ref = np.empty(6)
-    for i in range(3):
-        ref[i] = R[0, i] * e[0] + R[1, i] * e[1] + R[2, i] * e[2]   # Rᵀ e_lin
-    ref[3] = e[3] - st * e[5]                                      # T⁻¹ e_ang
-    ref[4] = cf * e[4] + ct * sf * e[5]
-    ref[5] = -sf * e[4] + ct * cf * e[5]
-    return xm, ref
+        for i in range(n):
+            ref[i] = inp[2 * n + i]
+        return
+    # e = K_p (r − η), angle errors wrapped
+    o_r = 2 * n
+    e0 = (inp[o_r] - inp[0]) * q[3]
+    e1 = (inp[o_r + 1] - inp[1]) * q[4]
+    e2 = (inp[o_r + 2] - inp[2]) * q[5]
+    d3, d4, d5 = inp[o_r + 3] - inp[3], inp[o_r + 4] - inp[4], inp[o_r + 5] - inp[5]
+    e3 = math.atan2(math.sin(d3), math.cos(d3)) * q[6]
+    e4 = math.atan2(math.sin(d4), math.cos(d4)) * q[7]
+    e5 = math.atan2(math.sin(d5), math.cos(d5)) * q[8]
+    cf, sf = math.cos(inp[3]), math.sin(inp[3])
+    ct, st = math.cos(inp[4]), math.sin(inp[4])
+    cp, sp = math.cos(inp[5]), math.sin(inp[5])
+    # Rᵀ e_lin, with R = [[r00, r01, r02], [r10, r11, r12], [r20, r21, r22]]
+    r00, r01, r02 = cp * ct, -sp * cf + cp * st * sf, sp * sf + cp * cf * st
+    r10, r11, r12 = sp * ct, cp * cf + sf * st * sp, -cp * sf + st * sp * cf
+    r20, r21, r22 = -st, ct * sf, ct * cf
+    ref[0] = r00 * e0 + r10 * e1 + r20 * e2
+    ref[1] = r01 * e0 + r11 * e1 + r21 * e2
+    ref[2] = r02 * e0 + r12 * e1 + r22 * e2
+    # T⁻¹ e_ang
+    ref[3] = e3 - st * e5
+    ref[4] = cf * e4 + ct * sf * e5
+    ref[5] = -sf * e4 + ct * cf * e5
 
 
 @jit
@@ -279,32 +299,44 @@ def _write_outputs(xm, x, xt, ref, q, n_x, m, pd, out):
 
 
 @jit
-def _reference_gain(ref, q, n_x, m):
+def _reference_gain(ref, q, n_x, m, rg):
+    """``K_g ref`` into ``rg``."""
     n = int(q[0])
     o_kg = 3 + n + m * n_x
-    rg = np.empty(m)
     for i in range(m):
         s = 0.0
         for j in range(m):
             s += q[o_kg + i * m + j] * ref[j]
         rg[i] = s
-    return rg
 
 
 @jit
 def _advance(t, x, h, nsub, inp, p, q, out):
-    """One communication step of the continuous law: RK4 over ``h`` then the outputs."""
+    """One communication step of the continuous law, ``x`` in place: RK4 over ``h`` then the
+    outputs."""
     n_x, m, pd = int(p[0]), int(p[1]), int(p[2])
-    xm, ref = _measure_and_reference(inp, q)
-    rg = _reference_gain(ref, q, n_x, m)
+    n = x.shape[0]
     o_u = n_x + m * pd + 2 * m
-    u_in = np.concatenate((xm, rg, x[o_u:o_u + m].copy()))
+    # [u_in = [xm, K_g r, u_ad] (N + 2m), ref (m), x̃ (N), scratch of _rhs (len(x) + 3 pd + 2m)]
+    buf = np.empty(2 * n_x + 3 * m + n + 3 * pd + 2 * m)
+    u_in = buf[:n_x + 2 * m]
+    xm = buf[:n_x]
+    ref = buf[n_x + 2 * m:n_x + 3 * m]
+    xt = buf[n_x + 3 * m:2 * n_x + 3 * m]
+    w = buf[2 * n_x + 3 * m:]
+    _measure_and_reference(inp, q, xm, ref)
+    _reference_gain(ref, q, n_x, m, buf[n_x:n_x + m])
+    for i in range(m):
+        u_in[n_x + m + i] = x[o_u + i]
+    _regressor(u_in, n_x, int(p[3]), w, n)
+    k = np.empty((5, n))
     dt = h / nsub
     for i in range(nsub):
-        x = _rk4(t + i * dt, x, dt, 1, u_in, p)
+        _rk4(t + i * dt, x, dt, 1, u_in, p, k, w)
         _clamp(x, p)
-    _write_outputs(xm, x, x[:n_x] - xm, ref, q, n_x, m, pd, out)
-    return x
+    for r in range(n_x):
+        xt[r] = x[r] - xm[r]
+    _write_outputs(xm, x, xt, ref, q, n_x, m, pd, out)
 
 
 @jit
@@ -330,7 +362,7 @@ def _sample_sigma(x, xm, mats, n_x, m, o_g, o_bp, o_sf, o_sg):
 
 @jit
 def _advance_pwc(x, inp, p, q, mats, at_end, out):
-    """One sample of the piecewise-constant law (exact discretisation).
+    """One sample of the piecewise-constant law (exact discretisation), ``x`` in place.
 
     ``x = [x̂ (N), θ̂ (m·pd), σ̂_m (m), ω̂ (m), u_ad (m), σ̂ (N)]``;
     ``mats = [E (N·N), Φ (N·N), Φ⁻¹E (N·N), B (N·m), B⁺ (m·N), decay (m), ω₀ (m)]``.
@@ -346,28 +378,37 @@ def _advance_pwc(x, inp, p, q, mats, at_end, out):
     o_sg = n_x + m * pd
     o_u = o_sg + 2 * m
     o_sf = o_u + m
-    xm, ref = _measure_and_reference(inp, q)
-    rg = _reference_gain(ref, q, n_x, m)
-    x = x.copy()
-    xt = x[:n_x] - xm
+    # [xm (N), ref (m), K_g r (m), x̃ (N), x̂ at the start (N), drive (N)]
+    buf = np.empty(4 * n_x + 2 * m)
+    xm = buf[:n_x]
+    ref = buf[n_x:n_x + m]
+    rg = buf[n_x + m:n_x + 2 * m]
+    xt = buf[n_x + 2 * m:2 * n_x + 2 * m]
+    o_xh = 2 * n_x + 2 * m
+    o_dr = o_xh + n_x
+    _measure_and_reference(inp, q, xm, ref)
+    _reference_gain(ref, q, n_x, m, rg)
+    for r in range(n_x):
+        xt[r] = x[r] - xm[r]
     if not at_end:
         # the measurement belongs to the start of the step: update σ̂ first
         _sample_sigma(x, xm, mats, n_x, m, o_g, o_bp, o_sf, o_sg)
     else:
         # filter over the step, driven by the σ̂ held over it
         _matched_sigma(x, mats, n_x, m, o_bp, o_sf, o_sg)
-    xh = x[:n_x].copy()
+    for r in range(n_x):
+        buf[o_xh + r] = x[r]
     # x̂ ← E x̂ + Φ (B ω₀ u + σ̂)
-    drive = np.empty(n_x)
     for r in range(n_x):
         s = x[o_sf + r]
         for i in range(m):
             s += mats[o_b + r * m + i] * mats[o_w0 + i] * x[o_u + i]
-        drive[r] = s
+        buf[o_dr + r] = s
     for r in range(n_x):
         s = 0.0
         for c in range(n_x):
-            s += mats[o_e + r * n_x + c] * xh[c] + mats[o_phi + r * n_x + c] * drive[c]
+            s += (mats[o_e + r * n_x + c] * buf[o_xh + c]
+                  + mats[o_phi + r * n_x + c] * buf[o_dr + c])
         x[r] = s
     for i in range(m):
         dec = mats[o_dec + i]
@@ -375,10 +416,10 @@ def _advance_pwc(x, inp, p, q, mats, at_end, out):
         x[o_u + i] = dec * x[o_u + i] + (1.0 - dec) * (rg[i] - x[o_sg + i]) / w0
     if at_end:
         # the measurement belongs to the end of the step: new σ̂ from x̃(t + h)
-        xt = x[:n_x] - xm
+        for r in range(n_x):
+            xt[r] = x[r] - xm[r]
         _sample_sigma(x, xm, mats, n_x, m, o_g, o_bp, o_sf, o_sg)
     _write_outputs(xm, x, xt, ref, q, n_x, m, pd, out)
-    return x
 
 
 # ---- L1 norm and the design condition ---------------------------------------------------------
@@ -554,13 +595,12 @@ def kernel(t, h, values, x, p):
     inp = values[o_in:o_in + 3 * int(q[0])]
     out = np.empty(int(p[K_NOUT]))
     if pwc:
-        xn = _advance_pwc(x, inp, law, q, mats, p[K_AT_END] != 0.0, out)
+        _advance_pwc(x, inp, law, q, mats, p[K_AT_END] != 0.0, out)
     else:
         steps = substeps(h, values[int(p[K_RK4])])
         if steps == 0:
             return STATUS_BAD_SUBSTEP
-        xn = _advance(t, x, h, steps, inp, law, q, out)
-    x[:] = xn
+        _advance(t, x, h, steps, inp, law, q, out)
     o_out, n_pub = int(p[K_OUT]), int(p[K_NPUB])
     published = values[o_out:o_out + n_pub]
     published[:] = out[:n_pub]
@@ -669,7 +709,8 @@ class _L1Controller(Component):
         d = self._design_cache
         n_x, m, pd = self._dims
         o_in = self.offset("eta")
-        xm, ref = _measure_and_reference(self.values[o_in:o_in + 3 * self.n], self._q)
+        xm, ref = np.empty(n_x), np.empty(m)
+        _measure_and_reference(self.values[o_in:o_in + 3 * self.n], self._q, xm, ref)
         x = np.concatenate([xm, np.full(m * pd, self.v("theta0")[0]), self.v("sigma0"),
                             self.v("omega0"), np.zeros(m)])
         if self.p[K_PWC]:

@@ -46,9 +46,9 @@ import numpy as np
 from numba import carray, cfunc
 
 from ..errors import ConstraintViolation, ParameterError
-from ..math.integrators import make_rk4
+from ..math.integrators import make_rk4_into
 from ..math.jit import jit
-from ..math.projection import proj, proj_scalar
+from ..math.projection import proj_1, proj_into, proj_scalar
 from .base import RK4_STEP, Component, Variable
 from .kernel import (KERNEL_OPTIONS, KERNEL_SIGNATURE, STATUS_BAD_SUBSTEP, STATUS_BARRIER,
                      finite_status, substeps)
@@ -83,19 +83,6 @@ def _arr(p, k, i):
     """Element ``i`` of per-axis array ``k`` of ``p``."""
     n = int(p[P_N])
     return p[P_ARR + k * n + i]
-
-
-@jit
-def _mv(a, v):
-    """``a @ v`` for a small square matrix, without a BLAS call (which dominates at n = 6)."""
-    n = v.shape[0]
-    out = np.empty(n)
-    for i in range(n):
-        s = 0.0
-        for j in range(n):
-            s += a[i, j] * v[j]
-        out[i] = s
-    return out
 
 
 @jit
@@ -153,6 +140,197 @@ def _kinematics(eta, nu, J, Jinv, dJinv):
 
 
 @jit
+def _row_dot(a, k, i, v, o):
+    """``Σ_j a[k, i, j] v[o + j]``: row ``i`` of matrix ``k`` of ``a`` times ``v[o:o + n]``,
+    summed in column order (no BLAS call)."""
+    s = 0.0
+    for j in range(a.shape[2]):
+        s += a[k, i, j] * v[o + j]
+    return s
+
+
+# ---- the work vector of _rhs: n-vector k at offset k·n, then φ, y and ∇f (m each) ----------
+(_ETADOT, _EX, _W, _C, _NUD, _NUDD, _VREF, _EV, _XI, _SX, _SV, _TX, _TV, _UAD, _TAU,
+ _NV) = range(16)
+
+
+@jit
+def _workspace(p):
+    """Scratch of ``_rhs``: ``(J, J⁻¹, d/dt J⁻¹)`` as ``(3, n, n)`` and the work vector."""
+    n = int(p[P_N])
+    return np.empty((3, n, n)), np.empty(_NV * n + 3 * int(p[P_M]))
+
+
+@jit
+def _held_terms(u, p, mats, w):
+    """The terms that depend on the held inputs ``u`` only: ``J``, ``J⁻¹``, ``d/dt J⁻¹`` into
+    ``mats``, ``η̇ = J ν`` and the regressor ``φ`` into the work vector ``w``."""
+    n = int(p[P_N])
+    if p[P_KIN] > 0.0:
+        _kinematics(u[0:n], u[n:2 * n], mats[0], mats[1], mats[2])
+    else:
+        for a in range(n):
+            for b in range(n):
+                mats[0, a, b] = 1.0 if a == b else 0.0
+                mats[1, a, b] = mats[0, a, b]
+                mats[2, a, b] = 0.0
+    for i in range(n):
+        w[_ETADOT * n + i] = _row_dot(mats, 0, i, u, n)
+    o_phi = _NV * n
+    if p[P_REG] == 2.0:
+        w[o_phi] = u[0]
+        w[o_phi + 1] = u[n]
+    else:
+        big = 0.0
+        for i in range(n):
+            big = max(big, abs(u[n + i]))
+            if p[P_REG] == 1.0:
+                big = max(big, abs(u[i]))
+        w[o_phi] = big
+
+
+@jit
+def _rhs(t, x, u, p, dx, work):
+    """``ẋ`` of the controller's internal ODE (inputs ``u`` held) into ``dx``.
+
+    ``x``, ``u`` as in ``_evaluate``; ``work`` from ``_workspace``, with ``_held_terms`` of
+    ``u`` in it, receives what ``_write_outputs`` needs. Returns True if a tan argument had to
+    be clamped.
+    """
+    mats, w = work
+    n = int(p[P_N])
+    m = int(p[P_M])
+    o_th = 2 * n
+    o_si = o_th + n * m
+    o_mu = o_si + n
+    o_ed, o_ex, o_w, o_c = _ETADOT * n, _EX * n, _W * n, _C * n
+    o_nud, o_nudd, o_vref, o_ev, o_xi = _NUD * n, _NUDD * n, _VREF * n, _EV * n, _XI * n
+    o_sx, o_sv, o_tx, o_tv, o_uad, o_tau = _SX * n, _SV * n, _TX * n, _TV * n, _UAD * n, _TAU * n
+    o_phi = _NV * n
+    o_y = o_phi + m
+    for i in range(n):
+        w[o_ex + i] = x[i] - u[i]
+    if p[P_KIN] > 0.0:
+        # Euler angles are reported in (-pi, pi]: the attitude error is the wrapped difference
+        for i in range(3, 6):
+            w[o_ex + i] = (w[o_ex + i] + math.pi) % (2.0 * math.pi) - math.pi
+    # reference model (into dx), ν_d and its derivative; vr = x[n:2n], r = u[2n:3n]
+    if p[P_TASK] == 0.0:
+        for i in range(n):
+            kx = _arr(p, A_KX, i)
+            dx[n + i] = -_arr(p, A_KP, i) * (x[i] - u[2 * n + i]) + _arr(p, A_AM, i) * x[n + i]
+            dx[i] = x[n + i]
+            w[o_w + i] = x[n + i] + kx * w[o_ex + i]
+            w[o_c + i] = dx[n + i] + kx * (x[n + i] - w[o_ed + i])
+        for i in range(n):
+            w[o_nud + i] = _row_dot(mats, 1, i, w, o_w)
+            w[o_nudd + i] = _row_dot(mats, 2, i, w, o_w) + _row_dot(mats, 1, i, w, o_c)
+            w[o_vref + i] = _row_dot(mats, 1, i, x, n)
+    else:
+        for i in range(n):
+            kx = _arr(p, A_KX, i)
+            dx[n + i] = _arr(p, A_AM, i) * (x[n + i] - u[2 * n + i])
+            dx[i] = _row_dot(mats, 0, i, x, n)
+            w[o_w + i] = kx * w[o_ex + i]
+            w[o_c + i] = kx * (dx[i] - w[o_ed + i])
+        for i in range(n):
+            w[o_nud + i] = x[n + i] + _row_dot(mats, 1, i, w, o_w)
+            w[o_nudd + i] = (dx[n + i] + _row_dot(mats, 2, i, w, o_w)
+                             + _row_dot(mats, 1, i, w, o_c))
+            w[o_vref + i] = x[n + i]
+    clamped = False
+    for i in range(n):
+        e_x = w[o_ex + i]
+        e_v = w[o_nud + i] - u[n + i]
+        w[o_ev + i] = e_v
+        w[o_xi + i] = w[o_nudd + i] - _arr(p, A_AM, i) * u[n + i]
+        # barrier factors
+        ax = _arr(p, A_LAM, i) * e_x * e_x
+        av = _arr(p, A_F, i) * e_v * e_v
+        if ax > TAN_CLAMP:
+            ax = TAN_CLAMP
+            clamped = True
+        if av > TAN_CLAMP:
+            av = TAN_CLAMP
+            clamped = True
+        tx = math.tan(ax)
+        tv = math.tan(av)
+        w[o_tx + i] = tx
+        w[o_tv + i] = tv
+        w[o_sx + i] = 1.0 + tx * tx
+        w[o_sv + i] = 1.0 + tv * tv
+    wbar = p[P_WBAR]
+    g_th, g_si, g_mu, eps = p[P_GTH], p[P_GSI], p[P_GMU], p[P_EPS]
+    for i in range(n):
+        coupling = 0.0
+        for j in range(n):
+            coupling += mats[0, j, i] * w[o_sx + j] * w[o_ex + j]
+        th_phi = 0.0
+        for j in range(m):
+            th_phi += x[o_th + i * m + j] * w[o_phi + j]
+        ua = (-th_phi - x[o_si + i] + x[o_mu + i] * w[o_xi + i] + coupling / w[o_sv + i]
+              + _arr(p, A_KV, i) * w[o_ev + i])
+        if p[P_KG] > 0.0:
+            ua += _arr(p, A_KG, i) * u[2 * n + i]
+        w[o_uad + i] = ua
+        w[o_tau + i] = wbar * (-_arr(p, A_KM, i) * u[n + i] + ua)
+    # estimate derivatives
+    for i in range(n):
+        s = w[o_sv + i] * w[o_ev + i]
+        if m == 1:
+            # the scalar form of proj_into, without array views
+            dx[o_th + i] = g_th * proj_1(x[o_th + i], -s * w[o_phi], p[P_THMAX], eps)
+        else:
+            for j in range(m):
+                w[o_y + j] = -s * w[o_phi + j]
+            proj_into(x[o_th + i * m:o_th + (i + 1) * m], w[o_y:o_y + m], p[P_THMAX], eps,
+                      w[o_y + m:o_y + 2 * m])
+            for j in range(m):
+                dx[o_th + i * m + j] = g_th * w[o_y + j]
+        dx[o_si + i] = g_si * proj_scalar(x[o_si + i], -s, 0.0, _arr(p, A_SMAX, i), eps)
+        lo, hi = _arr(p, A_MULO, i), _arr(p, A_MUHI, i)
+        dx[o_mu + i] = g_mu * proj_scalar(x[o_mu + i], s * w[o_xi + i], 0.5 * (lo + hi),
+                                           0.5 * (hi - lo), eps)
+    dx[o_mu + n] = 0.0
+    dx[o_mu + n + 1] = 0.0
+    return clamped
+
+
+@jit
+def _write_outputs(x, p, w, out):
+    """The outputs (the ``out`` layout of ``_evaluate``) from state ``x`` and the work vector
+    ``w`` that ``_rhs`` left at ``x``."""
+    n = int(p[P_N])
+    m = int(p[P_M])
+    o_th = 2 * n
+    o_mu = o_th + n * m + n
+    V = 0.0
+    for i in range(n):
+        e_x, e_v = w[_EX * n + i], w[_EV * n + i]
+        out[i] = w[_TAU * n + i]
+        out[n + i] = e_x
+        out[2 * n + i] = e_v
+        out[3 * n + i] = abs(e_x) / _arr(p, A_DEX, i)
+        out[4 * n + i] = abs(e_v) / _arr(p, A_DEV, i)
+        V += (w[_TX * n + i] / (2.0 * _arr(p, A_LAM, i))
+              + x[o_mu + i] * w[_TV * n + i] / (2.0 * _arr(p, A_F, i)))
+    k = 5 * n
+    for j in range(n * m + 2 * n):
+        out[k + j] = x[o_th + j]
+    k += n * m + 2 * n
+    for i in range(n):
+        out[k + i] = x[i]
+        out[k + n + i] = w[_VREF * n + i]
+        out[k + 2 * n + i] = w[_NUD * n + i]
+        out[k + 3 * n + i] = w[_UAD * n + i]
+        out[k + 4 * n + i] = w[_NUDD * n + i]
+        out[k + 5 * n + i] = w[_SX * n + i] / w[_SV * n + i]
+    k += 6 * n
+    out[k] = V
+    out[k + 1] = x[o_mu + n]
+
+
+@jit
 def _evaluate(x, u, p, dx, out):
     """The controller at one instant: state derivative into ``dx``, outputs into ``out``.
 
@@ -160,164 +338,11 @@ def _evaluate(x, u, p, dx, out):
     ``u = [η (n), ν (n), r (n)]``. Returns True if a tan argument had to be clamped.
     ``out`` layout: the vectors of ``_OUT_VECTORS`` (θ̂ n m long), then ``V_blf``.
     """
-    n = int(p[P_N])
-    m = int(p[P_M])
-    task = p[P_TASK]
-    eta = u[0:n]
-    nu = u[n:2 * n]
-    r = u[2 * n:3 * n]
-    xr = x[0:n]
-    vr = x[n:2 * n]
-    o_th = 2 * n
-    o_si = o_th + n * m
-    o_mu = o_si + n
-    J = np.eye(n)
-    Jinv = np.eye(n)
-    dJinv = np.zeros((n, n))
-    if p[P_KIN] > 0.0:
-        _kinematics(eta, nu, J, Jinv, dJinv)
-    e_x = xr - eta
-    if p[P_KIN] > 0.0:
-        # Euler angles are reported in (-pi, pi]: the attitude error is the wrapped difference
-        for i in range(3, 6):
-            e_x[i] = (e_x[i] + math.pi) % (2.0 * math.pi) - math.pi
-    etadot = _mv(J, nu)
-    kx = np.empty(n)
-    Am = np.empty(n)
-    for i in range(n):
-        kx[i] = _arr(p, A_KX, i)
-        Am[i] = _arr(p, A_AM, i)
-    if task == 0.0:
-        a = np.empty(n)
-        for i in range(n):
-            a[i] = -_arr(p, A_KP, i) * (xr[i] - r[i]) + Am[i] * vr[i]
-        dxr = vr.copy()
-        dvr = a
-        w = vr + kx * e_x
-        nu_d = _mv(Jinv, w)
-        edot_x = vr - etadot
-        nu_d_dot = _mv(dJinv, w) + _mv(Jinv, (a + kx * edot_x))
-        v_ref_body = _mv(Jinv, vr)
-    else:
-        dvr = Am * (vr - r)
-        dxr = _mv(J, vr)
-        kxe = kx * e_x
-        nu_d = vr + _mv(Jinv, kxe)
-        edot_x = dxr - etadot
-        nu_d_dot = dvr + _mv(dJinv, kxe) + _mv(Jinv, (kx * edot_x))
-        v_ref_body = vr.copy()
-    e_v = nu_d - nu
-    xi = nu_d_dot - Am * nu
-    # barrier factors
-    Sx = np.empty(n)
-    Sv = np.empty(n)
-    tx = np.empty(n)
-    tv = np.empty(n)
-    clamped = False
-    for i in range(n):
-        ax = _arr(p, A_LAM, i) * e_x[i] * e_x[i]
-        av = _arr(p, A_F, i) * e_v[i] * e_v[i]
-        if ax > TAN_CLAMP:
-            ax = TAN_CLAMP
-            clamped = True
-        if av > TAN_CLAMP:
-            av = TAN_CLAMP
-            clamped = True
-        tx[i] = math.tan(ax)
-        tv[i] = math.tan(av)
-        Sx[i] = 1.0 + tx[i] * tx[i]
-        Sv[i] = 1.0 + tv[i] * tv[i]
-    # regressor
-    phi = np.empty(m)
-    if p[P_REG] == 2.0:
-        phi[0] = eta[0]
-        phi[1] = nu[0]
-    else:
-        big = 0.0
-        for i in range(n):
-            big = max(big, abs(nu[i]))
-            if p[P_REG] == 1.0:
-                big = max(big, abs(eta[i]))
-        phi[0] = big
-    coupling = np.empty(n)
-    for i in range(n):
-        c = 0.0
-        for j in range(n):
-            c += J[j, i] * Sx[j] * e_x[j]
-        coupling[i] = c / Sv[i]
-    wbar = p[P_WBAR]
-    u_ad = np.empty(n)
-    tau = np.empty(n)
-    g_th, g_si, g_mu, eps = p[P_GTH], p[P_GSI], p[P_GMU], p[P_EPS]
-    for i in range(n):
-        th_phi = 0.0
-        for j in range(m):
-            th_phi += x[o_th + i * m + j] * phi[j]
-        ua = (-th_phi - x[o_si + i] + x[o_mu + i] * xi[i] + coupling[i]
-              + _arr(p, A_KV, i) * e_v[i])
-        if p[P_KG] > 0.0:
-            ua += _arr(p, A_KG, i) * r[i]
-        u_ad[i] = ua
-        tau[i] = wbar * (-_arr(p, A_KM, i) * nu[i] + ua)
-    # state derivative
-    dx[0:n] = dxr
-    dx[n:2 * n] = dvr
-    for i in range(n):
-        s = Sv[i] * e_v[i]
-        row = x[o_th + i * m:o_th + (i + 1) * m]
-        dth = proj(row, -s * phi, p[P_THMAX], eps)
-        for j in range(m):
-            dx[o_th + i * m + j] = g_th * dth[j]
-        dx[o_si + i] = g_si * proj_scalar(x[o_si + i], -s, 0.0, _arr(p, A_SMAX, i), eps)
-        lo, hi = _arr(p, A_MULO, i), _arr(p, A_MUHI, i)
-        dx[o_mu + i] = g_mu * proj_scalar(x[o_mu + i], s * xi[i], 0.5 * (lo + hi),
-                                           0.5 * (hi - lo), eps)
-    dx[o_mu + n] = 0.0
-    dx[o_mu + n + 1] = 0.0
-    # outputs
-    k = 0
-    out[k:k + n] = tau
-    k += n
-    out[k:k + n] = e_x
-    k += n
-    out[k:k + n] = e_v
-    k += n
-    V = 0.0
-    for i in range(n):
-        out[k + i] = abs(e_x[i]) / _arr(p, A_DEX, i)
-        out[k + n + i] = abs(e_v[i]) / _arr(p, A_DEV, i)
-        V += tx[i] / (2.0 * _arr(p, A_LAM, i)) + x[o_mu + i] * tv[i] / (2.0 * _arr(p, A_F, i))
-    k += 2 * n
-    out[k:k + n * m] = x[o_th:o_th + n * m]
-    k += n * m
-    out[k:k + n] = x[o_si:o_si + n]
-    k += n
-    out[k:k + n] = x[o_mu:o_mu + n]
-    k += n
-    out[k:k + n] = xr
-    k += n
-    out[k:k + n] = v_ref_body
-    k += n
-    out[k:k + n] = nu_d
-    k += n
-    out[k:k + n] = u_ad
-    k += n
-    out[k:k + n] = nu_d_dot
-    k += n
-    out[k:k + n] = Sx / Sv
-    k += n
-    out[k] = V
-    out[k + 1] = x[o_mu + n]
+    work = _workspace(p)
+    _held_terms(u, p, work[0], work[1])
+    clamped = _rhs(0.0, x, u, p, dx, work)
+    _write_outputs(x, p, work[1], out)
     return clamped
-
-
-@jit
-def _rhs(t, x, u, p):
-    """``ẋ`` of the controller's internal ODE (inputs ``u`` held)."""
-    dx = np.empty(x.shape[0])
-    out = np.empty(_out_size(p))
-    _evaluate(x, u, p, dx, out)
-    return dx
 
 
 @jit
@@ -326,7 +351,7 @@ def _out_size(p):
     return 13 * n + n * int(p[P_M]) + 2
 
 
-_rk4 = make_rk4(_rhs)
+_rk4 = make_rk4_into(_rhs)
 
 
 @jit
@@ -369,24 +394,27 @@ def _clip(x, p):
 
 @jit
 def advance(t, x, h, steps, u, p, out):
-    """RK4 over ``[t, t + h]`` with ``u`` held, then the outputs at ``t + h`` into ``out``.
+    """RK4 over ``[t, t + h]`` with ``u`` held, ``x`` updated in place, then the outputs at
+    ``t + h`` into ``out``.
 
     ``steps`` RK4 sub-steps, each followed by ``_clip``.
 
     The barrier check at ``t + h`` increments the violation count ``x[-2]`` and sets the flag
-    ``x[-1]``. Returns the new state.
+    ``x[-1]``.
     """
+    work = _workspace(p)
+    _held_terms(u, p, work[0], work[1])
+    k = np.empty((5, x.shape[0]))
     dt = h / steps
-    for k in range(steps):
-        x = _rk4(t + k * dt, x, dt, 1, u, p)
+    for i in range(steps):
+        _rk4(t + i * dt, x, dt, 1, u, p, k, work)
         _clip(x, p)
-    dx = np.empty(x.shape[0])
-    _evaluate(x, u, p, dx, out)
+    _rhs(t + h, x, u, p, k[0], work)
+    _write_outputs(x, p, work[1], out)
     if _bounds_exceeded(out, p):
         x[-2] += 1.0
         x[-1] = 1.0
         out[out.shape[0] - 1] = x[-2]
-    return x
 
 
 @jit
@@ -399,7 +427,7 @@ def kernel(t, h, values, x, p):
     o_in, o_out = int(p[P_IN]), int(p[P_OUT])
     out = values[o_out:o_out + _out_size(p)]
     before = x[x.shape[0] - 2]
-    x[:] = advance(t, x, h, steps, values[o_in:o_in + 3 * n], p, out)
+    advance(t, x, h, steps, values[o_in:o_in + 3 * n], p, out)
     status = finite_status(x, out)
     if status == 0 and p[P_STOP] != 0.0 and x[x.shape[0] - 2] > before:
         return STATUS_BARRIER
