@@ -3,16 +3,23 @@ co-simulation FMUs, and a co-simulation master for them.
 
 Mistakes of the user (bad scenario, unknown names, failing runs) end in a clear message and a
 non-zero exit code, never a traceback.
+
+SIGINT (Ctrl-C) and SIGTERM stop every command cleanly: a run stops at a step boundary, its
+FMUs are terminated, freed and their temporary folders removed, the results up to then are
+written, and the exit code is 130 (SIGINT) or 143 (SIGTERM).
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
+import signal
 import sys
+import threading
 import time
 from pathlib import Path
 
-from . import components
+from .cosim.master import SIGNALS, Interrupted, handle_signal
 from .errors import L1fmuError
 from .sweep.cli import add_parser as add_sweep_parser
 
@@ -46,29 +53,42 @@ class Progress:
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
-    from .analysis.evaluate import format_summary
-    from .runner import run_to_folder
-
     out = Path(args.out)
-    report = run_to_folder(args.scenario, out, engine=args.engine, fmu_dir=Path(args.fmu_dir),
-                           progress=Progress(Path(args.scenario).stem))
-    if report.failure is not None:
-        last = report.result.time[-1] if len(report.result.time) else report.scenario.start
-        print(f"error: {report.failure}", file=sys.stderr)
-        print(f"results up to t = {last:.6g} s are in {out / 'results.csv'}", file=sys.stderr)
-        return 1
-    print(format_summary(report.metrics))
-    print(f"\n{report.scenario.title or Path(args.scenario).stem}: {report.steps} steps in "
-          f"{report.wall_time:.2f} s wall ({report.real_time_factor:.1f}x real time), "
-          f"engine {args.engine}")
-    print(f"wrote {out / 'results.csv'} and {out / 'metrics.json'}")
-    return 0
+    progress = Progress(Path(args.scenario).stem)
+    try:
+        from .analysis.evaluate import format_summary
+        from .runner import run_to_folder
+
+        report = run_to_folder(args.scenario, out, engine=args.engine, fmu_dir=Path(args.fmu_dir),
+                               progress=progress)
+    except Interrupted as exc:
+        if progress.shown:
+            sys.stderr.write("\n")
+        if exc.saved is None:
+            exc.note = "before the first communication point; no results written"
+        raise
+    try:
+        if report.failure is not None:
+            last = report.result.time[-1] if len(report.result.time) else report.scenario.start
+            print(f"error: {report.failure}", file=sys.stderr)
+            print(f"results up to t = {last:.6g} s are in {out / 'results.csv'}", file=sys.stderr)
+            return 1
+        print(format_summary(report.metrics))
+        print(f"\n{report.scenario.title or Path(args.scenario).stem}: {report.steps} steps in "
+              f"{report.wall_time:.2f} s wall ({report.real_time_factor:.1f}x real time), "
+              f"engine {args.engine}")
+        print(f"wrote {out / 'results.csv'} and {out / 'metrics.json'}")
+        return 0
+    except Interrupted as exc:  # while reporting: the files are complete
+        if report.failure is None:
+            exc.result, exc.t, exc.saved = report.result, report.scenario.stop, out / "results.csv"
+        raise
 
 
 def _cmd_export(args: argparse.Namespace) -> int:
-    from .fmi.export import export
+    from .cosim.fmu import export_complete
 
-    for fmu in export(args.names or None, Path(args.out)):
+    for fmu in export_complete(args.names or None, Path(args.out)):
         print(f"{fmu.path}  {fmu.guid}")
     return 0
 
@@ -113,6 +133,8 @@ def _cmd_report(args: argparse.Namespace) -> int:
 
 
 def _cmd_components(args: argparse.Namespace) -> int:
+    from . import components
+
     for name in components.names():
         cls = components.get(name)
         print(f"{name:16s} {cls.summary}")
@@ -171,17 +193,75 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
-def main(argv: list[str] | None = None) -> int:
-    """Entry point of the ``l1fmu`` console script; returns the exit code."""
-    args = build_parser().parse_args(argv)
+def interrupt_message(exc: Interrupted) -> str:
+    """The one line the CLI prints for an interrupt."""
+    text = str(exc)
+    if exc.saved is not None and exc.result is not None and len(exc.result.time):
+        last = float(exc.result.time[-1])
+        at = last if exc.t is None else float(exc.t)
+        upto = "then" if abs(at - last) <= 1e-9 * max(1.0, abs(at)) else f"t = {last:.12g} s"
+        text += f" at t = {at:.12g} s; results up to {upto} are in {exc.saved}"
+    elif exc.note:
+        text += f" {exc.note}"
+    return text
+
+
+def _note_signal(signum: int, frame=None) -> None:
+    if SIGNALS.received is None:
+        SIGNALS.received = signum
+
+
+@contextlib.contextmanager
+def _signal_handlers():
+    """``handle_signal`` for SIGINT and SIGTERM (those not ignored), the previous handlers
+    restored on exit. Yields the signals handled (none outside the main thread)."""
+    handled: list[tuple[int, object]] = []
+    if threading.current_thread() is threading.main_thread():
+        SIGNALS.reset()
+        for signum in (signal.SIGINT, signal.SIGTERM):
+            previous = signal.getsignal(signum)
+            if previous is signal.SIG_IGN:  # e.g. SIGINT of a background job: stays ignored
+                continue
+            handled.append((signum, previous))
+            signal.signal(signum, handle_signal)
     try:
-        return int(args.func(args) or 0)
-    except L1fmuError as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
-    except KeyboardInterrupt:
-        print("interrupted", file=sys.stderr)
-        return 130
+        yield [signum for signum, _ in handled]
+    finally:
+        for signum, previous in reversed(handled):
+            signal.signal(signum, previous if previous is not None else signal.SIG_DFL)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of the ``l1fmu`` console script; returns the exit code.
+
+    SIGINT and SIGTERM are handled while the command runs (``handle_signal``: exit code 130 or
+    143); once it has ended a signal is only noted, and the previous handlers are restored on
+    return. (The interpreter's own shutdown after that, some 0.2 s, resets every handler to
+    the default action: a signal then ends the process as the signal's default would.)
+    """
+    args = build_parser().parse_args(argv)
+    interrupted: Interrupted | None = None
+    with _signal_handlers() as handled:
+        try:
+            try:
+                code = int(args.func(args) or 0)
+            finally:  # from here on a signal is only noted: the outcome is reported in full
+                for signum in handled:
+                    signal.signal(signum, _note_signal)
+        except Interrupted as exc:
+            interrupted = exc
+        except KeyboardInterrupt:
+            interrupted = Interrupted(signal.SIGINT)
+        except L1fmuError as exc:
+            print(f"error: {exc}", file=sys.stderr)
+            code = 2
+        if interrupted is None and SIGNALS.received is not None:
+            # noted, but the command ended otherwise (e.g. the signal cut a compiler short)
+            interrupted = Interrupted(SIGNALS.received)
+        if interrupted is not None:
+            print(interrupt_message(interrupted), file=sys.stderr)
+            code = interrupted.exit_code
+        return code
 
 
 if __name__ == "__main__":

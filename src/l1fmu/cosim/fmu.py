@@ -14,6 +14,7 @@ import itertools
 import re
 import shutil
 import sys
+import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -22,6 +23,7 @@ from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFr
                        fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
 
 from ..errors import L1fmuError, SlaveError
+from .master import check_signals, deferred_signals
 from .slave import Port, Slave
 
 _STATUS = ("OK", "Warning", "Discard", "Error", "Fatal", "Pending")
@@ -51,6 +53,8 @@ def _install_logger_proxy(callbacks: fmi2CallbackFunctions) -> None:
     addLoggerProxy(ctypes.byref(callbacks))
 _ELEMENT = re.compile(r"^(.*)\[(\d+)(?:,(\d+))?\]$")
 _MAX_LOG_LINES = 200
+EXTRACT_PREFIX = "l1fmu_fmu_"
+"""Prefix of the temporary folders FMUs are extracted to (``tempfile.mkdtemp``)."""
 
 
 def read_ports(path: Path) -> tuple[dict[str, Port], dict[str, list[str]]]:
@@ -105,36 +109,46 @@ class FmuSlave(Slave):
     def __init__(self, name: str, path: Path):
         self.name = name
         self.path = Path(path)
-        self.md = _read_description(self.path)
-        self.ports, self.groups = _ports(self.md)
-        self._time = 0.0
-        self._log: list[str] = []
-        self._unzipped: str | None = extract(str(self.path))
+        self._unzipped: str | None = None
         self._fmu: FMU2Slave | None = None
         self._instantiated = False
         self._initialized = False
         self._broken = False
+        self._time = 0.0
+        self._log: list[str] = []
         self._buffers: dict[bytes, tuple] = {}
-        try:
-            self._fmu = FMU2Slave(guid=self.md.guid, unzipDirectory=self._unzipped,
-                                  modelIdentifier=self.md.coSimulation.modelIdentifier,
-                                  instanceName=name)
-            self._callbacks = self._make_callbacks()
-            f = self._fmu._functions
-            self._component = f["fmi2Instantiate"](
-                name.encode(), 1, self.md.guid.encode(),
-                Path(self._unzipped, "resources").as_uri().encode(),
-                ctypes.byref(self._callbacks), 0, 1)
-            if not self._component:
-                raise SlaveError(name, "fmi2Instantiate", 0.0, "failed", self._log_text())
-            self._instantiated = True
-            self._fmu.component = self._component
-            self._set_real_c = f["fmi2SetReal"]
-            self._get_real_c = f["fmi2GetReal"]
-            self._do_step_c = f["fmi2DoStep"]
-        except BaseException:
-            self.close()
-            raise
+        # a signal (SIGINT, SIGTERM) is only noted while the FMU is extracted and instantiated,
+        # and raised after that, with the instance freed and its folder removed
+        with deferred_signals():
+            try:
+                self.md = _read_description(self.path)
+                self.ports, self.groups = _ports(self.md)
+                self._unzipped = tempfile.mkdtemp(prefix=EXTRACT_PREFIX)
+                self._unzipped = extract(str(self.path), unzipdir=self._unzipped)
+                self._instantiate()
+                check_signals()
+            except BaseException:
+                self.close()
+                raise
+
+    def _instantiate(self) -> None:
+        name = self.name
+        self._fmu = FMU2Slave(guid=self.md.guid, unzipDirectory=self._unzipped,
+                              modelIdentifier=self.md.coSimulation.modelIdentifier,
+                              instanceName=name)
+        self._callbacks = self._make_callbacks()
+        f = self._fmu._functions
+        self._component = f["fmi2Instantiate"](
+            name.encode(), 1, self.md.guid.encode(),
+            Path(self._unzipped, "resources").as_uri().encode(),
+            ctypes.byref(self._callbacks), 0, 1)
+        if not self._component:
+            raise SlaveError(name, "fmi2Instantiate", 0.0, "failed", self._log_text())
+        self._instantiated = True
+        self._fmu.component = self._component
+        self._set_real_c = f["fmi2SetReal"]
+        self._get_real_c = f["fmi2GetReal"]
+        self._do_step_c = f["fmi2DoStep"]
 
     # ---- logging ----------------------------------------------------------------------
     def _make_callbacks(self) -> fmi2CallbackFunctions:
@@ -267,20 +281,22 @@ class FmuSlave(Slave):
         self._log.clear()
 
     def close(self) -> None:
-        """Terminate (if initialised), free the instance, unload and remove the extraction."""
-        try:
-            if self._instantiated and self._fmu is not None:
-                self.terminate()
-                self._fmu._functions["fmi2FreeInstance"](self._component)
-                self._instantiated = False
-            if self._fmu is not None:
-                self._fmu.freeLibrary()
-                self._fmu = None
-        finally:
-            _LOGS.pop(getattr(self, "_key", None), None)
-            if self._unzipped is not None:
-                shutil.rmtree(self._unzipped, ignore_errors=True)
-                self._unzipped = None
+        """Terminate (if initialised), free the instance, unload and remove the extraction
+        (a ``deferred_signals`` region: a signal does not cut it short)."""
+        with deferred_signals():
+            try:
+                if self._instantiated and self._fmu is not None:
+                    self.terminate()
+                    self._fmu._functions["fmi2FreeInstance"](self._component)
+                    self._instantiated = False
+                if self._fmu is not None:
+                    self._fmu.freeLibrary()
+                    self._fmu = None
+            finally:
+                _LOGS.pop(getattr(self, "_key", None), None)
+                if self._unzipped is not None:
+                    shutil.rmtree(self._unzipped, ignore_errors=True)
+                    self._unzipped = None
 
 
 def ensure_fmus(component_types: list[str], fmu_dir: Path | None) -> dict[str, Path]:
@@ -291,7 +307,7 @@ def ensure_fmus(component_types: list[str], fmu_dir: Path | None) -> dict[str, P
     FMU imports the installed l1fmu, so only an interface change makes it outdated).
     """
     from .. import components
-    from ..fmi.export import export, fmu_path, model_identifier
+    from ..fmi.export import fmu_path, model_identifier
     from ..fmi.model_description import interface_guid
 
     folder = Path(fmu_dir) if fmu_dir is not None else Path("fmus")
@@ -310,5 +326,25 @@ def ensure_fmus(component_types: list[str], fmu_dir: Path | None) -> dict[str, P
     if todo:
         for ctype, reason in todo.items():
             print(f"exporting {paths[ctype]} ({reason})", file=sys.stderr)
-        export(list(todo), folder)
+        export_complete(list(todo), folder)
     return paths
+
+
+def export_complete(component_types: list[str] | None, folder: Path) -> list:
+    """``l1fmu.fmi.export.export``, leaving no half-written FMU behind when it stops on an
+    error or an interrupt: export writes each FMU to ``<name>.fmu.tmp`` and renames it, and
+    this removes such a ``.tmp`` of an FMU that was being written."""
+    from .. import components
+    from ..fmi.export import export, fmu_path
+
+    try:
+        return export(component_types, folder)
+    except BaseException:
+        with deferred_signals():
+            for ctype in component_types or components.names():
+                partial = fmu_path(ctype, Path(folder)).with_suffix(".fmu.tmp")
+                try:
+                    partial.unlink()
+                except OSError:
+                    pass
+        raise

@@ -20,19 +20,29 @@ Orderings (both documented in docs/architecture.md and tested):
 
 Timed events are applied at the start of the macro step ``k`` whose time ``t_k`` is the first
 grid point at or after the event time (within 1e-9 of a step).
+
+Interrupts: with ``handle_signal`` installed (``l1fmu.cli.main`` does so), SIGINT and SIGTERM
+inside a ``deferred_signals`` region are only noted; the master is such a region and checks for
+a noted signal at every step boundary, so a run stops between two steps (never inside an FMU
+call), closes every slave and raises ``Interrupted`` with the results up to then.
 """
 
 from __future__ import annotations
 
 import math
+import signal as _signal
+import sys
+import threading
 import time as _time
 from dataclasses import dataclass, field
-from typing import Callable, Literal
+from typing import TYPE_CHECKING, Callable, Literal
 
 import numpy as np
 
 from ..errors import SlaveError
-from .slave import Slave
+
+if TYPE_CHECKING:  # the CLI imports this module first thing, before the components (numba)
+    from .slave import Slave
 
 Algorithm = Literal["gauss-seidel", "jacobi"]
 
@@ -121,6 +131,108 @@ class Recording:
     names: list[str] = field(default_factory=list)
     decimation: int = 1
     full_rate: list[str] = field(default_factory=list)
+
+
+class Interrupted(KeyboardInterrupt):
+    """SIGINT or SIGTERM: the work stopped where it could stop cleanly.
+
+    A subclass of ``KeyboardInterrupt``, so that ``except Exception`` never swallows it.
+
+    Attributes
+    ----------
+    signum : int
+    result : Result or None
+        From the master: everything recorded up to the step boundary where it stopped.
+    t : float or None
+        From the master: that step boundary (time of the last completed step), s.
+    saved : path or None
+        Where the results were written (set by ``l1fmu.runner.run_to_folder``).
+    note : str or None
+        Said after "interrupted by SIGxxx" when nothing was saved.
+    """
+
+    def __init__(self, signum: int, result: "Result | None" = None, t: float | None = None):
+        super().__init__(signum)
+        self.signum = int(signum)
+        self.result = result
+        self.t = t
+        self.saved = None
+        self.note: str | None = None
+
+    @property
+    def signal_name(self) -> str:
+        try:
+            return _signal.Signals(self.signum).name
+        except ValueError:
+            return f"signal {self.signum}"
+
+    @property
+    def exit_code(self) -> int:
+        """The shell convention: 128 + signal number (130 for SIGINT, 143 for SIGTERM)."""
+        return 128 + self.signum
+
+    def __str__(self) -> str:
+        return f"interrupted by {self.signal_name}"
+
+
+class _SignalState:
+    """What ``handle_signal`` has seen. Only the main thread runs signal handlers, so only
+    regions entered by the main thread defer them."""
+
+    def __init__(self) -> None:
+        self.depth = 0
+        self.pending: int | None = None
+        self.received: int | None = None
+
+    def reset(self) -> None:
+        self.pending = self.received = None
+
+    def take(self) -> int | None:
+        """The noted signal, if any, now no longer pending."""
+        signum, self.pending = self.pending, None
+        return signum
+
+
+SIGNALS = _SignalState()
+
+
+def handle_signal(signum: int, frame=None) -> None:
+    """Handler for SIGINT and SIGTERM: inside a ``deferred_signals`` region, note the signal;
+    elsewhere (or for a second signal while one is still noted) raise ``Interrupted``."""
+    if SIGNALS.received is None:
+        SIGNALS.received = signum
+    if SIGNALS.depth > 0 and SIGNALS.pending is None:
+        SIGNALS.pending = signum
+        return
+    SIGNALS.pending = None
+    raise Interrupted(signum)
+
+
+def check_signals() -> None:
+    """Raise ``Interrupted`` for a signal noted inside a region (a safe point)."""
+    if SIGNALS.pending is not None:
+        raise Interrupted(SIGNALS.take())
+
+
+class deferred_signals:
+    """Context manager: a region that ``handle_signal`` does not interrupt. Code inside stops
+    at its own safe points (``check_signals``); a signal still noted when the outermost region
+    is left is raised there, unless an exception is already on its way (it then stays noted
+    for the next check, and ``SIGNALS.received`` still tells what arrived). Regions nest; in
+    other threads they do nothing."""
+
+    def __enter__(self) -> "deferred_signals":
+        self._counted = threading.current_thread() is threading.main_thread()
+        if self._counted:
+            SIGNALS.depth += 1
+        return self
+
+    def __exit__(self, exc_type, exc, tb) -> None:
+        if not self._counted:
+            return
+        SIGNALS.depth -= 1
+        if SIGNALS.depth == 0 and exc_type is None and sys.exc_info()[1] is None:
+            check_signals()
 
 
 class SimulationFailed(Exception):
@@ -251,13 +363,21 @@ class Master:
     def run(self, progress: Callable[[float], None] | None = None) -> Result:
         """Initialise, step from start to stop, and return the recorded signals.
 
-        Every slave is closed on every path (also on errors and Ctrl-C).
+        Every slave is closed on every path (also on errors and interrupts).
 
         Raises
         ------
         SimulationFailed
-            When a slave fails, or on Ctrl-C; it carries the results recorded until then.
+            When a slave fails, or on a ``KeyboardInterrupt`` raised inside a slave call (the
+            default SIGINT handler); it carries the results recorded until then.
+        Interrupted
+            On SIGINT or SIGTERM noted by ``handle_signal``: the run stops at the next step
+            boundary (or after the last step); it carries the results recorded until then.
         """
+        with deferred_signals():
+            return self._run(progress)
+
+    def _run(self, progress: Callable[[float], None] | None) -> Result:
         wall0 = _time.perf_counter()
         rec = self.recording
         n_rows = self.n_steps // rec.decimation + 1
@@ -280,6 +400,8 @@ class Master:
             row = done = 1
             ev = 0
             for k in range(self.n_steps):
+                if SIGNALS.pending is not None:
+                    raise Interrupted(SIGNALS.take(), results(), float(full_times[k]))
                 t = self.start + k * self.h
                 record_step = (k + 1) % rec.decimation == 0
                 while ev < len(self.events) and self.events[ev].step <= k:
@@ -311,6 +433,10 @@ class Master:
                     progress((k + 1) / self.n_steps)
         except SlaveError as err:
             raise SimulationFailed(err, results()) from err
+        except Interrupted as exc:
+            if exc.result is None:  # noted during the initialisation: stop at the start time
+                exc.result, exc.t = results(), float(full_times[done - 1]) if done else None
+            raise
         except KeyboardInterrupt as exc:
             t_stop = float(full_times[done - 1]) if done else self.start
             raise SimulationFailed(SlaveError("(master)", "run", t_stop, "interrupted",
@@ -318,18 +444,22 @@ class Master:
         finally:
             self.close()
             self.timing.total = _time.perf_counter() - wall0
+        if SIGNALS.pending is not None:  # noted during the last step or the closing
+            raise Interrupted(SIGNALS.take(), results(), self.stop)
         if progress is not None:
             progress(1.0)
         return results()
 
     def close(self) -> None:
-        """Close every slave; a failing close does not keep the others open."""
+        """Close every slave; a failing close does not keep the others open (nor does a
+        signal: closing is a ``deferred_signals`` region)."""
         first: SlaveError | None = None
-        for slave in self.slaves:
-            try:
-                slave.close()
-            except SlaveError as err:
-                first = first or err
+        with deferred_signals():
+            for slave in self.slaves:
+                try:
+                    slave.close()
+                except SlaveError as err:
+                    first = first or err
         if first is not None:
             raise first
 

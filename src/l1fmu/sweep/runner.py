@@ -19,6 +19,7 @@ failure costs one more run and is recorded again). ``retry_failed=False`` skips 
 
 from __future__ import annotations
 
+import contextlib
 import datetime as _dt
 import json
 import os
@@ -30,6 +31,7 @@ from pathlib import Path
 from typing import Any, Callable, Sequence
 
 from .. import __version__
+from ..cosim.master import deferred_signals
 from ..errors import L1fmuError
 from .spec import Plan, Run, Vary, make_plan
 
@@ -100,10 +102,11 @@ class RunStore:
 
 
 def _task(plan: Plan, run: Run, engine: str, fmus: dict[str, str], fmu_dir: str | None,
-          timeout: float | None, reuse: bool) -> dict[str, Any]:
+          timeout: float | None, reuse: bool, token: str | None = None) -> dict[str, Any]:
     return {"id": run.id, "index": run.index, "parameters": run.parameters, "text": plan.text,
             "source": plan.source, "base_dir": str(plan.base_dir), "engine": engine,
-            "fmus": fmus, "fmu_dir": fmu_dir, "timeout": timeout, "reuse": reuse}
+            "fmus": fmus, "fmu_dir": fmu_dir, "timeout": timeout, "reuse": reuse,
+            "sweep": token}
 
 
 def _connect(workers: int | None, scheduler: str | None, connect_timeout: float):
@@ -256,22 +259,27 @@ def _execute(plan, todo, store, latest, engine, fmu_dir, timeout, workers, sched
 
         types = [c["type"] for c in plan.data.get("components", {}).values() if "type" in c]
         fmus = {t: str(p.resolve()) for t, p in ensure_fmus(types, fmu_dir).items()}
-    client, cluster = _connect(workers, scheduler, connect_timeout)
+    client = cluster = None
     futures = []
     ran = 0
+    token = uuid.uuid4().hex[:8]
     try:
+        # a local cluster starts in full (a half-started one leaves worker processes behind);
+        # a signal meanwhile stops the sweep right after, with the cluster closed below
+        with deferred_signals() if scheduler is None else contextlib.nullcontext():
+            client, cluster = _connect(workers, scheduler, connect_timeout)
         from .plugin import SlavePoolPlugin
 
         _preflight(client, fmus)
         client.register_plugin(SlavePoolPlugin(), name=SlavePoolPlugin.name)
         from .worker import execute
 
-        token = uuid.uuid4().hex[:8]
         # the folder the client checked, absolute: a worker's cwd may differ from the client's
         dir_text = str(Path(next(iter(fmus.values()))).parent) if fmus else None
         by_key = {}
         for run in todo:
-            fut = client.submit(execute, _task(plan, run, engine, fmus, dir_text, timeout, reuse),
+            fut = client.submit(execute, _task(plan, run, engine, fmus, dir_text, timeout, reuse,
+                                               token),
                                 key=f"l1fmu-run-{run.index}-{run.id}-{token}", pure=False,
                                 priority=-run.index)
             futures.append(fut)
@@ -294,14 +302,34 @@ def _execute(plan, todo, store, latest, engine, fmu_dir, timeout, workers, sched
             fut.release()
             if progress is not None:
                 progress(ran, len(todo), record)
+    except KeyboardInterrupt:
+        if client is not None and futures:
+            _stop_runs(client, token)
+        raise
     finally:
-        for fut in futures:
-            if not fut.done():
-                fut.cancel()
-        client.close()
-        if cluster is not None:
-            cluster.close()
+        with deferred_signals():  # shutting the cluster down is not cut short
+            for fut in futures:
+                if not fut.done():
+                    fut.cancel()
+            if client is not None:
+                client.close()
+            if cluster is not None:
+                cluster.close()
     return ran
+
+
+def _stop_runs(client, token: str, wait: float = 20.0) -> None:
+    """On an interrupt: stop the sweep's runs on every worker and wait (at most ``wait`` s)
+    until none is going, so that each closes its FMU instances before the workers shut down."""
+    from .worker import stop_sweep
+
+    deadline = time.monotonic() + wait
+    with deferred_signals():
+        try:
+            while any(client.run(stop_sweep, token).values()) and time.monotonic() < deadline:
+                time.sleep(0.05)
+        except Exception:  # pragma: no cover - best effort: the workers may be gone already
+            pass
 
 
 def _write_definition(path: Path, plan: Plan, engine: str) -> None:

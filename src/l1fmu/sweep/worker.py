@@ -13,6 +13,11 @@ parameters again and initialises. That saves reading three modelDescriptions, un
 loading each FMU per run (~0.3 s per run for the ROV scenarios). After a slave failure the
 instances of that run are freed and their extraction folders removed; idle instances are freed
 when the worker closes (``SlavePoolPlugin.teardown``, with ``atexit`` as a fallback).
+
+An interrupted sweep (SIGINT or SIGTERM on the client) calls ``stop_sweep`` on every worker:
+its runs stop at their next progress check (status ``stopped``, instances freed) and its
+tasks not yet started return at once, so that no worker has to be killed with FMU instances
+open (their extraction folders would stay behind).
 """
 
 from __future__ import annotations
@@ -33,6 +38,27 @@ _MAX_IDLE = 16
 
 class RunTimeout(Exception):
     """A run took longer than its wall-time limit."""
+
+
+class RunStopped(Exception):
+    """The sweep of the run was interrupted on the client."""
+
+
+_stopped: set[str] = set()
+"""Tokens of the sweeps whose runs stop (``stop_sweep``)."""
+_running: dict[str, int] = {}
+"""Runs going on in this process, by sweep token."""
+_sweeps_lock = threading.Lock()
+
+
+def stop_sweep(token: str) -> int:
+    """Stop the runs of sweep ``token`` in this worker process (``Client.run``, which runs in
+    the worker's event loop, beside its busy executor threads): a running one at its next
+    progress check (every 1000 communication steps), a later one before it starts. Returns
+    how many of its runs are still going here (poll until 0)."""
+    with _sweeps_lock:
+        _stopped.add(token)
+        return _running.get(token, 0)
 
 
 class _PooledFmuSlave(FmuSlave):
@@ -188,7 +214,12 @@ def execute(task: dict[str, Any]) -> dict[str, Any]:
                               "cpu_time": None, "sim_time": None, "worker": _worker_name(),
                               "fmu_instances": None}
 
+    token = task.get("sweep")
+
     def progress(fraction: float) -> None:
+        if token in _stopped:
+            raise RunStopped(f"the sweep was interrupted (at {100 * fraction:.0f}% of the "
+                             "experiment)")
         if timeout is not None and time.perf_counter() - t0 > timeout:
             raise RunTimeout(f"run exceeded its time limit of {timeout:g} s "
                              f"(stopped at {100 * fraction:.0f}% of the experiment)")
@@ -198,7 +229,11 @@ def execute(task: dict[str, Any]) -> dict[str, Any]:
     reuse = engine == "fmi" and task.get("reuse", True)
     pool = _thread_pool() if reuse else None
     healthy = True
+    with _sweeps_lock:
+        _running[token] = _running.get(token, 0) + 1
     try:
+        if token in _stopped:
+            raise RunStopped("the sweep was interrupted before this run started")
         missing = [str(p) for p in fmus.values() if not p.is_file()]
         if missing:
             raise FileNotFoundError("FMU file(s) not found on this worker (workers must see the "
@@ -224,6 +259,9 @@ def execute(task: dict[str, Any]) -> dict[str, Any]:
         record.update(status="failed", error=str(exc), error_type="ScenarioError")
     except RunTimeout as exc:
         record.update(status="timeout", error=str(exc), error_type="RunTimeout")
+    except RunStopped as exc:
+        healthy = False  # free the instances now: the worker is probably closing
+        record.update(status="stopped", error=str(exc), error_type="RunStopped")
     except L1fmuError as exc:
         healthy = False
         record.update(status="failed", error=str(exc), error_type=type(exc).__name__)
@@ -232,8 +270,14 @@ def execute(task: dict[str, Any]) -> dict[str, Any]:
         record.update(status="failed", error=f"{type(exc).__name__}: {exc}\n"
                       + "".join(traceback.format_exc(limit=8)), error_type=type(exc).__name__)
     finally:
-        if pool is not None:
-            pool.finish(healthy)
+        try:
+            if pool is not None:
+                pool.finish(healthy)
+        finally:
+            with _sweeps_lock:
+                _running[token] -= 1
+                if not _running[token]:
+                    del _running[token]
     record["wall_time"] = time.perf_counter() - t0
     record["cpu_time"] = time.thread_time() - c0
     return record
