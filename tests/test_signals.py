@@ -184,14 +184,10 @@ def _interrupt_line(err: str, signum: int) -> str:
     return said[0]
 
 
-def _leftovers(tmp: Path, compiler_files_allowed: bool) -> list[str]:
-    """What is left in TMPDIR. gcc's own temporary files (cc*) can be left when the signal cuts
-    the compiler of the FMUs' native layer short (src/l1fmu/fmi/native, outside this test's
-    subject); ``compiler_files_allowed`` ignores those where an export ran."""
-    names = sorted(p.name for p in tmp.iterdir())
-    if compiler_files_allowed:
-        names = [n for n in names if not re.fullmatch(r"cc\w+\.\w+", n)]
-    return names
+def _leftovers(tmp: Path) -> list[str]:
+    """What is left in TMPDIR (the compiler of the FMUs' native layer keeps its own temporary
+    files in the export's folder, so a signal that cuts it short leaves none here either)."""
+    return sorted(p.name for p in tmp.iterdir())
 
 
 def _check_fmu_folder(folder: Path) -> None:
@@ -202,12 +198,12 @@ def _check_fmu_folder(folder: Path) -> None:
             assert zf.testzip() is None and "modelDescription.xml" in zf.namelist(), fmu
 
 
-def _check_run(code: int, err: str, signum: int, out: Path, tmp: Path, run: dict,
-               exported: bool = False) -> float | None:
+def _check_run(code: int, err: str, signum: int, out: Path, tmp: Path,
+               run: dict) -> float | None:
     """Every check of one interrupted run; the time of its last result row (None: no results)."""
     assert code == 128 + signum, f"exit code {code} after {SIGNAL_NAMES[signum]}:\n{err}"
     line = _interrupt_line(err, signum)
-    assert _leftovers(tmp, exported) == []
+    assert _leftovers(tmp) == []
     assert not list(out.glob("*.tmp"))  # no half-written results.csv or metrics.json
     if NO_RESULTS.match(line):
         assert not (out / "results.csv").exists() and not (out / "metrics.json").exists()
@@ -289,7 +285,7 @@ def test_run_interrupted_while_exporting_missing_fmus(trigger, long_run, tmp_pat
     else:
         _appears(proc, fmus, lambda n: n.endswith(".fmu.tmp"), "an FMU being written")
     code, err = _deliver(proc, signum)
-    assert _check_run(code, err, signum, out, tmp, long_run, exported=True) is None
+    assert _check_run(code, err, signum, out, tmp, long_run) is None
     _check_fmu_folder(fmus)
 
 
@@ -316,7 +312,7 @@ def test_export_interrupted(trigger, tmp_path):
     code, err = _deliver(proc, signum)
     assert code == 128 + signum, f"exit code {code}:\n{err}"
     assert _interrupt_line(err, signum) == f"interrupted by {SIGNAL_NAMES[signum]}"
-    assert _leftovers(tmp, compiler_files_allowed=True) == []
+    assert _leftovers(tmp) == []
     _check_fmu_folder(out)
     if trigger in ("writing", "written"):
         assert len(list(out.glob("*.fmu"))) < 10  # the export was cut short, not finished
@@ -341,7 +337,7 @@ def test_sweep_interrupted_while_the_workers_run(signum, long_run, tmp_path):
     assert code == 128 + signum, f"exit code {code}:\n{err}"
     assert _interrupt_line(err, signum) == f"interrupted by {SIGNAL_NAMES[signum]}"
     assert "still alive" not in err  # no worker had to be killed
-    assert [n for n in _leftovers(tmp, False) if n != "dask-scratch-space"] == []
+    assert [n for n in _leftovers(tmp) if n != "dask-scratch-space"] == []
     runs = out / "runs.jsonl"  # written at the first finished run: none finished here
     assert not runs.exists() or runs.read_text() == ""
     assert json.loads((out / "sweep.json").read_text())["runs"] == 3

@@ -205,7 +205,10 @@ def build_layer(target: Path, fmi_headers: Path) -> Path:
            f'-DL1FMU_PYTHON="{sys.executable}"', f'-DL1FMU_WRAPPED="{WRAPPED_LIBRARY}"',
            str(_SOURCE), "-o", str(target), "-Wl,--no-as-needed", f"-L{libdir}", f"-l{link_name}",
            f"-Wl,--enable-new-dtags,-rpath,{libdir}", "-ldl", "-lpthread", "-lm"]
-    proc = subprocess.run(cmd, capture_output=True, text=True)
+    # the compiler's own temporary files go beside the target: a signal that ends the compiler
+    # leaves them in the caller's folder, not in the system's temporary directory
+    proc = subprocess.run(cmd, capture_output=True, text=True,
+                          env={**os.environ, "TMPDIR": str(Path(target).parent)})
     if proc.returncode:
         raise BuildError(f"compiling the FMUs' native layer failed:\n{proc.stderr.strip()}")
     return target
