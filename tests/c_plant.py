@@ -2,7 +2,7 @@
 
 The FMU contains no Python: ``modelDescription.xml`` and one shared library compiled from
 ``plant.c`` with the system C compiler against fmpy's FMI 2.0 headers. Used by
-tests/test_third_party.py; runnable by hand too::
+tests/test_third_party.py and tests/test_steploop.py, which share ``stage_scenario``; runnable by hand too::
 
     python tests/c_plant.py /tmp/out      # writes /tmp/out/rotary_stage.fmu
 """
@@ -17,6 +17,21 @@ import zipfile
 from pathlib import Path
 
 import fmpy
+
+H = 1e-3
+STEP = 0.5            # rad, the set-point
+DELTA_EX = 0.5        # rad, position-error barrier of the controller
+DELTA_EV = 0.5        # rad/s, velocity-error barrier (tighter than the blf_1dof default 1.5)
+E_X0 = 0.4            # rad, initial position error: the barrier starts 80 % used
+FAIL_AT = 0.5         # s
+FAILURES = {  # fail_mode: (call, status, time of the failure in the message, s)
+    1: ("fmi2DoStep", "fmi2Discard", "0.5"),
+    2: ("fmi2DoStep", "fmi2Error", "0.5"),
+    3: ("fmi2DoStep", "fmi2Fatal", "0.5"),
+    4: ("fmi2GetReal", "non-finite value", "0.501"),   # the output read after the 0.5 s step
+}
+
+
 
 SOURCE_DIR = Path(__file__).resolve().parent / "fixtures" / "c_plant"
 MODEL_IDENTIFIER = "rotary_stage"
@@ -57,3 +72,27 @@ def build_c_plant(dest_dir: str | Path) -> Path:
 
 if __name__ == "__main__":  # pragma: no cover
     print(build_c_plant(sys.argv[1] if len(sys.argv) > 1 else "."))
+
+
+def stage_scenario(plant: Path, stop: float, plant_parameters: dict | None = None) -> dict:
+    """The rotary stage under our blf_1dof controller, stepping to STEP rad at t = 0.
+
+    The plant's own names are wired to the controller's ports by the connections; the
+    controller's nominal model is the plant's datasheet (M_nom = J, D_nom = b).
+    """
+    return {
+        "title": "Third-party rotary stage (C FMU) under the BLF controller",
+        "connections": ["ref.r -> ctrl.r", "plant.angle -> ctrl.eta", "plant.rate -> ctrl.nu",
+                        "ctrl.tau -> plant.torque"],
+        "experiment": {"start": 0.0, "stop": stop, "step": H},
+        "algorithm": {"kind": "gauss-seidel", "order": ["ref", "plant", "ctrl"]},
+        "components": {
+            "ref": {"type": "reference_1", "parameters": {"offset": [STEP]}},
+            "plant": {"fmu": str(plant),
+                      "parameters": {"J": 2.0, "b": 0.8, "k": 1.5, "angle0": 0.0,
+                                     **(plant_parameters or {})}},
+            "ctrl": {"type": "blf_1dof",
+                     "parameters": {"M_nom": [2.0], "D_nom": [0.8], "delta_ex": [DELTA_EX],
+                                    "delta_ev": [DELTA_EV], "e_x0": [E_X0]}},
+        },
+    }

@@ -103,6 +103,7 @@ def run_libcosim(ssp: Path, scenario, signals: list[str]):
 def run_master_on_libcosim_grid(scenario, fmu_dir: Path):
     """Our Jacobi master on the FMU engine, each doStep given libcosim's ``(t_k, h_k)``."""
     master = build_master(scenario, "fmi", fmu_dir)
+    master.compiled_loop = False   # the grid is imposed by wrapping each slave's Python do_step
     start_ns, step_ns, _ = step_nanoseconds(scenario)
 
     def on_grid(do_step):

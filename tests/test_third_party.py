@@ -20,7 +20,8 @@ import numpy as np
 import pytest
 
 import l1fmu.cosim.fmu as fmu_module
-from c_plant import build_c_plant
+from c_plant import (DELTA_EV, DELTA_EX, FAIL_AT, FAILURES, STEP, H, build_c_plant,
+                     stage_scenario)
 from l1fmu.cosim.fmu import FmuSlave
 from l1fmu.cosim.master import SimulationFailed
 from l1fmu.cosim.scenario import load_scenario, parse_scenario, to_toml
@@ -28,48 +29,10 @@ from l1fmu.errors import ScenarioError
 from l1fmu.fmi.check import check_fmu
 from l1fmu.runner import simulate
 
-H = 1e-3
-STEP = 0.5            # rad, the set-point
-DELTA_EX = 0.5        # rad, position-error barrier of the controller
-DELTA_EV = 0.5        # rad/s, velocity-error barrier (tighter than the blf_1dof default 1.5)
-E_X0 = 0.4            # rad, initial position error: the barrier starts 80 % used
-FAIL_AT = 0.5         # s
-FAILURES = {  # fail_mode: (call, status, time of the failure in the message, s)
-    1: ("fmi2DoStep", "fmi2Discard", "0.5"),
-    2: ("fmi2DoStep", "fmi2Error", "0.5"),
-    3: ("fmi2DoStep", "fmi2Fatal", "0.5"),
-    4: ("fmi2GetReal", "non-finite value", "0.501"),   # the output read after the 0.5 s step
-}
-
-
 @pytest.fixture(scope="session")
 def c_plant(tmp_path_factory) -> Path:
     """The rotary-stage FMU compiled from C, once per session."""
     return build_c_plant(tmp_path_factory.mktemp("c_plant"))
-
-
-def _scenario(plant: Path, stop: float, plant_parameters: dict | None = None) -> dict:
-    """The rotary stage under our blf_1dof controller, stepping to STEP rad at t = 0.
-
-    The plant's own names are wired to the controller's ports by the connections; the
-    controller's nominal model is the plant's datasheet (M_nom = J, D_nom = b).
-    """
-    return {
-        "title": "Third-party rotary stage (C FMU) under the BLF controller",
-        "connections": ["ref.r -> ctrl.r", "plant.angle -> ctrl.eta", "plant.rate -> ctrl.nu",
-                        "ctrl.tau -> plant.torque"],
-        "experiment": {"start": 0.0, "stop": stop, "step": H},
-        "algorithm": {"kind": "gauss-seidel", "order": ["ref", "plant", "ctrl"]},
-        "components": {
-            "ref": {"type": "reference_1", "parameters": {"offset": [STEP]}},
-            "plant": {"fmu": str(plant),
-                      "parameters": {"J": 2.0, "b": 0.8, "k": 1.5, "angle0": 0.0,
-                                     **(plant_parameters or {})}},
-            "ctrl": {"type": "blf_1dof",
-                     "parameters": {"M_nom": [2.0], "D_nom": [0.8], "delta_ex": [DELTA_EX],
-                                    "delta_ev": [DELTA_EV], "e_x0": [E_X0]}},
-        },
-    }
 
 
 def _track_slaves(monkeypatch) -> tuple[list[FmuSlave], list[str]]:
@@ -140,7 +103,7 @@ def test_c_plant_integrates_the_stage_equation(c_plant):
 # ---- closed loop with our controller FMU --------------------------------------------------------
 def test_blf_controller_fmu_positions_the_c_plant_within_its_barriers(c_plant, fmu_dir, monkeypatch):
     slaves, folders = _track_slaves(monkeypatch)
-    scenario = parse_scenario(_scenario(c_plant, stop=12.0))
+    scenario = parse_scenario(stage_scenario(c_plant, stop=12.0))
     result = simulate(scenario, engine="fmi", fmu_dir=fmu_dir)
     assert {type(s).__name__ for s in slaves} == {"FmuSlave"} and len(slaves) == 3
     _assert_all_closed(slaves, folders)
@@ -167,7 +130,7 @@ def test_blf_controller_fmu_positions_the_c_plant_within_its_barriers(c_plant, f
 def test_a_failing_plant_stops_the_run_with_partial_results(c_plant, fmu_dir, monkeypatch, mode):
     call, status, when = FAILURES[mode]
     slaves, folders = _track_slaves(monkeypatch)
-    scenario = parse_scenario(_scenario(c_plant, stop=1.0,
+    scenario = parse_scenario(stage_scenario(c_plant, stop=1.0,
                                         plant_parameters={"fail_at": FAIL_AT, "fail_mode": mode}))
     with pytest.raises(SimulationFailed) as info:
         simulate(scenario, engine="fmi", fmu_dir=fmu_dir)
@@ -191,7 +154,7 @@ def test_a_failing_plant_stops_the_run_with_partial_results(c_plant, fmu_dir, mo
 
 @pytest.mark.parametrize("mode", sorted(FAILURES))
 def test_the_failure_message_carries_the_plants_own_log_line(c_plant, fmu_dir, mode):
-    scenario = parse_scenario(_scenario(c_plant, stop=1.0,
+    scenario = parse_scenario(stage_scenario(c_plant, stop=1.0,
                                         plant_parameters={"fail_at": FAIL_AT, "fail_mode": mode}))
     with pytest.raises(SimulationFailed) as info:
         simulate(scenario, engine="fmi", fmu_dir=fmu_dir)
@@ -205,7 +168,7 @@ def test_the_cli_reports_a_failing_plant_and_writes_the_results_so_far(c_plant, 
                                                                         tmp_path, mode):
     call, status, when = FAILURES[mode]
     path = tmp_path / "stage.toml"
-    path.write_text(to_toml(_scenario(c_plant, stop=1.0,
+    path.write_text(to_toml(stage_scenario(c_plant, stop=1.0,
                                        plant_parameters={"fail_at": FAIL_AT, "fail_mode": mode})))
     out, tmp = tmp_path / "out", tmp_path / "tmp"
     tmp.mkdir()
@@ -229,7 +192,7 @@ def test_the_cli_reports_a_failing_plant_and_writes_the_results_so_far(c_plant, 
 
 # ---- scenario errors on FMU components ---------------------------------------------------------
 def test_wiring_mistakes_with_an_fmu_are_all_reported_with_their_place(c_plant, tmp_path):
-    data = _scenario(c_plant, stop=1.0)
+    data = stage_scenario(c_plant, stop=1.0)
     data["connections"] += ["plant.angle -> ctrl.tau",    # output to output
                             "plant.angel -> ctrl.eta",    # no such FMU variable
                             "plant.rate -> ctrl.eta"]     # rad/s into rad

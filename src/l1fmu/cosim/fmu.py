@@ -248,6 +248,20 @@ class FmuSlave(Slave):
             self._check(status, "fmi2DoStep")
         self._time = t + h
 
+    def native_calls(self) -> tuple[int, int, int, int]:
+        """Addresses of the instance and of its fmi2SetReal, fmi2GetReal and fmi2DoStep, for the
+        master's compiled loop (``steploop``)."""
+        return (self._component, *(ctypes.cast(fn, ctypes.c_void_p).value for fn in (
+            self._set_real_c, self._get_real_c, self._do_step_c)))
+
+    def native_failure(self, call: str, status: int, t: float, vrs: np.ndarray | None) -> None:
+        """Raise the ``SlaveError`` of a call that failed in the compiled loop at time ``t``:
+        ``status`` > 1, or < 0 for non-finite outputs of ``vrs`` (fetched again to name them)."""
+        self._time = t
+        if status < 0:
+            self.get_real(vrs)
+        self._check(status, call)
+
     def get_state(self) -> object:
         state = ctypes.c_void_p()
         self._check(self._fmu._functions["fmi2GetFMUstate"](self._component, ctypes.byref(state)),

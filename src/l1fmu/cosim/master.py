@@ -40,11 +40,16 @@ from typing import TYPE_CHECKING, Callable, Literal
 import numpy as np
 
 from ..errors import SlaveError
+from . import steploop
 
 if TYPE_CHECKING:  # the CLI imports this module first thing, before the components (numba)
     from .slave import Slave
 
 Algorithm = Literal["gauss-seidel", "jacobi"]
+
+
+CHUNK_STEPS = 1000
+"""Most steps the compiled loop takes before the master checks for signals and reports progress."""
 
 
 @dataclass(frozen=True)
@@ -282,12 +287,16 @@ class Master:
     events : list of Event, optional
     recording : Recording, optional
         Default: nothing recorded.
+    compiled_loop : bool
+        Step in chunks through the compiled loop (``steploop``) where every slave gives its C
+        calls; the results are the same bits as the Python loop's (False keeps that one).
     """
 
     def __init__(self, slaves: list[Slave], connections: list[Connection], start: float,
                  stop: float, step: float, algorithm: Algorithm = "gauss-seidel",
                  step_multiples: list[int] | None = None, order: list[int] | None = None,
-                 events: list[Event] | None = None, recording: Recording | None = None):
+                 events: list[Event] | None = None, recording: Recording | None = None,
+                 compiled_loop: bool = True):
         if not step > 0:
             raise ValueError("the communication step must be positive")
         self.slaves = slaves
@@ -302,6 +311,7 @@ class Master:
         self.order = order if order is not None else dependency_order(len(slaves), connections)
         self.events = sorted(events or [], key=lambda e: e.step)
         self.recording = recording or Recording()
+        self.compiled_loop = compiled_loop
         self.timing = Timing()
         self._build_inputs()
 
@@ -326,7 +336,11 @@ class Master:
                 if next(names) in full_rate:
                     hot[i].add(int(v))
         self._out_vrs = [np.array(sorted(v), dtype=np.intp) for v in needed]
-        self._out_buf = [np.zeros(len(v)) for v in self._out_vrs]
+        # every slave's output buffer is a view into one array, which the compiled loop reads
+        sizes = [len(v) for v in self._out_vrs]
+        self._out_offsets = np.concatenate([[0], np.cumsum(sizes)]).astype(np.intp)
+        self._outputs = np.zeros(int(self._out_offsets[-1]))
+        self._out_buf = [self._outputs[a:a + n] for a, n in zip(self._out_offsets, sizes)]
         slot = [{int(vr): j for j, vr in enumerate(v)} for v in self._out_vrs]
         self._hot_vrs = [np.array(sorted(h), dtype=np.intp) for h in hot]
         self._hot_slots = [np.array([slot[i][v] for v in sorted(h)], dtype=np.intp)
@@ -399,14 +413,30 @@ class Master:
             data[0], full[0] = row_values, row_values[full_cols]
             row = done = 1
             ev = 0
-            for k in range(self.n_steps):
+            loop = self._native_loop(full, data, full_cols)
+            k = 0
+            while k < self.n_steps:
                 if SIGNALS.pending is not None:
                     raise Interrupted(SIGNALS.take(), results(), float(full_times[k]))
-                t = self.start + k * self.h
-                record_step = (k + 1) % rec.decimation == 0
                 while ev < len(self.events) and self.events[ev].step <= k:
                     self._apply_event(self.events[ev])
                     ev += 1
+                if loop is not None:
+                    end = min(self.n_steps, k + CHUNK_STEPS,
+                              self.events[ev].step if ev < len(self.events) else self.n_steps)
+                    loop.sync_events(self._override, self._bias)
+                    reached = loop.run(k, end, row)
+                    row += reached // rec.decimation - k // rec.decimation
+                    done = reached + 1
+                    self.timing.set_real, self.timing.do_step, self.timing.get_real = loop.times()
+                    if reached < end:
+                        self._native_failure(loop.stop)
+                    k = end
+                    if progress is not None:
+                        progress(k / self.n_steps)
+                    continue
+                t = self.start + k * self.h
+                record_step = (k + 1) % rec.decimation == 0
                 if self.algorithm == "jacobi":
                     due = [i for i in range(len(self.slaves)) if k % self.multiples[i] == 0]
                     for i in due:
@@ -431,6 +461,7 @@ class Master:
                     row += 1
                 if progress is not None and k % 1000 == 0:
                     progress((k + 1) / self.n_steps)
+                k += 1
         except SlaveError as err:
             raise SimulationFailed(err, results()) from err
         except Interrupted as exc:
@@ -481,6 +512,25 @@ class Master:
             self.slaves[i].exit_initialization()
         for i in range(len(self.slaves)):
             self._refresh(i)
+
+    def _native_loop(self, full: np.ndarray, data: np.ndarray, full_cols: np.ndarray):
+        """The compiled loop for this run, or None: where a slave has no C calls to give
+        (in-process components) or the loop cannot be built (see ``steploop``)."""
+        if not self.compiled_loop or not all(hasattr(s, "native_calls") for s in self.slaves):
+            return None
+        steps = steploop.library()
+        return None if steps is None else steploop.NativeLoop(self, full, data, full_cols, steps)
+
+    def _native_failure(self, stop) -> None:
+        """Raise the error the Python loop would have raised where the compiled one stopped."""
+        i, k = int(stop.slave), int(stop.step)
+        slave, m = self.slaves[i], self.multiples[i]
+        t = self.start + k * self.h
+        if stop.call in (steploop.CALL_GET_REAL, steploop.CALL_NON_FINITE):
+            everything = (k + 1) % self.recording.decimation == 0 or m > 1
+            slave.native_failure(steploop.CALLS[stop.call], int(stop.status), t + self.h,
+                                 self._out_vrs[i] if everything else self._hot_vrs[i])
+        slave.native_failure(steploop.CALLS[stop.call], int(stop.status), t, None)
 
     def _refresh(self, i: int, everything: bool = True) -> None:
         """Fetch, in one call, the hot outputs of slave ``i`` (or all it has to give)."""

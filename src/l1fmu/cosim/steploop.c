@@ -1,0 +1,189 @@
+/* The master's hot loop in C: a chunk of communication steps over FMU slaves, from a fixed plan.
+ *
+ * l1fmu.cosim.steploop builds the plan from the Master's index tables (cosim/master.py) and
+ * calls l1fmu_steps() between events, recording checkpoints and progress reports; Python keeps
+ * everything else (initialisation, events, signals, errors). The loop does exactly what the
+ * Master's Python loop does, call for call and value for value, so the two give the same bits:
+ *
+ *   per step k, per slave i in the Gauss-Seidel order (Jacobi: all gathers, then all steps):
+ *     if k % m_i == 0: inputs = start values, then connected outputs, then overrides, then
+ *                      biases; fmi2SetReal(inputs); fmi2DoStep(t_k, m_i h)
+ *     if (k+1) % m_i == 0: fmi2GetReal of every output anyone reads (at recorded steps and for
+ *                      multi-rate slaves) or of the hot ones only, each checked finite
+ *   then the full-rate columns of row k+1 and, every `decimation` steps, a recorded row.
+ *
+ * On a status worse than fmi2Warning, or a non-finite output, it stops and says where
+ * (step, slave, call, status); Python then raises the same error as its own loop would.
+ * Time spent inside each kind of FMI call is added to times[0..2] (setReal, doStep, getReal).
+ */
+#define _POSIX_C_SOURCE 200809L
+#include <math.h>
+#include <stddef.h>
+#include <stdint.h>
+#include <time.h>
+
+typedef int (*set_real_fn)(void *, const uint32_t *, size_t, const double *);
+typedef int (*get_real_fn)(void *, const uint32_t *, size_t, double *);
+typedef int (*do_step_fn)(void *, double, double, int);
+
+enum { CALL_SET_REAL = 1, CALL_DO_STEP = 2, CALL_GET_REAL = 3, CALL_NON_FINITE = 4 };
+
+/* One slave's part of the plan (mirrored by l1fmu.cosim.steploop.SlavePlan). */
+typedef struct {
+    void *component;
+    set_real_fn set_real;
+    do_step_fn do_step;
+    get_real_fn get_real;
+    int64_t multiple;
+    const uint32_t *in_vr;     /* its inputs, in_n of them */
+    int64_t in_n;
+    double *in_val;            /* the values set, in the same order */
+    const double *in_start;    /* start values (unconnected inputs keep them) */
+    const int64_t *in_source;  /* per input: index into the shared outputs array, or -1 */
+    const uint8_t *override_on;
+    const double *override_value;
+    const uint8_t *bias_on;
+    const double *bias_value;
+    const uint32_t *out_vr;    /* every output anyone reads, out_n of them */
+    int64_t out_n;
+    double *out_val;           /* this slave's block of the shared outputs array */
+    const uint32_t *hot_vr;    /* the outputs read at every step, hot_n of them */
+    int64_t hot_n;
+    const int64_t *hot_slot;   /* their places in out_val */
+    double *hot_val;           /* scratch, hot_n long */
+} SlavePlan;
+
+typedef struct {
+    int64_t n_slaves;
+    SlavePlan *slaves;
+    const int64_t *order;      /* Gauss-Seidel order, n_slaves long */
+    int64_t jacobi;
+    double start, h;
+    int64_t decimation;
+    const double *outputs;     /* the shared outputs array (every slave's out_val) */
+    int64_t n_full;            /* full-rate columns: outputs[full_source[j]] */
+    const int64_t *full_source;
+    double *full;              /* (n_steps + 1) x n_full */
+    int64_t n_record;          /* recorded columns: outputs[record_source[j]] */
+    const int64_t *record_source;
+    double *data;              /* n_rows x n_record */
+    double times[3];
+} Plan;
+
+/* Where a chunk stopped early. */
+typedef struct {
+    int64_t step, slave, call, status;
+} Stop;
+
+static double now_s(void) {
+    struct timespec ts;
+    clock_gettime(CLOCK_MONOTONIC, &ts);
+    return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
+}
+
+static int gather_and_set(Plan *plan, SlavePlan *s) {
+    if (s->in_n == 0)
+        return 0;
+    for (int64_t q = 0; q < s->in_n; q++) {
+        double v = s->in_start[q];
+        if (s->in_source[q] >= 0)
+            v = plan->outputs[s->in_source[q]];
+        if (s->override_on[q])
+            v = s->override_value[q];
+        if (s->bias_on[q])
+            v += s->bias_value[q];
+        s->in_val[q] = v;
+    }
+    double t0 = now_s();
+    int status = s->set_real(s->component, s->in_vr, (size_t)s->in_n, s->in_val);
+    plan->times[0] += now_s() - t0;
+    return status > 1 ? status : 0;
+}
+
+static int step(Plan *plan, SlavePlan *s, double t) {
+    double t0 = now_s();
+    int status = s->do_step(s->component, t, (double)s->multiple * plan->h, 1);
+    plan->times[1] += now_s() - t0;
+    return status > 1 ? status : 0;
+}
+
+/* Refresh a slave's outputs: 0, a status (> 1), or -1 for a non-finite value. */
+static int refresh(Plan *plan, SlavePlan *s, int everything) {
+    const uint32_t *vr = everything ? s->out_vr : s->hot_vr;
+    int64_t n = everything ? s->out_n : s->hot_n;
+    double *dest = everything ? s->out_val : s->hot_val;
+    if (n == 0)
+        return 0;
+    double t0 = now_s();
+    int status = s->get_real(s->component, vr, (size_t)n, dest);
+    plan->times[2] += now_s() - t0;
+    if (status > 1)
+        return status;
+    double check = 0.0;
+    for (int64_t j = 0; j < n; j++)
+        check += dest[j] * 0.0;
+    if (check != 0.0)
+        return -1;
+    if (!everything)
+        for (int64_t j = 0; j < n; j++)
+            s->out_val[s->hot_slot[j]] = s->hot_val[j];
+    return 0;
+}
+
+#define FAIL(i, what, st)                                                    \
+    do {                                                                     \
+        stop->step = k;                                                      \
+        stop->slave = (i);                                                   \
+        stop->call = (st) < 0 ? CALL_NON_FINITE : (what);                    \
+        stop->status = (st);                                                 \
+        return k;                                                            \
+    } while (0)
+
+/* Steps k0 .. k1 - 1; returns the first step not completed (k1 on success, *stop then unset). */
+__attribute__((visibility("default"))) int64_t l1fmu_steps(Plan *plan, int64_t k0, int64_t k1,
+                                                           int64_t first_row, Stop *stop) {
+    int64_t row = first_row;
+    for (int64_t k = k0; k < k1; k++) {
+        double t = plan->start + (double)k * plan->h;
+        int record_step = (k + 1) % plan->decimation == 0;
+        int rc;
+        if (plan->jacobi) {
+            for (int64_t i = 0; i < plan->n_slaves; i++)
+                if (k % plan->slaves[i].multiple == 0 && (rc = gather_and_set(plan, &plan->slaves[i])))
+                    FAIL(i, CALL_SET_REAL, rc);
+            for (int64_t i = 0; i < plan->n_slaves; i++)
+                if (k % plan->slaves[i].multiple == 0 && (rc = step(plan, &plan->slaves[i], t)))
+                    FAIL(i, CALL_DO_STEP, rc);
+            for (int64_t i = 0; i < plan->n_slaves; i++) {
+                SlavePlan *s = &plan->slaves[i];
+                if ((k + 1) % s->multiple == 0 &&
+                    (rc = refresh(plan, s, record_step || s->multiple > 1)))
+                    FAIL(i, CALL_GET_REAL, rc);
+            }
+        } else {
+            for (int64_t o = 0; o < plan->n_slaves; o++) {
+                int64_t i = plan->order[o];
+                SlavePlan *s = &plan->slaves[i];
+                if (k % s->multiple == 0) {
+                    if ((rc = gather_and_set(plan, s)))
+                        FAIL(i, CALL_SET_REAL, rc);
+                    if ((rc = step(plan, s, t)))
+                        FAIL(i, CALL_DO_STEP, rc);
+                }
+                if ((k + 1) % s->multiple == 0 &&
+                    (rc = refresh(plan, s, record_step || s->multiple > 1)))
+                    FAIL(i, CALL_GET_REAL, rc);
+            }
+        }
+        double *full_row = plan->full + (k + 1) * plan->n_full;
+        for (int64_t j = 0; j < plan->n_full; j++)
+            full_row[j] = plan->outputs[plan->full_source[j]];
+        if (record_step) {
+            double *data_row = plan->data + row * plan->n_record;
+            for (int64_t j = 0; j < plan->n_record; j++)
+                data_row[j] = plan->outputs[plan->record_source[j]];
+            row++;
+        }
+    }
+    return k1;
+}

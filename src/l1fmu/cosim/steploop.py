@@ -1,0 +1,207 @@
+"""The master's hot loop in C (``steploop.c``) for runs whose slaves all expose their FMI calls.
+
+The Master keeps initialisation, events, signals, progress and errors, and hands the loop
+chunks of steps between them; the loop performs exactly the calls of the Python loop, on the
+same buffers, so both give the same results bit for bit (``tests/test_master.py``). The library
+is compiled once per machine and source version into ``~/.cache/l1fmu`` (or
+``$XDG_CACHE_HOME/l1fmu``); without a C compiler the Master keeps its Python loop.
+
+``L1FMU_MASTER_LOOP=python`` in the environment keeps the Python loop (for comparisons).
+"""
+
+from __future__ import annotations
+
+import ctypes
+import hashlib
+import os
+import shutil
+import subprocess
+import sys
+import sysconfig
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+LOOP_VARIABLE = "L1FMU_MASTER_LOOP"
+"""Environment variable: ``python`` keeps the Master's Python loop."""
+
+CALL_SET_REAL, CALL_DO_STEP, CALL_GET_REAL, CALL_NON_FINITE = 1, 2, 3, 4
+CALLS = {CALL_SET_REAL: "fmi2SetReal", CALL_DO_STEP: "fmi2DoStep", CALL_GET_REAL: "fmi2GetReal",
+         CALL_NON_FINITE: "fmi2GetReal"}
+"""The FMI call of each ``Stop.call`` code (a non-finite output is found after fmi2GetReal)."""
+
+_SOURCE = Path(__file__).with_name("steploop.c")
+_PD = ctypes.POINTER(ctypes.c_double)
+_PI = ctypes.POINTER(ctypes.c_int64)
+_PU = ctypes.POINTER(ctypes.c_uint32)
+_PB = ctypes.POINTER(ctypes.c_uint8)
+
+
+class SlavePlan(ctypes.Structure):
+    """``SlavePlan`` of ``steploop.c``."""
+
+    _fields_ = [
+        ("component", ctypes.c_void_p), ("set_real", ctypes.c_void_p),
+        ("do_step", ctypes.c_void_p), ("get_real", ctypes.c_void_p),
+        ("multiple", ctypes.c_int64),
+        ("in_vr", _PU), ("in_n", ctypes.c_int64), ("in_val", _PD), ("in_start", _PD),
+        ("in_source", _PI), ("override_on", _PB), ("override_value", _PD), ("bias_on", _PB),
+        ("bias_value", _PD),
+        ("out_vr", _PU), ("out_n", ctypes.c_int64), ("out_val", _PD),
+        ("hot_vr", _PU), ("hot_n", ctypes.c_int64), ("hot_slot", _PI), ("hot_val", _PD),
+    ]
+
+
+class Plan(ctypes.Structure):
+    """``Plan`` of ``steploop.c``."""
+
+    _fields_ = [
+        ("n_slaves", ctypes.c_int64), ("slaves", ctypes.POINTER(SlavePlan)),
+        ("order", _PI), ("jacobi", ctypes.c_int64), ("start", ctypes.c_double),
+        ("h", ctypes.c_double), ("decimation", ctypes.c_int64), ("outputs", _PD),
+        ("n_full", ctypes.c_int64), ("full_source", _PI), ("full", _PD),
+        ("n_record", ctypes.c_int64), ("record_source", _PI), ("data", _PD),
+        ("times", ctypes.c_double * 3),
+    ]
+
+
+class Stop(ctypes.Structure):
+    """``Stop`` of ``steploop.c``: where a chunk stopped early."""
+
+    _fields_ = [("step", ctypes.c_int64), ("slave", ctypes.c_int64), ("call", ctypes.c_int64),
+                ("status", ctypes.c_int64)]
+
+
+_LIBRARY: list = []
+"""The loaded library (or None where it cannot be built), once per process."""
+
+
+def library():
+    """``l1fmu_steps`` of the compiled loop, or None (no compiler, or the switch says python)."""
+    if os.environ.get(LOOP_VARIABLE, "native").strip().lower() == "python":
+        return None
+    if not _LIBRARY:
+        _LIBRARY.append(_load())
+    return _LIBRARY[0]
+
+
+def _load():
+    try:
+        path = _build()
+    except (OSError, subprocess.CalledProcessError) as exc:
+        print(f"note: the master's compiled loop is not available ({exc}); using its Python "
+              "loop", file=sys.stderr)
+        return None
+    fn = ctypes.CDLL(str(path)).l1fmu_steps
+    fn.argtypes = [ctypes.POINTER(Plan), ctypes.c_int64, ctypes.c_int64, ctypes.c_int64,
+                   ctypes.POINTER(Stop)]
+    fn.restype = ctypes.c_int64
+    return fn
+
+
+def _build() -> Path:
+    """The compiled loop in the cache folder, built there first if needed (atomically)."""
+    source = _SOURCE.read_bytes()
+    tag = f"{sysconfig.get_platform()}-{sys.implementation.cache_tag}".encode()
+    digest = hashlib.sha256(source + tag).hexdigest()[:16]
+    cache = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "l1fmu"
+    target = cache / f"steploop-{digest}.so"
+    if target.is_file():
+        return target
+    cc = shutil.which("cc") or shutil.which("gcc")
+    if cc is None:
+        raise OSError("no C compiler (cc or gcc) on PATH")
+    cache.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix="steploop-", suffix=".so.tmp", dir=cache)
+    os.close(fd)
+    try:
+        subprocess.run([cc, "-shared", "-fPIC", "-O2", "-std=c99", "-Wall", "-Wextra", "-Werror",
+                        "-fvisibility=hidden", str(_SOURCE), "-o", tmp], check=True,
+                       capture_output=True)
+        os.replace(tmp, target)
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+    return target
+
+
+def _ptr(a: np.ndarray, kind):
+    return a.ctypes.data_as(kind)
+
+
+class NativeLoop:
+    """A Master's plan for the compiled loop; built after initialisation.
+
+    Parameters
+    ----------
+    master : Master
+        Its index tables, buffers and slaves (every slave has ``native_calls``); the loop
+        reads and writes the Master's own buffers, so the two loops can take turns.
+    full, data : ndarray
+        The run's full-rate and recorded arrays, written in place.
+    full_cols : ndarray
+        Record columns kept at full rate.
+    """
+
+    def __init__(self, master, full: np.ndarray, data: np.ndarray, full_cols: np.ndarray,
+                 steps) -> None:
+        self._steps = steps
+        self._keep: list = [full, data]
+        outputs = master._outputs
+        base = master._out_offsets
+        n = len(master.slaves)
+        plans = (SlavePlan * n)()
+        self._overrides = []
+        for i, slave in enumerate(master.slaves):
+            component, set_real, get_real, do_step = slave.native_calls()
+            in_vr = np.ascontiguousarray(master._in_vrs[i], dtype=np.uint32)
+            source = np.full(len(in_vr), -1, dtype=np.int64)
+            for src, slots, pos in master._gathers[i]:
+                source[pos] = base[src] + slots
+            on = np.zeros((2, len(in_vr)), dtype=np.uint8)
+            value = np.zeros((2, len(in_vr)))
+            start = np.ascontiguousarray(master._start_vals[i], dtype=float)
+            in_val = np.zeros(len(in_vr))
+            out_vr = np.ascontiguousarray(master._out_vrs[i], dtype=np.uint32)
+            hot_vr = np.ascontiguousarray(master._hot_vrs[i], dtype=np.uint32)
+            hot_slot = np.ascontiguousarray(master._hot_slots[i], dtype=np.int64)
+            hot_val = np.zeros(len(hot_vr))
+            self._keep += [in_vr, source, on, value, start, in_val, out_vr, hot_vr, hot_slot,
+                           hot_val]
+            self._overrides.append((on, value))
+            plans[i] = SlavePlan(
+                component, set_real, do_step, get_real, master.multiples[i],
+                _ptr(in_vr, _PU), len(in_vr), _ptr(in_val, _PD), _ptr(start, _PD),
+                _ptr(source, _PI), _ptr(on[0], _PB), _ptr(value[0], _PD), _ptr(on[1], _PB),
+                _ptr(value[1], _PD), _ptr(out_vr, _PU), len(out_vr),
+                _ptr(master._out_buf[i], _PD), _ptr(hot_vr, _PU), len(hot_vr),
+                _ptr(hot_slot, _PI), _ptr(hot_val, _PD))
+        order = np.ascontiguousarray(master.order, dtype=np.int64)
+        record_source = np.array([base[i] + s for i, slots in master._record_plan for s in slots],
+                                 dtype=np.int64)
+        full_source = np.ascontiguousarray(record_source[full_cols], dtype=np.int64)
+        self._keep += [plans, order, record_source, full_source, outputs]
+        self.plan = Plan(n, plans, _ptr(order, _PI), int(master.algorithm == "jacobi"),
+                         master.start, master.h, master.recording.decimation, _ptr(outputs, _PD),
+                         len(full_source), _ptr(full_source, _PI), _ptr(full, _PD),
+                         len(record_source), _ptr(record_source, _PI), _ptr(data, _PD))
+        self.stop = Stop()
+
+    def sync_events(self, overrides: list[dict], biases: list[dict]) -> None:
+        """Copy the Master's current overrides and biases (input position → value) in."""
+        for (on, value), override, bias in zip(self._overrides, overrides, biases):
+            on[:] = 0
+            for row, table in ((0, override), (1, bias)):
+                for p, v in table.items():
+                    on[row, p] = 1
+                    value[row, p] = v
+
+    def run(self, k0: int, k1: int, first_row: int) -> int:
+        """Steps ``k0`` to ``k1 - 1``; the first step not completed (``k1`` on success, else
+        ``self.stop`` says where and why)."""
+        return self._steps(ctypes.byref(self.plan), k0, k1, first_row, ctypes.byref(self.stop))
+
+    def times(self) -> tuple[float, float, float]:
+        """Seconds spent in fmi2SetReal, fmi2DoStep and fmi2GetReal so far."""
+        return tuple(self.plan.times)

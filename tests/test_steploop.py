@@ -1,0 +1,108 @@
+"""The master's compiled loop against its Python loop: the same calls on the same buffers, so the
+same bits, with events, multi-rate, decimation and both orderings, and the same failures."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from l1fmu.cosim import steploop
+from l1fmu.cosim.master import SimulationFailed
+from l1fmu.cosim.scenario import build_master, load_scenario, parse_scenario
+
+from c_plant import FAILURES, build_c_plant, stage_scenario
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _disturbed(algorithm: str, stop: float = 1.5) -> dict:
+    """The disturbed ROV position task, shortened, with a slow disturbance (step multiple 3),
+    timed events on an input and on a tunable parameter, and a decimated recording."""
+    import tomllib
+
+    data = tomllib.loads((ROOT / "scenarios" / "rov_position_blf_disturbed.toml").read_text())
+    data["experiment"]["stop"] = stop
+    data["algorithm"] = {"kind": algorithm}
+    data["components"]["dist"]["step_multiple"] = 3
+    data["events"] = [
+        {"time": 0.2, "variable": "rov.tau_d[1]", "action": "override", "value": 150.0},
+        {"time": 0.5, "variable": "rov.tau_d[2]", "action": "bias", "value": -80.0},
+        {"time": 0.8, "variable": "rov.tau_d[1]", "action": "reset", "value": 0.0},
+        {"time": 1.0, "variable": "ref.offset[3]", "action": "override", "value": 0.2},
+    ]
+    data["record"] = {"variables": ["rov.eta", "ctrl.tau", "ctrl.e_x", "dist.tau_d"],
+                      "decimation": 7}
+    return data
+
+
+def _run(scenario, fmu_dir: Path, compiled: bool, monkeypatch) -> tuple[object, int]:
+    """The run's result (or its SimulationFailed) and how many chunks the compiled loop took."""
+    calls = []
+    original = steploop.NativeLoop.run
+
+    def counted(self, k0, k1, first_row):
+        calls.append((k0, k1))
+        return original(self, k0, k1, first_row)
+
+    monkeypatch.setattr(steploop.NativeLoop, "run", counted)
+    master = build_master(scenario, "fmi", fmu_dir)
+    master.compiled_loop = compiled
+    try:
+        return master.run(), len(calls)
+    except SimulationFailed as exc:
+        return exc, len(calls)
+
+
+def _same(a, b) -> None:
+    assert a.columns == b.columns and np.array_equal(a.time, b.time)
+    np.testing.assert_array_equal(a.data, b.data)
+    assert a.full.columns == b.full.columns
+    np.testing.assert_array_equal(a.full.data, b.full.data)
+
+
+@pytest.mark.parametrize("algorithm", ["gauss-seidel", "jacobi"])
+def test_the_compiled_loop_gives_the_python_loops_bits(fmu_dir, monkeypatch, algorithm):
+    scenario = parse_scenario(_disturbed(algorithm))
+    compiled, chunks = _run(scenario, fmu_dir, True, monkeypatch)
+    python, none = _run(scenario, fmu_dir, False, monkeypatch)
+    assert chunks >= 5 and none == 0, "the events and the chunk size cut the run in chunks"
+    _same(compiled, python)
+    assert len(compiled.time) == 1500 // 7 + 1 and len(compiled.full.time) == 1501
+    assert np.ptp(compiled["rov.eta[1]"]) > 0.01 and np.ptp(compiled["dist.tau_d[2]"]) > 0
+
+
+def test_a_paper_scenario_is_the_same_through_the_compiled_loop(fmu_dir, monkeypatch):
+    scenario = load_scenario(ROOT / "scenarios" / "rov_xy_sequence_blf.toml")
+    compiled, chunks = _run(scenario, fmu_dir, True, monkeypatch)
+    python, _ = _run(scenario, fmu_dir, False, monkeypatch)
+    assert chunks == 100
+    _same(compiled, python)
+
+
+def test_in_process_components_keep_the_python_loop(monkeypatch):
+    scenario = parse_scenario(_disturbed("gauss-seidel"))
+    calls = []
+    monkeypatch.setattr(steploop.NativeLoop, "run", lambda *a: calls.append(a))
+    build_master(scenario, "direct").run()
+    assert calls == []
+
+
+@pytest.fixture(scope="module")
+def stage(tmp_path_factory) -> Path:
+    return build_c_plant(tmp_path_factory.mktemp("c_plant"))
+
+
+@pytest.mark.parametrize("mode", sorted(FAILURES))
+def test_a_failure_in_the_compiled_loop_is_the_python_loops_failure(stage, fmu_dir, monkeypatch,
+                                                                     mode):
+    scenario = parse_scenario(stage_scenario(stage, stop=1.0,
+                                             plant_parameters={"fail_at": 0.5, "fail_mode": mode}))
+    compiled, chunks = _run(scenario, fmu_dir, True, monkeypatch)
+    python, _ = _run(scenario, fmu_dir, False, monkeypatch)
+    assert chunks == 1 and isinstance(compiled, SimulationFailed)
+    call, status, when = FAILURES[mode]
+    assert f"component 'plant' failed in {call} at t = {when} s: {status}" in str(compiled)
+    assert str(compiled) == str(python)
+    _same(compiled.result, python.result)
