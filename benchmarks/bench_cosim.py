@@ -87,10 +87,12 @@ def data_plane(plane: str):
             os.environ[DATA_PLANE_VARIABLE] = old
 
 
-def run_master(sc, engine: str, fmu_dir: Path, plane: str = "native"):
-    """Wall time (s) and timing of one run of l1fmu's master."""
+def run_master(sc, engine: str, fmu_dir: Path, plane: str = "native", compiled: bool = True):
+    """Wall time (s) and timing of one run of l1fmu's master (``compiled``: its compiled
+    loop where the slaves allow it)."""
     with data_plane(plane):
         master = build_master(sc, engine, fmu_dir)
+        master.compiled_loop = compiled
         t0 = time.perf_counter()
         master.run()
         wall = time.perf_counter() - t0
@@ -133,7 +135,8 @@ def main() -> None:
         steps, short_steps = gs.n_steps, jac_short.n_steps
         direct, _ = run_master(gs, "direct", fmu_dir)
         fmi, timing = run_master(gs, "fmi", fmu_dir)
-        fmi_py, timing_py = run_master(gs, "fmi", fmu_dir, "python")
+        fmi_loop, timing_loop = run_master(gs, "fmi", fmu_dir, compiled=False)
+        fmi_py, timing_py = run_master(gs, "fmi", fmu_dir, "python", compiled=False)
         fmi_jacobi, _ = run_master(jac, "fmi", fmu_dir)
         cosim = run_libcosim(jac, fmu_dir, fmu_dir)
         cosim_short = run_libcosim(jac_short, fmu_dir, fmu_dir)
@@ -145,7 +148,8 @@ def main() -> None:
     print(f"x/y step sequence + disturbance, {sim:g} s at 1 ms ({steps} steps), 4 blocks:")
     rows = [("l1fmu master, in-process", direct, sim, steps),
             ("l1fmu master, FMUs (Gauss-Seidel)", fmi, sim, steps),
-            ("l1fmu master, FMUs (G-S), python plane", fmi_py, sim, steps),
+            ("l1fmu master, FMUs (G-S), Python loop", fmi_loop, sim, steps),
+            ("l1fmu master, FMUs (G-S), Python loop+plane", fmi_py, sim, steps),
             ("l1fmu master, FMUs (Jacobi)", fmi_jacobi, sim, steps),
             ("libcosimpy, same FMUs (Jacobi)", cosim, sim, steps),
             (f"libcosimpy, first {short_stop:g} s", cosim_short, short_stop, short_steps),
@@ -161,16 +165,18 @@ def main() -> None:
         ("FMU engine / in-process", fmi / direct, "(target <= 1.2)"),
         ("libcosim native / python plane speed-up", cosim_short_py / cosim_short,
          f"(target >= 4; over the first {short_stop:g} s)"),
-        ("FMU engine native / python plane speed-up", fmi_py / fmi, ""),
+        ("FMU engine speed-up over Python loop+plane", fmi_py / fmi, "(the path before)"),
+        ("compiled loop speed-up (native plane)", fmi_loop / fmi, ""),
         ("FMU engine (Jacobi) / libcosim", fmi_jacobi / cosim, "(target <= 1)"),
     ]
     for label, value, target in ratios:
         print(f"  {label:42s} {value:6.2f}  {target}".rstrip())
     print(f"  with the reference and disturbance at a 10 ms step: FMU engine {sim / fmi_mr:.1f}x "
           f"real time, {fmi_mr / direct_mr:.2f} x in-process")
-    for label, t in (("native", timing), ("python", timing_py)):
+    for label, t in (("compiled loop", timing), ("Python loop", timing_loop),
+                     ("Python loop+plane", timing_py)):
         per = {k: getattr(t, k) / steps * 1e6 for k in ("set_real", "do_step", "get_real")}
-        print(f"  FMU engine per step, {label} plane: "
+        print(f"  FMU engine per step, {label}: "
               + ", ".join(f"{k} {v:.1f} us" for k, v in per.items())
               + f", master {t.master / steps * 1e6:.1f} us (total {t.total / steps * 1e6:.1f} us)")
 
