@@ -31,8 +31,6 @@ Run with ``python benchmarks/bench_cosim.py [--stop SECONDS] [--libcosim-python-
 from __future__ import annotations
 
 import argparse
-import contextlib
-import os
 import sys
 import tempfile
 import time
@@ -49,7 +47,7 @@ from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
 from l1fmu.cosim.scenario import build_master, parse_scenario
 from l1fmu.cosim.ssp import step_nanoseconds, write_ssp
 from l1fmu.fmi.export import export
-from l1fmu.fmi.native import DATA_PLANE_VARIABLE
+from l1fmu.fmi.native import data_plane
 
 ROOT = Path(__file__).resolve().parents[1]
 DISTURBANCE = {"type": "disturbance_6", "parameters": {
@@ -71,20 +69,6 @@ def scenario(stop: float, algorithm: str, source_multiple: int = 1):
     data["algorithm"] = {"kind": algorithm}
     data.pop("metrics", None)
     return parse_scenario(data, source="xy_sequence_disturbed", base_dir=ROOT / "scenarios")
-
-
-@contextlib.contextmanager
-def data_plane(plane: str):
-    """``L1FMU_DATA_PLANE`` set to ``plane`` for what runs inside (restored after)."""
-    old = os.environ.get(DATA_PLANE_VARIABLE)
-    os.environ[DATA_PLANE_VARIABLE] = plane
-    try:
-        yield
-    finally:
-        if old is None:
-            os.environ.pop(DATA_PLANE_VARIABLE, None)
-        else:
-            os.environ[DATA_PLANE_VARIABLE] = old
 
 
 def run_master(sc, engine: str, fmu_dir: Path, plane: str = "native", compiled: bool = True):

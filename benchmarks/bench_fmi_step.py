@@ -29,10 +29,8 @@ The C parts are skipped, with a note, where no C compiler is found.
 
 from __future__ import annotations
 
-import contextlib
 import ctypes
 import itertools
-import os
 import shutil
 import subprocess
 import tempfile
@@ -50,7 +48,7 @@ from l1fmu.components import rov
 from l1fmu.cosim.fmu import FmuSlave
 from l1fmu.cosim.slave import DirectSlave
 from l1fmu.fmi.export import export
-from l1fmu.fmi.native import DATA_PLANE_VARIABLE
+from l1fmu.fmi.native import DATA_PLANE_VARIABLE, data_plane
 
 ROOT = Path(__file__).resolve().parents[1]
 H = 1e-3
@@ -92,20 +90,6 @@ def _vrs(cls, causality: str) -> np.ndarray:
 def _per_call_us(fn, number: int = CALLS, repeat: int = CALL_REPEAT) -> float:
     """Best of ``repeat`` timings of ``number`` calls, in µs per call."""
     return min(timeit.repeat(fn, repeat=repeat, number=number)) / number * 1e6
-
-
-@contextlib.contextmanager
-def data_plane(plane: str):
-    """``L1FMU_DATA_PLANE`` set to ``plane`` for what runs inside (restored after)."""
-    old = os.environ.get(DATA_PLANE_VARIABLE)
-    os.environ[DATA_PLANE_VARIABLE] = plane
-    try:
-        yield
-    finally:
-        if old is None:
-            os.environ.pop(DATA_PLANE_VARIABLE, None)
-        else:
-            os.environ[DATA_PLANE_VARIABLE] = old
 
 
 def _time_slave(slave, inputs, outputs, plane: str = "native") -> float:

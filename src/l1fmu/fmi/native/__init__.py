@@ -12,6 +12,7 @@ statuses are the same).
 
 from __future__ import annotations
 
+import contextlib
 import ctypes
 import os
 import shutil
@@ -56,6 +57,21 @@ class Plane(ctypes.Structure):
 def native_data_plane() -> bool:
     """Whether slaves in this process register their kernels (the switch, see the module)."""
     return os.environ.get(DATA_PLANE_VARIABLE, "native").strip().lower() != "python"
+
+
+@contextlib.contextmanager
+def data_plane(plane: str):
+    """Context manager: ``L1FMU_DATA_PLANE`` set to ``plane`` (``native`` or ``python``) for
+    the FMU instances initialised inside it, restored after."""
+    old = os.environ.get(DATA_PLANE_VARIABLE)
+    os.environ[DATA_PLANE_VARIABLE] = plane
+    try:
+        yield
+    finally:
+        if old is None:
+            os.environ.pop(DATA_PLANE_VARIABLE, None)
+        else:
+            os.environ[DATA_PLANE_VARIABLE] = old
 
 
 def _doubles(a: np.ndarray):

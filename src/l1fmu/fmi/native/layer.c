@@ -272,6 +272,7 @@ static fmi2Status settle(Instance *in, fmi2Status status) {
     return status;
 }
 
+/* Forward a call to pythonfmu's instance, with this instance in the registration slot. */
 #define FORWARD(fn, ...)                                                     \
     do {                                                                     \
         Instance *in_ = (Instance *)c;                                       \
@@ -281,22 +282,7 @@ static fmi2Status settle(Instance *in, fmi2Status status) {
             return fmi2Fatal;                                                \
         Instance *prev_ = tls_current;                                       \
         tls_current = in_;                                                   \
-        fmi2Status s_ = wrapped.fn(in_->inner, __VA_ARGS__);                 \
-        tls_current = prev_;                                                 \
-        return settle(in_, s_);                                              \
-    } while (0)
-
-/* One-argument calls share this shape. */
-#define FORWARD0(fn)                                                         \
-    do {                                                                     \
-        Instance *in_ = (Instance *)c;                                       \
-        if (!in_)                                                            \
-            return fmi2Error;                                                \
-        if (in_->fatal)                                                      \
-            return fmi2Fatal;                                                \
-        Instance *prev_ = tls_current;                                       \
-        tls_current = in_;                                                   \
-        fmi2Status s_ = wrapped.fn(in_->inner);                              \
+        fmi2Status s_ = wrapped.fn(in_->inner, ##__VA_ARGS__);               \
         tls_current = prev_;                                                 \
         return settle(in_, s_);                                              \
     } while (0)
@@ -383,18 +369,18 @@ LAYER_API fmi2Status fmi2SetupExperiment(fmi2Component c, fmi2Boolean toleranceD
 }
 
 LAYER_API fmi2Status fmi2EnterInitializationMode(fmi2Component c) {
-    FORWARD0(EnterInitializationMode);
+    FORWARD(EnterInitializationMode);
 }
 LAYER_API fmi2Status fmi2ExitInitializationMode(fmi2Component c) {
-    FORWARD0(ExitInitializationMode);
+    FORWARD(ExitInitializationMode);
 }
-LAYER_API fmi2Status fmi2Terminate(fmi2Component c) { FORWARD0(Terminate); }
-LAYER_API fmi2Status fmi2CancelStep(fmi2Component c) { FORWARD0(CancelStep); }
+LAYER_API fmi2Status fmi2Terminate(fmi2Component c) { FORWARD(Terminate); }
+LAYER_API fmi2Status fmi2CancelStep(fmi2Component c) { FORWARD(CancelStep); }
 
 LAYER_API fmi2Status fmi2Reset(fmi2Component c) {
     if (c)
         memset(&((Instance *)c)->plane, 0, sizeof(l1fmu_plane));
-    FORWARD0(Reset);
+    FORWARD(Reset);
 }
 
 LAYER_API fmi2Status fmi2GetReal(fmi2Component c, const fmi2ValueReference vr[], size_t nvr,
