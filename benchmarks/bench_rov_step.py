@@ -12,7 +12,8 @@ import timeit
 
 import numpy as np
 
-from l1fmu.components.rov import RovPlant, advance, rhs
+from l1fmu.components.kernel import substeps
+from l1fmu.components.rov import RovPlant, kernel, rhs
 
 H = 1e-3
 
@@ -40,11 +41,11 @@ def main() -> None:
     print(f"bare numpy rhs evaluation (rhs.py_func, 1 call): {bare:8.2f} us")
     for rk4_step in (1e-3, 2.5e-4):
         rov = plant(rk4_step)
-        n = rov.substeps(H)
+        n = substeps(H, rk4_step)
         step = per_call_us(lambda: rov.step(0.0, H))
-        kernel = per_call_us(lambda: advance(0.0, rov.x, H, n, rov._u, rov._p, rov._out))
+        compiled = per_call_us(lambda: kernel(0.0, H, rov.values, rov.x, rov.p))
         print(f"rk4_step = {rk4_step:g} s ({n} sub-step{'s' if n > 1 else ''}): "
-              f"component.step {step:6.2f} us, compiled kernel {kernel:6.2f} us per 1 ms step; "
+              f"component.step {step:6.2f} us, compiled kernel {compiled:6.2f} us per 1 ms step; "
               f"step / bare rhs = {step / bare:.3f}")
 
 

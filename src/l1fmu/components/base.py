@@ -151,8 +151,8 @@ class _Layout:
 class Component:
     """Base class of every l1fmu block.
 
-    Subclasses set ``type_name``, ``summary`` and ``VARIABLES`` and implement ``_initialize`` and
-    ``kernel``; ``initial_feedthrough`` says whether outputs at the start time depend on the
+    Subclasses set ``type_name``, ``summary`` and ``VARIABLES`` (and implement what the last
+    paragraph lists); ``initial_feedthrough`` says whether outputs at the start time depend on the
     inputs (a controller's first command does; a plant's initial state does not). Outputs never
     depend directly on inputs between steps: they are states or values held from the last step. All Real variables live in one float64 array ``values`` (views by name through
     ``v(name)``), Integer/Boolean/String parameters in ``options``, and all internal numeric state
@@ -161,9 +161,9 @@ class Component:
     kernel's ``p``, caches) is derived from it by ``_prepare``, at initialisation and after a
     state is restored.
 
-    The buffers are never re-bound while the component is initialised (``values`` never at
-    all): the FMU's native data plane holds raw pointers into them, so every change is
-    written into them in place.
+    The FMU's native data plane holds raw pointers into these buffers: ``values`` is never
+    re-bound, and ``x`` and ``p`` only by initialisation and ``set_state`` (after which the FMU
+    adapter registers them again); everything else writes into them in place.
 
     Subclasses implement ``_prepare`` (returns ``p``; raises ``ParameterError`` for a bad
     parameter combination) and ``_initialize`` (sets ``x`` and the outputs at ``t0``), and set
