@@ -96,6 +96,7 @@ def test_a_failing_kernel_returns_error_and_the_fmu_stays_failed(fmu_file, monke
             assert info.value.status == 3
         assert lines[-2] == message
         assert "the FMU failed earlier" in lines[-1]
+        assert not [line for line in lines if "native layer" in line], "the layer was found"
     finally:
         close_fmu(fmu, unzipped)
 

@@ -114,11 +114,13 @@ class ComponentSlave(Fmi2Slave):
         self._t0 = 0.0
         self._stop = math.inf
         self._failure: str | None = None
+        if self.resources and not self._plane.linked:
+            self._warn("the FMU's native layer was not found beside its resources: every call "
+                       "runs through pythonfmu (slower, and failures return fmi2Discard)")
         if loading > 2.0:
-            self.log(fmi_text(f"loading the kernels of {self.component_type} took {loading:.1f} s: "
-                              "numba compiled them because its cache was empty or stale "
-                              "(`l1fmu export` fills it)"),
-                     status=Fmi2Status.warning, category="logStatusWarning")
+            self._warn(f"loading the kernels of {self.component_type} took {loading:.1f} s: numba "
+                       "compiled them because its cache was empty or stale (`l1fmu export` "
+                       "fills it)")
 
     # ---- description -------------------------------------------------------------------
     def to_xml(self, model_options=None):
@@ -126,6 +128,9 @@ class ComponentSlave(Fmi2Slave):
         return model_description(type(self.component), self.modelName)
 
     # ---- statuses ---------------------------------------------------------------------------
+    def _warn(self, message: str) -> None:
+        self.log(fmi_text(message), status=Fmi2Status.warning, category="logStatusWarning")
+
     def _log_error(self, message: str) -> None:
         """Log ``message`` with status Error; the current FMI call returns fmi2Error."""
         self._ctl[CTL_ERROR] = 1.0
@@ -152,7 +157,9 @@ class ComponentSlave(Fmi2Slave):
     def _activate(self) -> None:
         """Hand the data plane to the native layer (after initialisation or a state restore)."""
         comp = self.component
-        self._plane.register(comp.values, comp.x, comp.p, type(comp).native_kernel)
+        if not self._plane.register(comp.values, comp.x, comp.p, type(comp).native_kernel) \
+                and self._plane.linked:
+            self._warn("the native layer refused the data plane: every call runs through Python")
         self._ctl[CTL_FAST] = 1.0 if self._failed() is None else 0.0
 
     def _refuse_set(self, vrs, values=None) -> bool:

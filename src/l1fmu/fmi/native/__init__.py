@@ -124,15 +124,20 @@ class Registration:
         self.register(None, None, None, None)
 
     def register(self, values: np.ndarray | None, x: np.ndarray | None, p: np.ndarray | None,
-                 kernel) -> None:
+                 kernel) -> bool:
         """Tell the layer where the buffers are and which kernel steps them.
 
         Called during a forwarded FMI call (the layer ties it to the calling instance); with
         ``kernel`` None, or with the switch set to ``python``, every call goes to Python.
         Arrays must stay alive and in place until the next registration.
+
+        Returns
+        -------
+        bool
+            Whether the layer took the registration (False also when not ``linked``).
         """
         if not self.linked:
-            return
+            return False
         get_offset, set_offset, inputs, outputs = self._tables
         plane = Plane(ctl=_doubles(self.ctl), get_offset=_int64s(get_offset),
                       set_offset=_int64s(set_offset), n_vr=len(get_offset),
@@ -147,7 +152,7 @@ class Registration:
             self._buffers = (values, x, p)
         else:
             self._buffers = ()
-        self._register(ctypes.byref(plane))
+        return self._register(ctypes.byref(plane)) == 0
 
 
 def _find_register(resources: str | None, model_identifier: str):
