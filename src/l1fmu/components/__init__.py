@@ -2,8 +2,10 @@
 
 from __future__ import annotations
 
+import sys
 from importlib import import_module
 
+from ..notice import announce_if_slow
 from .base import Component, ScalarVariable, Variable
 
 _REGISTRY = {
@@ -31,7 +33,12 @@ def get(name: str) -> type[Component]:
         module, cls = _REGISTRY[name]
     except KeyError:
         raise KeyError(f"unknown component type '{name}' (known: {', '.join(_REGISTRY)})") from None
-    return getattr(import_module(f"{__name__}.{module}"), cls)
+    path = f"{__name__}.{module}"
+    if path not in sys.modules:
+        with announce_if_slow(f"compiling the kernels of {name} (numba, once per installation: "
+                              "later runs load them from its cache) ..."):
+            import_module(path)
+    return getattr(sys.modules[path], cls)
 
 
 def create(name: str, **parameters: object) -> Component:

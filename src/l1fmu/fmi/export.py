@@ -27,13 +27,13 @@ import importlib.metadata
 import sys
 import sysconfig
 import tempfile
-import time
 import zipfile
 from dataclasses import dataclass
 from pathlib import Path
 
 from .. import __version__, components
 from ..errors import L1fmuError
+from ..notice import announce_if_slow
 from .model_description import interface_guid, model_description_xml
 from .native import WRAPPED_LIBRARY, BuildError, build_layer
 
@@ -121,17 +121,13 @@ def export(names: list[str] | None = None, out: Path = Path("fmus")) -> list[Exp
 
 def _compile_kernels(names: list[str]) -> None:
     """Initialise and step each component once in-process, so that numba compiles (or loads)
-    every kernel into its cache, where the FMUs' interpreter finds it; say so if it is slow."""
-    started = time.monotonic()
-    announced = False
+    everything the FMUs run into its cache, where the FMUs' interpreter finds it."""
     for name in names:
-        if not announced and time.monotonic() - started > 2.0:
-            print("compiling the components' kernels (once per installation) ...", file=sys.stderr)
-            announced = True
         comp = components.create(name)
-        comp.enter_initialization(0.0)
-        comp.exit_initialization()
-        comp.step(0.0, comp.default_step)
+        with announce_if_slow(f"compiling what {name} runs at initialisation (numba, once) ..."):
+            comp.enter_initialization(0.0)
+            comp.exit_initialization()
+            comp.step(0.0, comp.default_step)
 
 
 def _script(name: str, mid: str, guid: str) -> str:
