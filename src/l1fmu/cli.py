@@ -19,7 +19,7 @@ import threading
 import time
 from pathlib import Path
 
-from .cosim.master import SIGNALS, Interrupted, handle_signal
+from .cosim.master import SIGNALS, Interrupted, deferred_signals, handle_signal
 from .errors import L1fmuError
 from .sweep.cli import add_parser as add_sweep_parser
 
@@ -231,6 +231,20 @@ def _signal_handlers():
             signal.signal(signum, previous if previous is not None else signal.SIG_DFL)
 
 
+def _load_extension_modules() -> None:
+    """Import the compiled modules every command uses (numpy, numba, scipy, fmpy, lxml).
+
+    An exception raised while an extension module initialises (as ``handle_signal`` raises
+    one) is turned into ``ImportError`` by the module's own C code, so these are loaded in a
+    ``deferred_signals`` region: a signal is noted and raised after them, as ``Interrupted``.
+    """
+    import fmpy  # noqa: F401
+    import lxml.etree  # noqa: F401
+    import numba  # noqa: F401
+    import numpy  # noqa: F401
+    import scipy.linalg  # noqa: F401
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``l1fmu`` console script; returns the exit code.
 
@@ -244,6 +258,8 @@ def main(argv: list[str] | None = None) -> int:
     with _signal_handlers() as handled:
         try:
             try:
+                with deferred_signals():
+                    _load_extension_modules()
                 code = int(args.func(args) or 0)
             finally:  # from here on a signal is only noted: the outcome is reported in full
                 for signum in handled:
