@@ -52,6 +52,9 @@ class Progress:
         self.stream.flush()
 
 
+_NOTHING_RUN = "before the first communication point; no results written"
+
+
 def _cmd_run(args: argparse.Namespace) -> int:
     out = Path(args.out)
     progress = Progress(Path(args.scenario).stem)
@@ -65,7 +68,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
         if progress.shown:
             sys.stderr.write("\n")
         if exc.saved is None:
-            exc.note = "before the first communication point; no results written"
+            exc.note = _NOTHING_RUN
         raise
     try:
         if report.failure is not None:
@@ -258,8 +261,12 @@ def main(argv: list[str] | None = None) -> int:
     with _signal_handlers() as handled:
         try:
             try:
-                with deferred_signals():
-                    _load_extension_modules()
+                try:
+                    with deferred_signals():
+                        _load_extension_modules()
+                except Interrupted as exc:  # before the command started: say so as it would
+                    exc.note = _NOTHING_RUN if args.func is _cmd_run else None
+                    raise
                 code = int(args.func(args) or 0)
             finally:  # from here on a signal is only noted: the outcome is reported in full
                 for signum in handled:
