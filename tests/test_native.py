@@ -74,22 +74,30 @@ def test_a_paper_scenario_is_bit_identical_on_both_data_planes(fmu_dir, monkeypa
     np.testing.assert_allclose(native.data, direct.data, rtol=0, atol=1e-12)
 
 
+WITH_INPUTS = [n for n in components.names()
+               if any(v.causality == "input" for v in components.get(n).variables())]
+
+
 @pytest.mark.parametrize("plane,message", [
     ("native", f"doStep at t = 0 failed: {MESSAGES[STATUS_NONFINITE]}"),
     ("python", "doStep at t = 0.0 failed: KernelFailure: step from t = 0 s: "
                f"{MESSAGES[STATUS_NONFINITE]}"),
 ])
+@pytest.mark.parametrize("name", WITH_INPUTS)
 def test_a_failing_kernel_returns_error_and_the_fmu_stays_failed(fmu_file, monkeypatch, plane,
-                                                                 message):
+                                                                 message, name):
+    # every input at 1e308 is finite (so the step is not refused) but overflows in the kernel;
     # the two paths word the failure differently, which also shows which one stepped
     monkeypatch.setenv(DATA_PLANE_VARIABLE, plane)
     callbacks, lines = log_capture()
-    fmu, unzipped = open_fmu(fmu_file("rov"), callbacks=callbacks)
+    fmu, unzipped = open_fmu(fmu_file(name), callbacks=callbacks)
+    inputs = [s.value_reference for s in components.get(name).scalar_variables()
+              if s.variable.causality == "input"]
     try:
         fmu.setupExperiment(startTime=0.0, stopTime=1.0)
         fmu.enterInitializationMode()
         fmu.exitInitializationMode()
-        fmu.setReal([_vr("rov", "tau[1]")], [1e308])
+        fmu.setReal(inputs, [1e308] * len(inputs))
         for _ in range(2):
             with pytest.raises(FMICallException) as info:
                 fmu.doStep(0.0, H)

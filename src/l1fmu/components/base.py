@@ -353,7 +353,7 @@ class Component:
         if not (h > 0.0 and math.isfinite(h)):
             raise ValueError(f"communication step h = {h!r} must be positive and finite")
         inputs = self.values[self._layout.input_offsets]
-        if not math.isfinite(float(inputs.sum())):
+        if not np.isfinite(inputs).all():
             bad = [s.name for s in self._layout.scalars
                    if s.variable.causality == "input" and s.offset >= 0
                    and not math.isfinite(self.values[s.offset])]

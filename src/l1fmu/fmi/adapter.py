@@ -223,7 +223,7 @@ class ComponentSlave(Fmi2Slave):
         except Exception as exc:
             self._fail(f"doStep at t = {current_time!r} failed: {type(exc).__name__}: {exc}")
             return False
-        if not math.isfinite(float(self.component.values[self._output_offsets].sum())):
+        if not np.isfinite(self.component.values[self._output_offsets]).all():
             self._fail(f"doStep at t = {current_time!r}: an output became non-finite")
             return False
         return True
