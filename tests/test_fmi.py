@@ -133,7 +133,8 @@ def test_bad_calls_return_error_with_a_log_message_and_change_nothing(fmu_file, 
         "tau[1]", "added_mass_scale", "eta[1]", "parameter_set"))
     try:
         _refused(fmu.setReal, [mass_scale], [-5.0])
-        assert "added_mass_scale = -5.0 refused: outside its range [0.0, inf]" in lines[-1]
+        assert lines[-1] == ("setting added_mass_scale refused: 'added_mass_scale' = -5 is below "
+                             "its minimum 0")
         _refused(fmu.setString, [pset], ["nosuchset"])
         assert "not one of minerva" in lines[-1]
         assert fmu.getReal([mass_scale]) == [1.0] and fmu.getString([pset]) == [b"minerva"]

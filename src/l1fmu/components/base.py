@@ -84,6 +84,14 @@ class Variable:
         """Number of scalar elements."""
         return int(np.prod(self.shape)) if self.shape else 1
 
+    def out_of_bounds(self, name: str, value: float) -> str | None:
+        """Why ``value`` of element ``name`` lies outside ``[min, max]``, or None."""
+        if self.min is not None and value < self.min:
+            return f"'{name}' = {value:g} is below its minimum {self.min:g}"
+        if self.max is not None and value > self.max:
+            return f"'{name}' = {value:g} is above its maximum {self.max:g}"
+        return None
+
     def element_names(self) -> list[str]:
         """Structured names of the scalar elements, row-major."""
         if not self.shape:
@@ -471,10 +479,9 @@ def _is_number_like(value: object) -> bool:
 def _check_bounds(name: str, var: Variable, value: float) -> None:
     if not math.isfinite(value):
         raise ParameterError(f"'{name}' must be finite, got {value}")
-    if var.min is not None and value < var.min:
-        raise ParameterError(f"'{name}' = {value:g} is below its minimum {var.min:g}")
-    if var.max is not None and value > var.max:
-        raise ParameterError(f"'{name}' = {value:g} is above its maximum {var.max:g}")
+    problem = var.out_of_bounds(name, value)
+    if problem is not None:
+        raise ParameterError(problem)
 
 
 def _coerce_option(name: str, var: Variable, value: object) -> object:

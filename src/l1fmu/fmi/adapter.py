@@ -162,27 +162,28 @@ class ComponentSlave(Fmi2Slave):
             self._warn("the native layer refused the data plane: every call runs through Python")
         self._ctl[CTL_FAST] = 1.0 if self._failed() is None else 0.0
 
-    def _refuse_set(self, vrs, values=None) -> bool:
-        """Whether setting ``vrs`` (to ``values``) is refused; refusals are logged."""
+    def _refusal(self, vrs, values=None) -> str | None:
+        """Why setting ``vrs`` (to ``values``) is refused, or None."""
         outputs = [self._names[vr] for vr in vrs if vr in self._outputs]
         if outputs:
-            return not self._refuse_call(f"setting {', '.join(outputs)} refused: outputs cannot "
-                                         "be set")
-        if self.component.initialized:
-            fixed = [self._names[vr] for vr in vrs if vr in self._fixed]
-            if fixed:
-                return not self._refuse_call(f"setting {', '.join(fixed)} refused: fixed "
-                                             "parameters cannot change after initialisation")
-        if values is not None and self._bounded:
-            for vr, value in zip(vrs, values):
-                var = self._bounded.get(vr)
-                if var is not None and ((var.min is not None and value < var.min)
-                                        or (var.max is not None and value > var.max)):
-                    return not self._refuse_call(
-                        f"setting {self._names[vr]} = {value!r} refused: outside its range "
-                        f"[{var.min if var.min is not None else '-inf'}, "
-                        f"{var.max if var.max is not None else 'inf'}]")
-        return False
+            return f"setting {', '.join(outputs)} refused: outputs cannot be set"
+        fixed = [self._names[vr] for vr in vrs if vr in self._fixed]
+        if fixed and self.component.initialized:
+            return (f"setting {', '.join(fixed)} refused: fixed parameters cannot change after "
+                    "initialisation")
+        for vr, value in zip(vrs, values if values is not None and self._bounded else ()):
+            var = self._bounded.get(vr)
+            problem = var.out_of_bounds(self._names[vr], value) if var is not None else None
+            if problem is not None:
+                return f"setting {self._names[vr]} refused: {problem}"
+        return None
+
+    def _refuse_set(self, vrs, values=None) -> bool:
+        """Whether setting ``vrs`` (to ``values``) is refused; a refusal is logged."""
+        message = self._refusal(vrs, values)
+        if message is not None:
+            self._log_error(message)
+        return message is not None
 
     # ---- life cycle -------------------------------------------------------------------------
     def setup_experiment(self, start_time, stop_time, tolerance):
