@@ -106,3 +106,16 @@ def test_a_failure_in_the_compiled_loop_is_the_python_loops_failure(stage, fmu_d
     assert f"component 'plant' failed in {call} at t = {when} s: {status}" in str(compiled)
     assert str(compiled) == str(python)
     _same(compiled.result, python.result)
+
+
+def test_an_unusable_cache_folder_keeps_the_python_loop_with_a_note(monkeypatch, tmp_path,
+                                                                    capsys):
+    blocked = tmp_path / "file"
+    blocked.write_text("a file where the cache folder would be")
+    monkeypatch.setenv("XDG_CACHE_HOME", str(blocked))
+    monkeypatch.setattr(steploop, "_LIBRARY", [])
+    assert steploop.library() is None
+    assert "the master's compiled loop is not available" in capsys.readouterr().err
+    monkeypatch.setenv(steploop.LOOP_VARIABLE, "python")
+    monkeypatch.setattr(steploop, "_LIBRARY", [])
+    assert steploop.library() is None and capsys.readouterr().err == ""
