@@ -401,3 +401,36 @@ def test_a_hundred_native_host_processes_all_exit_cleanly(native_host, fmu_file,
     codes = [p.returncode for p in outcomes]
     assert codes == [0] * 100, f"exit codes {sorted(set(codes))}: {outcomes[codes.index(max(codes, key=abs))].stderr[-500:]}"
     assert len({p.stdout for p in outcomes}) == 1
+
+
+def _parallel(commands: list[list[str]], env: dict) -> list[subprocess.CompletedProcess]:
+    with ThreadPoolExecutor(len(commands)) as pool:
+        return list(pool.map(lambda cmd: subprocess.run(cmd, capture_output=True, text=True,
+                                                        env=env, timeout=600), commands))
+
+
+def test_two_exports_into_one_folder_at_once_both_succeed_with_identical_fmus(tmp_path):
+    exe = str(Path(sys.executable).with_name("l1fmu"))
+    names = ["reference_6", "rov", "blf_6dof"]
+    alone = tmp_path / "alone"
+    assert _parallel([[exe, "export", *names, "--out", str(alone)]], dict(os.environ))[0].returncode == 0
+    for k in range(3):
+        folder = tmp_path / f"fmus{k}"
+        procs = _parallel([[exe, "export", *names, "--out", str(folder)]] * 2, dict(os.environ))
+        assert [p.returncode for p in procs] == [0, 0], procs[0].stderr + procs[1].stderr
+        assert sorted(p.name for p in folder.iterdir()) == sorted(f"l1fmu_{n}.fmu" for n in names)
+        for n in names:
+            assert (folder / f"l1fmu_{n}.fmu").read_bytes() == (alone / f"l1fmu_{n}.fmu").read_bytes()
+
+
+def test_two_runs_on_a_fresh_fmu_folder_at_once_both_succeed(tmp_path):
+    exe = str(Path(sys.executable).with_name("l1fmu"))
+    scenario = _short_scenario(tmp_path)
+    for k in range(5):
+        fmus = tmp_path / f"fmus{k}"
+        procs = _parallel([[exe, "run", str(scenario), "--out", str(tmp_path / f"out{k}_{j}"),
+                            "--fmu-dir", str(fmus)] for j in range(2)], dict(os.environ))
+        assert [p.returncode for p in procs] == [0, 0], procs[0].stderr + procs[1].stderr
+        first, second = ((tmp_path / f"out{k}_{j}" / "results.csv").read_text() for j in range(2))
+        assert first == second and len(first.splitlines()) == 50 // 10 + 2  # header, t = 0
+        assert not list(fmus.glob("*.tmp"))

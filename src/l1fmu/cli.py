@@ -89,9 +89,9 @@ def _cmd_run(args: argparse.Namespace) -> int:
 
 
 def _cmd_export(args: argparse.Namespace) -> int:
-    from .cosim.fmu import export_complete
+    from .fmi.export import export
 
-    for fmu in export_complete(args.names or None, Path(args.out)):
+    for fmu in export(args.names or None, Path(args.out)):
         print(f"{fmu.path}  {fmu.guid}")
     return 0
 

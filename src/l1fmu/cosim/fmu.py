@@ -321,7 +321,7 @@ def ensure_fmus(component_types: list[str], fmu_dir: Path | None) -> dict[str, P
     FMU imports the installed l1fmu, so only an interface change makes it outdated).
     """
     from .. import components
-    from ..fmi.export import fmu_path, model_identifier
+    from ..fmi.export import export, fmu_path, model_identifier
     from ..fmi.model_description import interface_guid
 
     folder = Path(fmu_dir) if fmu_dir is not None else Path("fmus")
@@ -340,25 +340,5 @@ def ensure_fmus(component_types: list[str], fmu_dir: Path | None) -> dict[str, P
     if todo:
         for ctype, reason in todo.items():
             print(f"exporting {paths[ctype]} ({reason})", file=sys.stderr)
-        export_complete(list(todo), folder)
+        export(list(todo), folder)
     return paths
-
-
-def export_complete(component_types: list[str] | None, folder: Path) -> list:
-    """``l1fmu.fmi.export.export``, leaving no half-written FMU behind when it stops on an
-    error or an interrupt: export writes each FMU to ``<name>.fmu.tmp`` and renames it, and
-    this removes such a ``.tmp`` of an FMU that was being written."""
-    from .. import components
-    from ..fmi.export import export, fmu_path
-
-    try:
-        return export(component_types, folder)
-    except BaseException:
-        with deferred_signals():
-            for ctype in component_types or components.names():
-                partial = fmu_path(ctype, Path(folder)).with_suffix(".fmu.tmp")
-                try:
-                    partial.unlink()
-                except OSError:
-                    pass
-        raise

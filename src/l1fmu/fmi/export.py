@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import html
 import importlib.metadata
+import os
 import sys
 import sysconfig
 import tempfile
@@ -196,11 +197,21 @@ def _post_process(built: Path, target: Path, cls, mid: str, layer: bytes) -> Non
     binary = f"binaries/linux64/{mid}.so"
     entries[f"binaries/linux64/{WRAPPED_LIBRARY}"] = entries.pop(binary)
     entries[binary] = layer
-    tmp_target = target.with_suffix(".fmu.tmp")
-    with zipfile.ZipFile(tmp_target, "w", zipfile.ZIP_DEFLATED) as zout:
-        for name in sorted(entries):
-            info = zipfile.ZipInfo(name, date_time=_ZIP_DATE)
-            info.compress_type = zipfile.ZIP_DEFLATED
-            info.external_attr = (0o755 if name.endswith((".so", ".dll", ".dylib")) else 0o644) << 16
-            zout.writestr(info, entries[name])
-    tmp_target.replace(target)
+    # a name of this process's own (several processes may export into one folder at once),
+    # renamed into place when complete: no reader ever sees a half-written FMU
+    fd, tmp_name = tempfile.mkstemp(dir=target.parent, prefix=f"{target.stem}.",
+                                    suffix=".fmu.tmp")
+    os.close(fd)
+    tmp_target = Path(tmp_name)
+    try:
+        with zipfile.ZipFile(tmp_target, "w", zipfile.ZIP_DEFLATED) as zout:
+            for name in sorted(entries):
+                info = zipfile.ZipInfo(name, date_time=_ZIP_DATE)
+                info.compress_type = zipfile.ZIP_DEFLATED
+                info.external_attr = (0o755 if name.endswith((".so", ".dll", ".dylib")) else 0o644) << 16
+                zout.writestr(info, entries[name])
+        os.chmod(tmp_target, 0o644)
+        tmp_target.replace(target)
+    except BaseException:
+        tmp_target.unlink(missing_ok=True)
+        raise
