@@ -423,7 +423,7 @@ def test_two_exports_into_one_folder_at_once_both_succeed_with_identical_fmus(tm
             assert (folder / f"l1fmu_{n}.fmu").read_bytes() == (alone / f"l1fmu_{n}.fmu").read_bytes()
 
 
-def test_two_runs_on_a_fresh_fmu_folder_at_once_both_succeed(tmp_path):
+def test_two_runs_at_once_on_a_fresh_fmu_folder_or_into_one_folder_both_succeed(tmp_path):
     exe = str(Path(sys.executable).with_name("l1fmu"))
     scenario = _short_scenario(tmp_path)
     for k in range(5):
@@ -434,3 +434,10 @@ def test_two_runs_on_a_fresh_fmu_folder_at_once_both_succeed(tmp_path):
         first, second = ((tmp_path / f"out{k}_{j}" / "results.csv").read_text() for j in range(2))
         assert first == second and len(first.splitlines()) == 50 // 10 + 2  # header, t = 0
         assert not list(fmus.glob("*.tmp"))
+    shared = tmp_path / "shared"
+    for k in range(5):
+        procs = _parallel([[exe, "run", str(scenario), "--out", str(shared), "--fmu-dir",
+                            str(tmp_path / "fmus0")]] * 2, dict(os.environ))
+        assert [p.returncode for p in procs] == [0, 0], procs[0].stderr + procs[1].stderr
+        assert (shared / "results.csv").read_text() == first, "complete, never two runs mixed"
+        assert sorted(p.name for p in shared.iterdir()) == ["metrics.json", "results.csv"]

@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import json
+import os
+import tempfile
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -133,10 +135,14 @@ def run_to_folder(path: str | Path, out: Path, engine: str = "direct", fmu_dir: 
 
 
 def _write_atomically(path: Path, write: Callable[[Path], None]) -> None:
-    """``write(tmp)`` beside ``path``, then rename: ``path`` is never half-written."""
-    tmp = path.with_name(path.name + ".tmp")
+    """``write(tmp)`` beside ``path`` (a name of this process's own), then rename: ``path`` is
+    never half-written, whoever else writes it at the same time."""
+    fd, name = tempfile.mkstemp(dir=path.parent, prefix=f"{path.name}.", suffix=".tmp")
+    os.close(fd)
+    tmp = Path(name)
     try:
         write(tmp)
+        os.chmod(tmp, 0o644)
         tmp.replace(path)
     except BaseException:
         tmp.unlink(missing_ok=True)
