@@ -56,7 +56,9 @@ _NOTHING_RUN = "before the first communication point; no results written"
 
 
 def _cmd_run(args: argparse.Namespace) -> int:
-    out = Path(args.out)
+    from .paths import output_folder
+
+    out = output_folder(args.out, "--out")
     progress = Progress(Path(args.scenario).stem)
     try:
         from .analysis.evaluate import format_summary
@@ -90,8 +92,9 @@ def _cmd_run(args: argparse.Namespace) -> int:
 
 def _cmd_export(args: argparse.Namespace) -> int:
     from .fmi.export import export
+    from .paths import output_folder
 
-    for fmu in export(args.names or None, Path(args.out)):
+    for fmu in export(args.names or None, output_folder(args.out, "--out")):
         print(f"{fmu.path}  {fmu.guid}")
     return 0
 
@@ -114,11 +117,13 @@ def _cmd_ssp(args: argparse.Namespace) -> int:
 
     from .cosim.scenario import load_scenario
     from .cosim.ssp import write_ssp
+    from .paths import output_file
 
+    output = output_file(args.output, "-o")
     scenario = load_scenario(args.scenario)
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
-        path = write_ssp(scenario, Path(args.output), Path(args.fmu_dir))
+        path = write_ssp(scenario, output, Path(args.fmu_dir))
     for warning in caught:
         print(f"warning: {warning.message}", file=sys.stderr)
     print(f"wrote {path}")
@@ -127,9 +132,10 @@ def _cmd_ssp(args: argparse.Namespace) -> int:
 
 def _cmd_report(args: argparse.Namespace) -> int:
     from .analysis.report import build_report
+    from .paths import output_folder
 
     t0 = time.perf_counter()
-    path = build_report(Path(args.out), engine=args.engine, fmu_dir=Path(args.fmu_dir),
+    path = build_report(output_folder(args.out, "--out"), engine=args.engine, fmu_dir=Path(args.fmu_dir),
                         progress=Progress("report", delay=0.0), scenario_dir=Path(args.scenarios))
     print(f"wrote {path} in {time.perf_counter() - t0:.0f} s")
     return 0

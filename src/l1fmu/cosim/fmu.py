@@ -322,6 +322,7 @@ def ensure_fmus(component_types: list[str], fmu_dir: Path | None) -> dict[str, P
     """
     from .. import components
     from ..fmi.export import export, fmu_path, model_identifier
+    from ..paths import output_folder
     from ..fmi.model_description import interface_guid
 
     folder = Path(fmu_dir) if fmu_dir is not None else Path("fmus")
@@ -338,6 +339,7 @@ def ensure_fmus(component_types: list[str], fmu_dir: Path | None) -> dict[str, P
         except Exception:
             todo[ctype] = "unreadable"
     if todo:
+        output_folder(folder, "the FMU folder (--fmu-dir)")
         for ctype, reason in todo.items():
             print(f"exporting {paths[ctype]} ({reason})", file=sys.stderr)
         export(list(todo), folder)

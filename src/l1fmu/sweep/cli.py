@@ -59,10 +59,11 @@ def _progress(stream=sys.stderr):
 
 
 def run(args: argparse.Namespace) -> int:
+    from ..paths import output_folder
     from .runner import run_sweep
 
     report = run_sweep(args.scenario, args.vary, samples=args.samples, seed=args.seed,
-                       out=Path(args.out), workers=args.workers, scheduler=args.scheduler,
+                       out=output_folder(args.out, "--out"), workers=args.workers, scheduler=args.scheduler,
                        timeout=args.timeout, engine=args.engine, fmu_dir=Path(args.fmu_dir),
                        progress=_progress(), retry_failed=not args.no_retry_failed,
                        plots=not args.no_plots)

@@ -1,0 +1,57 @@
+"""Output paths checked before any work starts: a mistake in one is an input error (exit 2)
+with one clear line, not a traceback after the simulation has run."""
+
+from __future__ import annotations
+
+import tempfile
+from pathlib import Path
+
+from .errors import L1fmuError
+
+
+class PathError(L1fmuError):
+    """An output path that cannot be used; the message says why."""
+
+
+def output_folder(path: str | Path, what: str) -> Path:
+    """``path`` as a folder that exists (created if needed) and can be written into.
+
+    Parameters
+    ----------
+    path : path
+    what : str
+        How the user named it, for the message (``--out``).
+
+    Raises
+    ------
+    PathError
+        When ``path`` is a file, lies under a file, cannot be created or is not writable.
+    """
+    path = Path(path)
+    if path.exists() and not path.is_dir():
+        raise PathError(f"{what} {path} is a file, not a folder")
+    ancestor = next((p for p in path.parents if p.exists()), None)
+    if ancestor is not None and not ancestor.is_dir():
+        raise PathError(f"{what} {path} lies under {ancestor}, which is a file")
+    try:
+        path.mkdir(parents=True, exist_ok=True)
+        with tempfile.TemporaryFile(dir=path):
+            pass
+    except OSError as exc:
+        raise PathError(f"{what} {path} cannot be written into: {exc.strerror}") from None
+    return path
+
+
+def output_file(path: str | Path, what: str) -> Path:
+    """``path`` as a file that can be written (its folder checked by ``output_folder``).
+
+    Raises
+    ------
+    PathError
+        When ``path`` is a folder, or its folder cannot be used.
+    """
+    path = Path(path)
+    if path.is_dir():
+        raise PathError(f"{what} {path} is a folder, not a file")
+    output_folder(path.parent, f"the folder of {what}")
+    return path
