@@ -38,8 +38,14 @@ CASES = {
                             "error: --out {f} is a file, not a folder"),
     "ssp -o a folder": (lambda f, d: ["ssp", str(SCENARIO), "-o", str(d)],
                         "error: -o {d} is a folder, not a file"),
-    "report --out a file": (lambda f, d: ["report", "--out", str(f)],
+    "report --out a file": (lambda f, d: ["report", "--out", str(f), "--scenarios",
+                                          str(ROOT / "scenarios")],
                             "error: --out {f} is a file, not a folder"),
+    "report away from its scenarios": (lambda f, d: ["report", "--out", str(d / "out")],
+                                       "error: --scenarios scenarios lacks 11 of the paper's "
+                                       "scenario files (single_link_blf.toml, single_link_l1.toml, "
+                                       "rov_position_blf.toml, ...): start `l1fmu report` in the "
+                                       "repository root or pass --scenarios FOLDER"),
     "sweep --out a file": (lambda f, d: ["sweep", str(SCENARIO), "--vary", "rov.input_gain=1,2",
                                          "--out", str(f)],
                            "error: --out {f} is a file, not a folder"),

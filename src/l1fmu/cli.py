@@ -131,9 +131,14 @@ def _cmd_ssp(args: argparse.Namespace) -> int:
 
 
 def _cmd_report(args: argparse.Namespace) -> int:
-    from .analysis.report import build_report
-    from .paths import output_folder
+    from .analysis.report import EXPERIMENTS, build_report
+    from .paths import PathError, output_folder
 
+    missing = [f"{n}.toml" for n in EXPERIMENTS if not (Path(args.scenarios) / f"{n}.toml").is_file()]
+    if missing:
+        raise PathError(f"--scenarios {args.scenarios} lacks {len(missing)} of the paper's scenario "
+                        f"files ({', '.join(missing[:3])}{', ...' if len(missing) > 3 else ''}): "
+                        "start `l1fmu report` in the repository root or pass --scenarios FOLDER")
     t0 = time.perf_counter()
     path = build_report(output_folder(args.out, "--out"), engine=args.engine, fmu_dir=Path(args.fmu_dir),
                         progress=Progress("report", delay=0.0), scenario_dir=Path(args.scenarios))
