@@ -70,19 +70,19 @@ def test_the_good_scenario_is_valid():
      "required input(s) not connected: nu[1], nu[2], nu[3], nu[4], nu[5], nu[6]",
      "[components.ctrl]"),
     (("type = \"rov\"", "type = \"rov\"\nstep_multiple = 0"), "components.rov.step_multiple",
-     "must be a positive integer, got 0", "[components.rov]"),
+     "must be a positive integer, got 0", "step_multiple = 0"),
     (("type = \"rov\"", "type = \"rov\"\nstep_multiple = 3"), "components.rov.step_multiple",
      "3 does not divide the 1000 steps of the experiment", "step_multiple"),
     (("ctrl.tau -> rov.tau", "rov.tau -> ctrl.r"), "connections[4]",
      "rov.tau[1] is an input, not an output", "rov.tau -> ctrl.r"),
     (("rov.nu -> ctrl.nu", "rov.eta -> ctrl.nu"), "connections[3]",
      "unit mismatch: rov.eta[1] is in m, ctrl.nu[1] in m/s", "rov.eta -> ctrl.nu"),
-    (("offset = [1.0", "ofset = [1.0"), "components.ref.parameters",
-     "unknown variable 'ofset' (did you mean 'offset'", "[components.ref]"),
+    (("offset = [1.0", "ofset = [1.0"), "components.ref.parameters.ofset",
+     "unknown variable 'ofset' (did you mean 'offset'", "ofset"),
     (("offset = [1.0, 1.0, 0.0, 0.0, 0.0, 0.0]", "offset = [1.0, 1.0]"),
-     "components.ref.parameters", "'offset' expects 6 value(s), got 2", "[components.ref]"),
+     "components.ref.parameters.offset", "'offset' expects 6 value(s), got 2", "offset ="),
     (("type = \"blf_6dof\"", "type = \"blf_7dof\""), "components.ctrl.type",
-     "unknown component type 'blf_7dof'", "[components.ctrl]"),
+     "unknown component type 'blf_7dof'", "blf_7dof"),
     (("step = 0.001", "step = 0.003"), "experiment.step",
      "is not a whole number of steps of 0.003 s", "step = 0.003"),
     (("title", "titel"), "titel", "unknown key", "titel"),
@@ -107,13 +107,90 @@ def test_every_problem_is_listed_at_once():
                 .replace("type = \"rov\"", "type = \"rov\"\nstep_multiple = 3"))
     text += '\n[[events]]\ntime = 5.0\nvariable = "rov.added_mass_scale"\naction = "boost"\n'
     found = problems_of(text)
-    assert len(found) == 5, found
+    assert len(found) == 6, found
     assert any("unknown component 'ctl'" in p for p in found)
     assert any("no variable 'etaa'" in p for p in found)
     assert any("does not divide" in p for p in found)
-    assert any("events[1].time" in p for p in found)
-    assert any("required input(s) not connected: r[1]" in p for p in found), \
-        "ctrl.r is left unconnected by the misspelt connection"
+    assert any(p.startswith("events[1].time") for p in found)
+    assert any(p.startswith("events[1].action") for p in found)
+    assert any(p.startswith("events[1].variable") for p in found)
+    assert not any("required input(s) not connected" in p for p in found), \
+        "the input the misspelt connection leads into is not reported a second time"
+
+
+REFERS_TO_ROV = """
+[algorithm]
+order = ["ref", "rov", "ctrl"]
+
+[[events]]
+time = 0.5
+variable = "rov.tau_d"
+action = "bias"
+value = 1.0
+
+[record]
+variables = ["rov.eta", "ctrl.tau"]
+
+[[metrics]]
+signal = "rov.eta[1]"
+reference = "ref.r[1]"
+metrics = ["iae"]
+"""
+
+
+def line_of(text: str, needle: str) -> int:
+    return next(i for i, line in enumerate(text.splitlines(), 1) if needle in line)
+
+
+@pytest.mark.parametrize("edit, place, message, at", [
+    (("type = \"rov\"", "type = \"rvo\""), "components.rov.type",
+     "unknown component type 'rvo'", "type = \"rvo\""),
+    (("[components.rov]\ntype = \"rov\"", "[components]\nrov = 5"), "components.rov",
+     "must be a table", "rov = 5"),
+    (("type = \"rov\"", "fmu = \"no_such.fmu\""), "components.rov.fmu", "no FMU file at",
+     "no_such.fmu"),
+    (("type = \"rov\"", "type = \"rov\"\nfmu = \"rov.fmu\""), "components.rov",
+     "give exactly one of 'type'", "[components.rov]"),
+])
+def test_a_bad_component_is_one_problem(edit, place, message, at):
+    """Nothing that refers to the bad component is reported as well."""
+    text = (GOOD + REFERS_TO_ROV).replace(*edit)
+    found = problems_of(text)
+    assert len(found) == 1, found
+    assert found[0].startswith(f"{place} (line {line_of(text, at)}): ") and message in found[0]
+
+
+def test_every_mistake_of_one_event_is_listed():
+    text = GOOD + '''
+[[events]]
+time = 5.0
+variable = "rov.tau_d"
+action = "boost"
+value = "a lot"
+'''
+    found = problems_of(text)
+    assert sorted(found) == sorted([
+        f"events[1].time (line {line_of(text, 'time = 5.0')}): "
+        "must be a time within [0.0, 1.0] s, got 5.0",
+        f"events[1].action (line {line_of(text, 'boost')}): "
+        "'boost' is not one of override, bias, reset",
+        f"events[1].value (line {line_of(text, 'a lot')}): needs 1 or 6 number(s), got 'a lot'",
+    ])
+
+
+def test_places_of_missing_keys_elements_and_tables():
+    text = GOOD.replace("stop = 1.0\n", "") + REFERS_TO_ROV.replace('"rov", "ctrl"]',
+                                                                  '"rvo", "ctrl"]')
+    order = text.splitlines()[line_of(text, "order =") - 1]
+    column = order.index('"rvo"') + 1
+    assert sorted(problems_of(text)) == [
+        f"algorithm.order[2] (line {line_of(text, 'order =')}, column {column}): "
+        "must list every component exactly once (ref, rov, ctrl)",
+        f"experiment.stop (line {line_of(text, '[experiment]')}): missing",
+    ]
+    no_table = GOOD.replace("[experiment]\nstart = 0.0\nstop = 1.0\nstep = 0.001\n", "")
+    assert problems_of(no_table) == [
+        "experiment: missing [experiment] table with start, stop and step"]
 
 
 @pytest.mark.parametrize("event, message", [

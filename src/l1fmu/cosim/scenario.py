@@ -40,9 +40,11 @@ A scenario is a TOML file (or the same structure as a dict)::
 
 from __future__ import annotations
 
+import functools
 import math
 import re
 import sys
+from collections import Counter
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable
@@ -53,6 +55,7 @@ from .. import components
 from ..errors import L1fmuError, Problem, ScenarioError
 from .master import Connection, Event, Master, Recording, event_step
 from .slave import DirectSlave, Port, Slave, ports_of, resolve_ports
+from .tomlpos import KeyPath, positions
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -183,7 +186,8 @@ def parse_scenario(data: dict[str, Any], source: str = "<scenario>", text: str =
     source : str
         Name used in messages.
     text : str
-        The file text, used only to add line numbers to problems.
+        The TOML text ``data`` was parsed from, if any: problems then name their line in it
+        (and their column, for an element of an array that shares its line with another).
     base_dir : path
         Folder that relative FMU paths are resolved against.
     """
@@ -194,45 +198,50 @@ def parse_scenario(data: dict[str, Any], source: str = "<scenario>", text: str =
 class _Validator:
     def __init__(self, source: str, text: str, base_dir: Path):
         self.source = source
-        self.lines = text.splitlines()
+        self.where = positions(text) if text else {}
+        elements = Counter((path[:-1], entry.key.line) for path, entry in self.where.items()
+                           if path and isinstance(path[-1], int))
+        self.crowded = {key for key, n in elements.items() if n > 1}   # (array, line) pairs
         self.base_dir = base_dir
         self.problems: list[Problem] = []
-        self.invalid: set[str] = set()
+        self.declared: list[str] = []    # every component name, valid or not
+        self.invalid: set[str] = set()   # declared but unusable: references to them go unchecked
         self.attempted: set[tuple[str, str]] = set()
+        self.maybe_fed: set[str] = set()  # components an unreadable connection may lead into
 
-    def problem(self, place: str, message: str, needle: str | None = None, after: int = 0) -> None:
-        line = self._line_of(needle, after) if needle else None
-        self.problems.append(Problem(f"{place} (line {line})" if line else place, message))
+    def problem(self, path: KeyPath, message: str) -> None:
+        """Record a problem at a key path, placed at the most specific position known."""
+        place = _place(path)
+        for n in range(len(path), 0, -1):
+            entry = self.where.get(path[:n])
+            if entry is not None:
+                line, column = entry.key
+                crowded = isinstance(path[n - 1], int) and (path[:n - 1], line) in self.crowded
+                place += f" (line {line}, column {column})" if crowded else f" (line {line})"
+                break
+        self.problems.append(Problem(place, message))
 
-    def known_keys(self, table: dict, place: str, known, needle: str | None = None) -> None:
-        """One problem per key of ``table`` not in ``known`` (``place``: where the table is)."""
+    def known_keys(self, table: dict, path: KeyPath, known) -> None:
+        """One problem per key of ``table`` not in ``known`` (``path``: where the table is)."""
         for key in table:
             if key not in known:
-                self.problem(f"{place}.{key}" if place else key,
-                             f"unknown key (known: {', '.join(known)})",
-                             needle if needle is not None else key)
-
-    def _line_of(self, needle: str, after: int = 0) -> int | None:
-        """First line after line ``after`` that contains ``needle`` (1-based), or None."""
-        for i, line in enumerate(self.lines[after:], after + 1):
-            if needle in line:
-                return i
-        return None
+                self.problem(path + (key,), f"unknown key (known: {', '.join(known)})")
 
     def run(self, data: dict[str, Any]) -> Scenario:
-        self.known_keys(data, "", sorted(TOP_KEYS))
+        self.known_keys(data, (), sorted(TOP_KEYS))
         start, stop, step = self._experiment(data.get("experiment"))
         comps = self._components(data.get("components"))
-        n_steps = _whole_steps(start, stop, step)
+        n_steps = _whole_steps(start, stop, step) if None not in (start, stop, step) else 0
         for spec in comps.values():
-            if n_steps and spec.step_multiple and n_steps % spec.step_multiple:
-                self.problem(f"components.{spec.name}.step_multiple",
+            if n_steps and n_steps % spec.step_multiple:
+                self.problem(("components", spec.name, "step_multiple"),
                              f"{spec.step_multiple} does not divide the {n_steps} steps of the "
-                             "experiment", "step_multiple")
-        algorithm, order = self._algorithm(data.get("algorithm", {}), comps)
+                             "experiment")
+        algorithm, order = self._algorithm(data.get("algorithm", {}))
         connections = self._connections(data.get("connections", []), comps)
         self._unconnected_inputs(comps, connections)
-        events = self._events(data.get("events", []), comps, start, stop)
+        span = (start, stop) if start is not None and stop is not None else None
+        events = self._events(data.get("events", []), comps, span)
         record, decimation = self._record(data.get("record", {}), comps)
         metrics = self._metrics(data.get("metrics", []), comps, record)
         if self.problems:
@@ -242,55 +251,57 @@ class _Validator:
                         self.base_dir)
 
     # ---- sections -----------------------------------------------------------------------
-    def _experiment(self, exp: Any) -> tuple[float, float, float]:
+    def _experiment(self, exp: Any) -> tuple[float | None, float | None, float | None]:
+        """Start, stop and step; None for each that is missing or wrong."""
         if not isinstance(exp, dict):
-            self.problem("experiment", "missing [experiment] table with start, stop and step")
-            return 0.0, 0.0, 0.0
-        self.known_keys(exp, "experiment", ("start", "stop", "step"))
-        vals = {}
+            self.problem(("experiment",), "missing [experiment] table with start, stop and step")
+            return None, None, None
+        self.known_keys(exp, ("experiment",), ("start", "stop", "step"))
+        vals: dict[str, float | None] = {}
         for key, default in (("start", 0.0), ("stop", None), ("step", None)):
             value = exp.get(key, default)
+            vals[key] = None
             if value is None:
-                self.problem(f"experiment.{key}", "missing")
-                vals[key] = 0.0
+                self.problem(("experiment", key), "missing")
             elif not _is_real(value):
-                self.problem(f"experiment.{key}", f"must be a number of seconds, got {value!r}", key)
-                vals[key] = 0.0
+                self.problem(("experiment", key), f"must be a number of seconds, got {value!r}")
             else:
                 vals[key] = float(value)
         start, stop, step = vals["start"], vals["stop"], vals["step"]
-        if "step" in exp and _is_real(exp["step"]) and step <= 0:
-            self.problem("experiment.step", f"must be positive, got {step}", "step")
-        elif "stop" in exp and _is_real(exp["stop"]) and stop <= start:
-            self.problem("experiment.stop", f"must be after start ({start} s), got {stop}", "stop")
-        elif step > 0 and not _whole_steps(start, stop, step):
-            self.problem("experiment.step", f"stop - start = {stop - start} s is not a whole "
-                         f"number of steps of {step} s", "step")
+        if step is not None and step <= 0:
+            self.problem(("experiment", "step"), f"must be positive, got {step}")
+            step = None
+        if start is not None and stop is not None and stop <= start:
+            self.problem(("experiment", "stop"), f"must be after start ({start} s), got {stop}")
+            stop = None
+        if None not in (start, stop, step) and not _whole_steps(start, stop, step):
+            self.problem(("experiment", "step"), f"stop - start = {stop - start} s is not a "
+                         f"whole number of steps of {step} s")
         return start, stop, step
 
     def _components(self, comps: Any) -> dict[str, ComponentSpec]:
         out: dict[str, ComponentSpec] = {}
         if not isinstance(comps, dict) or not comps:
-            self.problem("components", "missing: at least one [components.NAME] table")
+            self.problem(("components",), "missing: at least one [components.NAME] table")
             return out
+        self.declared = list(comps)
         for name, spec in comps.items():
-            place = f"components.{name}"
-            needle = f"[components.{name}]"
+            path = ("components", name)
             if not isinstance(spec, dict):
-                self.problem(place, "must be a table", needle)
+                self.problem(path, "must be a table")
                 self.invalid.add(name)
                 continue
-            self.known_keys(spec, place, sorted(COMPONENT_KEYS), needle)
+            self.known_keys(spec, path, sorted(COMPONENT_KEYS))
             multiple = spec.get("step_multiple", 1)
             if isinstance(multiple, bool) or not isinstance(multiple, int) or multiple < 1:
-                self.problem(f"{place}.step_multiple",
-                             f"must be a positive integer, got {multiple!r}", needle)
+                self.problem(path + ("step_multiple",),
+                             f"must be a positive integer, got {multiple!r}")
                 multiple = 1
             params = spec.get("parameters", {})
             if not isinstance(params, dict):
-                self.problem(f"{place}.parameters", "must be a table", needle)
+                self.problem(path + ("parameters",), "must be a table")
                 params = {}
-            result = self._component_ports(name, spec, params, place, needle)
+            result = self._component_ports(spec, params, path)
             if result is None:
                 self.invalid.add(name)
                 continue
@@ -298,200 +309,226 @@ class _Validator:
             out[name] = ComponentSpec(name, ctype, fmu, params, multiple, ports, groups)
         return out
 
-    def _component_ports(self, name, spec, params, place, needle):
+    def _component_ports(self, spec, params, path):
         has_type, has_fmu = "type" in spec, "fmu" in spec
         if has_type == has_fmu:
-            self.problem(place, "give exactly one of 'type' (an l1fmu component) or 'fmu' "
-                         "(a path to an FMU file)", needle)
+            self.problem(path, "give exactly one of 'type' (an l1fmu component) or 'fmu' "
+                         "(a path to an FMU file)")
             return None
         if has_type:
             try:
                 cls = components.get(str(spec["type"]))
             except KeyError as exc:
-                self.problem(f"{place}.type", exc.args[0], needle)
+                self.problem(path + ("type",), exc.args[0])
                 return None
-            try:
-                cls(**params)
-            except L1fmuError as exc:
-                for part in str(exc).split(": ", 1)[-1].split("; "):
-                    self.problem(f"{place}.parameters", part, needle)
-            ports, groups = ports_of(cls)
-            return str(spec["type"]), None, ports, groups
+            instance, refused = cls(), False
+            for pname, value in params.items():
+                try:
+                    instance.set_parameter(pname, value)
+                except L1fmuError as exc:
+                    self.problem(path + ("parameters", pname), str(exc))
+                    refused = True
+            if not refused:
+                try:
+                    cls(**params)   # what construction checks beyond each value on its own
+                except L1fmuError as exc:
+                    for part in str(exc).split(": ", 1)[-1].split("; "):
+                        self.problem(path + ("parameters",), part)
+            ports, groups = _class_ports(cls)
+            return str(spec["type"]), None, dict(ports), {k: list(v) for k, v in groups.items()}
         fmu = (self.base_dir / str(spec["fmu"])).resolve()
         if not fmu.is_file():
-            self.problem(f"{place}.fmu", f"no FMU file at {fmu}", needle)
+            self.problem(path + ("fmu",), f"no FMU file at {fmu}")
             return None
         from .fmu import read_ports
         try:
             ports, groups = read_ports(fmu)
         except L1fmuError as exc:
-            self.problem(f"{place}.fmu", str(exc), needle)
+            self.problem(path + ("fmu",), str(exc))
             return None
         for pname in params:
             try:
                 found = resolve_ports(ports, groups, pname)
             except KeyError:
-                self.problem(f"{place}.parameters.{pname}", f"the FMU has no variable '{pname}'",
-                             needle)
+                self.problem(path + ("parameters", pname), f"the FMU has no variable '{pname}'")
                 continue
             if any(p.causality not in ("parameter", "input") for p in found):
-                self.problem(f"{place}.parameters.{pname}",
-                             f"'{pname}' is an {found[0].causality}, not a parameter or input",
-                             needle)
+                self.problem(path + ("parameters", pname),
+                             f"'{pname}' is an {found[0].causality}, not a parameter or input")
         return None, fmu, ports, groups
 
-    def _algorithm(self, alg: Any, comps: dict[str, ComponentSpec]):
+    def _algorithm(self, alg: Any):
         if not isinstance(alg, dict):
-            self.problem("algorithm", "must be a table")
+            self.problem(("algorithm",), "must be a table")
             return "gauss-seidel", None
-        self.known_keys(alg, "algorithm", ("kind", "order"))
+        self.known_keys(alg, ("algorithm",), ("kind", "order"))
         kind = alg.get("kind", "gauss-seidel")
         if kind not in ALGORITHMS:
-            self.problem("algorithm.kind", f"{kind!r} is not one of {', '.join(ALGORITHMS)}", "kind")
+            self.problem(("algorithm", "kind"), f"{kind!r} is not one of {', '.join(ALGORITHMS)}")
             kind = "gauss-seidel"
         order = alg.get("order")
-        if order is not None:
-            if not isinstance(order, list) or sorted(map(str, order)) != sorted(comps):
-                self.problem("algorithm.order", "must list every component exactly once "
-                             f"({', '.join(comps)})", "order")
-                order = None
-        return kind, order
+        if order is None:
+            return kind, None
+        path: KeyPath = ("algorithm", "order")
+        if isinstance(order, list):
+            listed: set[str] = set()
+            for i, name in enumerate(order):
+                if not isinstance(name, str) or name not in self.declared or name in listed:
+                    path += (i,)
+                    break
+                listed.add(name)
+            else:
+                if len(listed) == len(self.declared):
+                    return kind, order
+        self.problem(path, f"must list every component exactly once ({', '.join(self.declared)})")
+        return kind, None
 
-    def _endpoint(self, text: str, comps, place: str, needle: str, after: int = 0):
+    def _endpoint(self, text: str, comps, path: KeyPath):
         comp, _, var = text.strip().partition(".")
         if not var:
-            self.problem(place, f"'{text.strip()}' must be COMPONENT.VARIABLE", needle, after)
+            self.problem(path, f"'{text.strip()}' must be COMPONENT.VARIABLE")
             return None
-        if comp in self.invalid:
+        if comp in self.invalid or not self.declared:
             return None
         if comp not in comps:
-            self.problem(place, f"unknown component '{comp}' (known: {', '.join(comps)})",
-                         needle, after)
+            self.problem(path, f"unknown component '{comp}' (known: {', '.join(self.declared)})")
             return None
         try:
             return comp, var, comps[comp].resolve(var)
         except KeyError:
-            self.problem(place, f"component '{comp}' has no variable '{var}'", needle, after)
+            self.problem(path, f"component '{comp}' has no variable '{var}'")
             return None
+
+    def _scalar(self, text: str, comps, path: KeyPath) -> bool:
+        """Whether ``text`` names one Real scalar element (problems only for known components)."""
+        found = self._endpoint(text, comps, path)
+        if found is not None and (len(found[2]) != 1 or found[2][0].type != "Real"):
+            self.problem(path, f"'{text}' must name one Real scalar element")
+            return False
+        return found is not None
 
     def _connections(self, conns: Any, comps) -> list[tuple[str, str, str, str]]:
         out = []
         if not isinstance(conns, list):
-            self.problem("connections", "must be a list of \"a.out -> b.in\" strings")
+            self.problem(("connections",), "must be a list of \"a.out -> b.in\" strings")
+            self.maybe_fed.update(comps)
             return out
         seen: dict[tuple[str, str], str] = {}
-        cursor = 0
         for i, text in enumerate(conns):
-            place = f"connections[{i + 1}]"
-            cursor = self._line_of(str(text), cursor) or cursor
-            after = cursor - 1 if cursor else 0
+            path = ("connections", i)
             if not isinstance(text, str) or text.count("->") != 1:
-                self.problem(place, f"{text!r} must read \"a.out -> b.in\"", str(text), after)
+                self.problem(path, f"{text!r} must read \"a.out -> b.in\"")
+                self.maybe_fed.update(comps)
                 continue
             left, right = text.split("->")
-            src = self._endpoint(left, comps, place, text, after)
-            dst = self._endpoint(right, comps, place, text, after)
-            if dst is not None:
-                self.attempted.update((dst[0], p.name) for p in dst[2])
-            if src is None or dst is None:
+            src = self._endpoint(left, comps, path)
+            dst = self._endpoint(right, comps, path)
+            if dst is None:
+                target = right.strip().partition(".")[0]
+                if target in comps:
+                    self.maybe_fed.add(target)
+                elif target not in self.invalid:
+                    self.maybe_fed.update(comps)
+                continue
+            self.attempted.update((dst[0], p.name) for p in dst[2])
+            if src is None:
                 continue
             (sc, _, sports), (dc, _, dports) = src, dst
             if len(sports) != len(dports):
-                self.problem(place, f"size mismatch: {left.strip()} has {len(sports)} element(s), "
-                             f"{right.strip()} has {len(dports)}", text, after)
+                self.problem(path, f"size mismatch: {left.strip()} has {len(sports)} element(s), "
+                             f"{right.strip()} has {len(dports)}")
                 continue
-            ok = True
+            problem = None
             for sp, dp in zip(sports, dports):
                 if sp.causality != "output":
-                    self.problem(place, f"{sc}.{sp.name} is an {sp.causality}, not an output", text, after)
-                    ok = False
+                    problem = f"{sc}.{sp.name} is an {sp.causality}, not an output"
+                elif dp.causality != "input":
+                    problem = f"{dc}.{dp.name} is an {dp.causality}, not an input"
+                elif sp.type != "Real" or dp.type != "Real":
+                    problem = "only Real variables can be connected"
+                elif sp.unit and dp.unit and sp.unit != dp.unit:
+                    problem = (f"unit mismatch: {sc}.{sp.name} is in {sp.unit}, "
+                               f"{dc}.{dp.name} in {dp.unit}")
+                elif (dc, dp.name) in seen:
+                    problem = f"input {dc}.{dp.name} is already connected by {seen[(dc, dp.name)]}"
+                if problem:
+                    self.problem(path, problem)
                     break
-                if dp.causality != "input":
-                    self.problem(place, f"{dc}.{dp.name} is an {dp.causality}, not an input", text, after)
-                    ok = False
-                    break
-                if sp.type != "Real" or dp.type != "Real":
-                    self.problem(place, "only Real variables can be connected", text, after)
-                    ok = False
-                    break
-                if sp.unit and dp.unit and sp.unit != dp.unit:
-                    self.problem(place, f"unit mismatch: {sc}.{sp.name} is in {sp.unit}, "
-                                 f"{dc}.{dp.name} in {dp.unit}", text, after)
-                    ok = False
-                    break
-                key = (dc, dp.name)
-                if key in seen:
-                    self.problem(place, f"input {dc}.{dp.name} is already connected by "
-                                 f"{seen[key]}", text, after)
-                    ok = False
-                    break
-            if ok:
+            else:
                 for sp, dp in zip(sports, dports):
-                    seen[(dc, dp.name)] = place
+                    seen[(dc, dp.name)] = f"connections[{i + 1}]"
                     out.append((sc, sp.name, dc, dp.name))
         return out
 
     def _unconnected_inputs(self, comps, connections) -> None:
-        """Required inputs that no connection names (one that failed still counts as named)."""
+        """Required inputs that no connection names (one that failed still counts as named,
+        and a component an unreadable connection may lead into is not checked)."""
         connected = {(d, dv) for _, _, d, dv in connections} | self.attempted
         for name, spec in comps.items():
             missing = [p.name for p in spec.ports.values()
                        if p.causality == "input" and not p.optional and (name, p.name) not in connected]
-            if missing:
-                self.problem(f"components.{name}", "required input(s) not connected: "
-                             + ", ".join(missing), f"[components.{name}]")
+            if missing and name not in self.maybe_fed:
+                self.problem(("components", name),
+                             "required input(s) not connected: " + ", ".join(missing))
 
-    def _events(self, events: Any, comps, start: float, stop: float) -> list[dict[str, Any]]:
+    def _events(self, events: Any, comps, span: tuple[float, float] | None) -> list[dict[str, Any]]:
+        """The timed events; each key of an entry is checked on its own."""
         out = []
         if not isinstance(events, list):
-            self.problem("events", "must be an array of [[events]] tables")
+            self.problem(("events",), "must be an array of [[events]] tables")
             return out
         for i, ev in enumerate(events):
-            place = f"events[{i + 1}]"
+            path = ("events", i)
             if not isinstance(ev, dict):
-                self.problem(place, "must be a table")
+                self.problem(path, "must be a table")
                 continue
-            self.known_keys(ev, place, ("time", "variable", "action", "value"), "")
+            self.known_keys(ev, path, ("time", "variable", "action", "value"))
+            n_problems = len(self.problems)
             t = ev.get("time")
-            if not _is_real(t) or not start <= float(t) <= stop:
-                self.problem(f"{place}.time", f"must be a time within [{start}, {stop}] s, got {t!r}")
-                continue
+            if span is not None and not (_is_real(t) and span[0] <= t <= span[1]):
+                self.problem(path + ("time",),
+                             f"must be a time within [{span[0]}, {span[1]}] s, got {t!r}")
+            elif not _is_real(t):
+                self.problem(path + ("time",), f"must be a number of seconds, got {t!r}")
             action = ev.get("action")
             if action not in EVENT_ACTIONS:
-                self.problem(f"{place}.action", f"{action!r} is not one of {', '.join(EVENT_ACTIONS)}")
-                continue
-            target = ev.get("variable", "")
-            found = self._endpoint(str(target), comps, f"{place}.variable", str(target))
-            if found is None:
-                continue
-            comp, var, ports = found
-            if any(p.type != "Real" for p in ports):
-                self.problem(f"{place}.variable", f"{target} is not a Real variable; events "
-                             "change Real inputs and parameters only", str(target))
-                continue
-            kinds = {(p.causality, p.variability) for p in ports}
-            if not all(c == "input" or (c == "parameter" and v == "tunable") for c, v in kinds):
-                self.problem(f"{place}.variable", f"{target} must be an input or a tunable "
-                             "parameter", str(target))
-                continue
-            value = ev.get("value", 0.0 if action == "reset" else None)
-            arr = np.asarray(value, dtype=float).ravel() if _is_numbers(value) else None
-            if arr is None or arr.size not in (1, len(ports)):
-                self.problem(f"{place}.value", f"needs 1 or {len(ports)} number(s), got {value!r}")
-                continue
-            out.append({"time": float(t), "component": comp, "variable": str(target).strip(),
-                        "ports": ports, "action": action,
-                        "values": np.broadcast_to(arr, (len(ports),)).copy()})
+                self.problem(path + ("action",), f"{action!r} is not one of "
+                             f"{', '.join(EVENT_ACTIONS)}")
+            target = str(ev.get("variable", ""))
+            found = self._endpoint(target, comps, path + ("variable",))
+            ports = found[2] if found is not None else None
+            if ports and any(p.type != "Real" for p in ports):
+                self.problem(path + ("variable",), f"{target} is not a Real variable; events "
+                             "change Real inputs and parameters only")
+                ports = None
+            elif ports and not all(p.causality == "input" or (p.causality == "parameter"
+                                   and p.variability == "tunable") for p in ports):
+                self.problem(path + ("variable",), f"{target} must be an input or a tunable "
+                             "parameter")
+                ports = None
+            if "value" in ev or action in EVENT_ACTIONS:
+                value = ev.get("value", 0.0 if action == "reset" else None)
+                arr = np.asarray(value, dtype=float).ravel() if _is_numbers(value) else None
+                if ports and (arr is None or arr.size not in (1, len(ports))):
+                    self.problem(path + ("value",),
+                                 f"needs 1 or {len(ports)} number(s), got {value!r}")
+                elif arr is None:
+                    self.problem(path + ("value",), f"needs numbers, got {value!r}")
+            if found is not None and len(self.problems) == n_problems:
+                out.append({"time": float(t), "component": found[0], "variable": target.strip(),
+                            "ports": ports, "action": action,
+                            "values": np.broadcast_to(arr, (len(ports),)).copy()})
         return out
 
     def _record(self, rec: Any, comps) -> tuple[list[str], int]:
         if not isinstance(rec, dict):
-            self.problem("record", "must be a table")
+            self.problem(("record",), "must be a table")
             return [], 1
-        self.known_keys(rec, "record", ("variables", "decimation"), "")
+        self.known_keys(rec, ("record",), ("variables", "decimation"))
         decimation = rec.get("decimation", 1)
         if isinstance(decimation, bool) or not isinstance(decimation, int) or decimation < 1:
-            self.problem("record.decimation", f"must be a positive integer, got {decimation!r}")
+            self.problem(("record", "decimation"),
+                         f"must be a positive integer, got {decimation!r}")
             decimation = 1
         names: list[str] = []
         requested = rec.get("variables")
@@ -500,8 +537,11 @@ class _Validator:
                 names += [f"{cname}.{p.name}" for p in spec.ports.values()
                           if p.causality == "output" and p.type == "Real"]
             return names, decimation
+        if not isinstance(requested, list):
+            self.problem(("record", "variables"), "must be a list of variable names")
+            return names, decimation
         for i, text in enumerate(requested):
-            found = self._endpoint(str(text), comps, f"record.variables[{i + 1}]", str(text))
+            found = self._endpoint(str(text), comps, ("record", "variables", i))
             if found is not None:
                 names += [f"{found[0]}.{p.name}" for p in found[2] if p.type == "Real"]
         return list(dict.fromkeys(names)), decimation
@@ -509,45 +549,42 @@ class _Validator:
     def _metrics(self, metrics: Any, comps, record: list[str]) -> list[MetricSpec]:
         out: list[MetricSpec] = []
         if not isinstance(metrics, list):
-            self.problem("metrics", "must be an array of [[metrics]] tables")
+            self.problem(("metrics",), "must be an array of [[metrics]] tables")
             return out
         if not metrics:
             return out
-        from ..analysis.metrics import METRICS, problems
+        from ..analysis.metrics import METRICS, OPTIONS, problems
 
+        known_options = sorted({o for used in OPTIONS.values() for o in used})
         for i, m in enumerate(metrics):
-            place = f"metrics[{i + 1}]"
+            path = ("metrics", i)
             if not isinstance(m, dict):
-                self.problem(place, "must be a table")
+                self.problem(path, "must be a table")
                 continue
-            ok = True
+            n_problems = len(self.problems)
             signal = str(m.get("signal", ""))
-            found = self._endpoint(signal, comps, f"{place}.signal", signal)
-            if found is None or len(found[2]) != 1 or found[2][0].type != "Real":
-                if found is not None:
-                    self.problem(f"{place}.signal", f"'{signal}' must name one Real scalar element")
-                ok = False
             ref = m.get("reference")
+            resolved = self._scalar(signal, comps, path + ("signal",))
             if isinstance(ref, str):
-                rfound = self._endpoint(ref, comps, f"{place}.reference", ref)
-                if rfound is None or len(rfound[2]) != 1 or rfound[2][0].type != "Real":
-                    if rfound is not None:
-                        self.problem(f"{place}.reference",
-                                     f"'{ref}' must name one Real scalar element")
-                    ok = False
+                resolved = self._scalar(ref, comps, path + ("reference",)) and resolved
             elif ref is not None and not _is_real(ref):
-                self.problem(f"{place}.reference", f"must be a variable or a number, got {ref!r}")
-                ok = False
-            names = m.get("metrics", list(METRICS))
+                self.problem(path + ("reference",), f"must be a variable or a number, got {ref!r}")
             options = {k: v for k, v in m.items() if k not in ("name", "signal", "reference", "metrics")}
+            for key, value in options.items():
+                if key not in known_options:
+                    self.problem(path + (key,), f"unknown metric option '{key}' "
+                                 f"(known: {', '.join(known_options)})")
+                elif not _is_real(value):
+                    self.problem(path + (key,), f"must be a number, got {value!r}")
+            names = m.get("metrics", list(METRICS))
             if not isinstance(names, list):
-                self.problem(f"{place}.metrics", "must be a list of metric names")
+                self.problem(path + ("metrics",), "must be a list of metric names")
                 continue
-            for metric in names:
-                for text in problems(str(metric), ref is not None, options):
-                    self.problem(f"{place}.metrics", text)
-                    ok = False
-            if ok:
+            given = [k for k in options if k in known_options]
+            for j, metric in enumerate(names):
+                for text in problems(str(metric), ref is not None, given):
+                    self.problem(path + ("metrics", j), text)
+            if resolved and len(self.problems) == n_problems:
                 for sig in [signal] + ([ref] if isinstance(ref, str) else []):
                     full = _canonical(sig, comps)
                     if full not in record:
@@ -604,6 +641,23 @@ def _toml_value(value: Any) -> str:
     if isinstance(value, (list, tuple, np.ndarray)):
         return "[" + ", ".join(_toml_value(v) for v in value) + "]"
     raise TypeError(f"cannot write {value!r} as TOML")
+
+
+@functools.lru_cache(maxsize=None)
+def _class_ports(cls) -> tuple[dict[str, Port], dict[str, list[str]]]:
+    """``ports_of`` a component class, computed once (callers copy the dicts they keep)."""
+    return ports_of(cls)
+
+
+def _place(path: KeyPath) -> str:
+    """A key path as written in messages: ``events[2].time`` for ``("events", 1, "time")``."""
+    place = ""
+    for step in path:
+        if isinstance(step, int):
+            place += f"[{step + 1}]"
+        else:
+            place += f".{step}" if place else step
+    return place
 
 
 def _canonical(text: str, comps) -> str:
