@@ -40,9 +40,10 @@ import pytest
 import l1fmu.cosim.fmu as fmu_module
 from l1fmu.cli import main
 from l1fmu.cosim.fmu import EXTRACT_PREFIX, FmuSlave
-from l1fmu.cosim.master import SIGNALS, Interrupted, Master, Recording, Result, handle_signal
+from l1fmu.cosim.master import SIGNALS, Interrupted, Master, Recording, handle_signal
 from l1fmu.cosim.scenario import to_toml
 from l1fmu.cosim.slave import Port, Slave
+from l1fmu.runfolder import ResultsStream
 from l1fmu.runner import run_to_folder
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -205,6 +206,10 @@ def _check_run(code: int, err: str, signum: int, out: Path, tmp: Path,
     line = _interrupt_line(err, signum)
     assert _leftovers(tmp) == []
     assert not list(out.glob("*.tmp"))  # no half-written results.csv or metrics.json
+    assert not (out / "results.csv.partial").exists()
+    record = json.loads((out / "run.json").read_text())
+    assert (record["status"], record["exit_code"]) == ("interrupted", code)
+    assert record["reason"] == f"interrupted by {SIGNAL_NAMES[signum]}"
     if NO_RESULTS.match(line):
         assert not (out / "results.csv").exists() and not (out / "metrics.json").exists()
         return None
@@ -236,7 +241,7 @@ RUN_PHASES = {
     # right after the handlers: imports, scenario loading, FMU check
     "start": (4, "handlers + U(0, 0.4) s"),
     # during FMU extraction, instantiation, initialisation
-    "extract": (6, "first l1fmu_fmu_ folder + U(0, 0.15) s"),
+    "extract": (6, "first l1fmu-fmu- folder + U(0, 0.15) s"),
     # while stepping
     "run": (8, "handlers + U(0.5, 3.0) s"),
 }
@@ -269,6 +274,85 @@ def test_run_interrupted(phase, long_run, tmp_path):
         assert any(last is not None for *_, last in outcomes), outcomes
 
 
+def _streamed_rows(out: Path) -> int:
+    try:
+        return max(0, (out / "results.csv.partial").read_bytes().count(b"\n") - 1)
+    except OSError:
+        return 0
+
+
+def _run_json(out: Path, proc: subprocess.Popen | None = None) -> dict:
+    """run.json once it no longer says "running" (the watchdog completes it after a kill)."""
+    t0 = time.monotonic()
+    while True:
+        record = json.loads((out / "run.json").read_text())
+        if record["status"] != "running" or time.monotonic() - t0 > TIMEOUT:
+            return record
+        time.sleep(0.01)
+
+
+KILLS = 5
+
+
+def test_run_killed_keeps_its_streamed_results_and_says_so(long_run, tmp_path):
+    """SIGKILL at random moments of a long run through FMUs, once rows have been streamed:
+    results.csv holds complete rows on the grid, equal to the reference run; run.json says
+    interrupted; the watchdog removed the FMU extraction folders."""
+    rng = random.Random(f"{SEED}-kill")
+    for i in range(KILLS):
+        tmp, out = tmp_path / f"tmp{i}", tmp_path / f"out{i}"
+        tmp.mkdir()
+        proc = _start(["run", str(long_run["path"]), "--out", str(out),
+                       "--fmu-dir", str(long_run["fmu_dir"])], tmp)
+        _wait_until(proc, lambda: _streamed_rows(out) > 0, "the first streamed rows")
+        time.sleep(rng.uniform(0.0, 2.0))
+        proc.kill()
+        proc.communicate()
+        record = _run_json(out)
+        assert (record["status"], record["exit_code"]) == ("interrupted", None), record
+        assert "without finishing" in record["reason"]
+        header, rows = _read_csv(out / "results.csv")
+        assert header == long_run["header"] and len(rows) == record["rows"] >= 1
+        assert rows[-1, 0] == record["last_time_s"]
+        grid = long_run["start"] + np.arange(len(rows)) * long_run["decimation"] * long_run["step"]
+        assert np.allclose(rows[:, 0], grid, rtol=0.0, atol=1e-9)
+        common = min(len(rows), len(long_run["rows"]))
+        assert np.array_equal(rows[:common], long_run["rows"][:common])
+        assert json.loads((out / "metrics.json").read_text()) == {}
+        assert not (out / "results.csv.partial").exists()
+        assert _leftovers(tmp) == []
+
+
+def test_leftovers_of_a_run_killed_with_its_watchdog_are_removed_by_the_next_start(long_run,
+                                                                                   tmp_path):
+    """Kill the run and its watchdog: the extraction folders stay, until any l1fmu command
+    starts; a folder in use by a live run is not touched."""
+    tmp, out = tmp_path / "tmp", tmp_path / "out"
+    tmp.mkdir()
+    proc = _start(["run", str(long_run["path"]), "--out", str(out),
+                   "--fmu-dir", str(long_run["fmu_dir"])], tmp)
+    _wait_until(proc, lambda: _streamed_rows(out) > 0, "the first streamed rows")
+    children = Path(f"/proc/{proc.pid}/task/{proc.pid}/children").read_text().split()
+    watchdogs = [int(c) for c in children
+                 if b"l1fmu.watchdog" in Path(f"/proc/{c}/cmdline").read_bytes()]
+    assert len(watchdogs) == 1
+    os.kill(watchdogs[0], signal.SIGKILL)
+    proc.kill()
+    proc.communicate()
+    left = _leftovers(tmp)
+    assert len(left) == 3 and all(n.startswith(EXTRACT_PREFIX) for n in left)
+    live = _start(["run", str(long_run["path"]), "--out", str(tmp_path / "live"),
+                   "--fmu-dir", str(long_run["fmu_dir"])], tmp)
+    _wait_until(live, lambda: _streamed_rows(tmp_path / "live") > 0, "the live run's rows")
+    in_use = set(_leftovers(tmp))
+    assert len(in_use) == 3 and not in_use & set(left)  # the leftovers are gone
+    assert subprocess.run([str(L1FMU), "components"], capture_output=True,
+                          env={**os.environ, "TMPDIR": str(tmp)}).returncode == 0
+    assert set(_leftovers(tmp)) == in_use  # the live run's folders stay
+    code, _ = _deliver(live, signal.SIGTERM)
+    assert code == 143 and _leftovers(tmp) == []
+
+
 @pytest.mark.parametrize("trigger", ["export folder", "first .fmu.tmp"])
 def test_run_interrupted_while_exporting_missing_fmus(trigger, long_run, tmp_path):
     """``l1fmu run`` with an empty --fmu-dir exports the scenario's three FMUs first."""
@@ -280,7 +364,7 @@ def test_run_interrupted_while_exporting_missing_fmus(trigger, long_run, tmp_pat
     proc = _start(["run", str(long_run["path"]), "--out", str(out), "--fmu-dir", str(fmus)], tmp)
     _handlers_installed(proc)
     if trigger == "export folder":
-        _appears(proc, tmp, lambda n: n.startswith("l1fmu_export_"), "the export folder")
+        _appears(proc, tmp, lambda n: n.startswith("l1fmu-export-"), "the export folder")
         time.sleep(rng.uniform(0.0, 0.3))
     else:
         _appears(proc, fmus, lambda n: n.endswith(".fmu.tmp"), "an FMU being written")
@@ -302,7 +386,7 @@ def test_export_interrupted(trigger, tmp_path):
     if trigger == "start":
         time.sleep(rng.uniform(0.0, 0.15))
     elif trigger == "compiling":
-        _appears(proc, tmp, lambda n: n.startswith("l1fmu_export_"), "the export folder")
+        _appears(proc, tmp, lambda n: n.startswith("l1fmu-export-"), "the export folder")
         time.sleep(rng.uniform(0.0, 0.2))
     elif trigger == "writing":
         _appears(proc, out, lambda n: n.endswith(".fmu.tmp"), "an FMU being written")
@@ -469,13 +553,14 @@ def test_signal_while_results_are_written_completes_them_then_interrupts(handler
     """A signal after the last step, inside the writing of results.csv (direct engine)."""
     path = tmp_path / "short.toml"
     path.write_text(to_toml(_scenario(0.2)))
-    real = Result.to_csv
+    real = ResultsStream.close
 
-    def to_csv(self, target):
+    def close(self, result):
         _send_to_self(signal.SIGINT)
-        real(self, target)
-        assert Path(target).stat().st_size > 0  # written on, not cut short
-    monkeypatch.setattr(Result, "to_csv", to_csv)
+        written = real(self, result)
+        assert written.stat().st_size > 0  # written on, not cut short
+        return written
+    monkeypatch.setattr(ResultsStream, "close", close)
     out = tmp_path / "out"
     with pytest.raises(Interrupted) as info:
         run_to_folder(path, out, engine="direct")
@@ -485,4 +570,6 @@ def test_signal_while_results_are_written_completes_them_then_interrupts(handler
     _, rows = _read_csv(out / "results.csv")
     assert len(rows) == 11 and rows[-1, 0] == pytest.approx(0.2)  # 200 steps, decimation 20
     assert set(json.loads((out / "metrics.json").read_text())) == {"x"}  # the run had finished
-    assert sorted(p.name for p in out.iterdir()) == ["metrics.json", "results.csv"]
+    assert sorted(p.name for p in out.iterdir()) == [".l1fmu-run.lock", "metrics.json",
+                                                     "results.csv", "run.json"]
+    assert json.loads((out / "run.json").read_text())["status"] == "interrupted"

@@ -19,37 +19,54 @@ import threading
 import time
 from pathlib import Path
 
+from . import tempdirs
 from .cosim.master import SIGNALS, Interrupted, deferred_signals, handle_signal
 from .errors import L1fmuError
 from .sweep.cli import add_parser as add_sweep_parser
 
 
 class Progress:
-    """A progress bar on a terminal's stderr, shown once a run has taken ``delay`` seconds."""
+    """Progress of a long job on stderr, once it has taken ``delay`` seconds: a bar redrawn in
+    place on a terminal, else one line every ``interval`` seconds (logs, pipes, CI)."""
 
-    def __init__(self, label: str, delay: float = 2.0, stream=sys.stderr):
-        self.label, self.delay, self.stream = label, delay, stream
+    def __init__(self, label: str, delay: float = 2.0, stream=sys.stderr, interval: float = 5.0,
+                 enabled: bool = True):
+        self.label, self.delay, self.stream, self.interval = label, delay, stream, interval
         self.t0: float | None = None
+        self.last_line = -float("inf")
         self.shown = False
-        self.enabled = stream.isatty()
+        self.enabled = enabled
+        self.terminal = stream.isatty()
 
     def __call__(self, fraction: float) -> None:
         if not self.enabled:
             return
+        now = time.perf_counter()
         if self.t0 is None:
-            self.t0 = time.perf_counter()
-        elapsed = time.perf_counter() - self.t0
+            self.t0 = now
+        elapsed = now - self.t0
         if elapsed < self.delay and not self.shown:
             return
-        self.shown = True
-        width = 30
-        filled = int(width * fraction)
         eta = elapsed / fraction - elapsed if fraction > 0 else 0.0
-        self.stream.write(f"\r{self.label} [{'#' * filled}{'.' * (width - filled)}] "
-                          f"{100 * fraction:5.1f}%  {elapsed:6.1f} s elapsed, {eta:6.1f} s left")
-        if fraction >= 1.0:
-            self.stream.write("\n")
+        text = f"{100 * fraction:5.1f}%  {elapsed:6.1f} s elapsed, {eta:6.1f} s left"
+        if self.terminal:
+            width = 30
+            filled = int(width * fraction)
+            self.stream.write(f"\r{self.label} [{'#' * filled}{'.' * (width - filled)}] {text}")
+            if fraction >= 1.0:
+                self.stream.write("\n")
+        elif now - self.last_line >= self.interval or (fraction >= 1.0 and self.shown):
+            self.stream.write(f"{self.label}: {text.strip()}\n")
+            self.last_line = now
+        else:
+            return
+        self.shown = True
         self.stream.flush()
+
+    def end_line(self) -> None:
+        """End a bar cut short (before another message)."""
+        if self.shown and self.terminal:
+            self.stream.write("\n")
 
 
 _NOTHING_RUN = "before the first communication point; no results written"
@@ -59,7 +76,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
     from .paths import output_folder
 
     out = output_folder(args.out, "--out")
-    progress = Progress(Path(args.scenario).stem)
+    progress = Progress(Path(args.scenario).stem, enabled=not args.quiet)
     try:
         from .analysis.evaluate import format_summary
         from .runner import run_to_folder
@@ -67,8 +84,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
         report = run_to_folder(args.scenario, out, engine=args.engine, fmu_dir=Path(args.fmu_dir),
                                progress=progress)
     except Interrupted as exc:
-        if progress.shown:
-            sys.stderr.write("\n")
+        progress.end_line()
         if exc.saved is None:
             exc.note = _NOTHING_RUN
         raise
@@ -82,7 +98,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
         print(f"\n{report.scenario.title or Path(args.scenario).stem}: {report.steps} steps in "
               f"{report.wall_time:.2f} s wall ({report.real_time_factor:.1f}x real time), "
               f"engine {args.engine}")
-        print(f"wrote {out / 'results.csv'} and {out / 'metrics.json'}")
+        print(f"wrote {out / 'results.csv'}, {out / 'metrics.json'} and {out / 'run.json'}")
         return 0
     except Interrupted as exc:  # while reporting: the files are complete
         if report.failure is None:
@@ -141,7 +157,8 @@ def _cmd_report(args: argparse.Namespace) -> int:
                         "start `l1fmu report` in the repository root or pass --scenarios FOLDER")
     t0 = time.perf_counter()
     path = build_report(output_folder(args.out, "--out"), engine=args.engine, fmu_dir=Path(args.fmu_dir),
-                        progress=Progress("report", delay=0.0), scenario_dir=Path(args.scenarios))
+                        progress=Progress("report", delay=0.0, enabled=not args.quiet),
+                        scenario_dir=Path(args.scenarios))
     print(f"wrote {path} in {time.perf_counter() - t0:.0f} s")
     return 0
 
@@ -172,6 +189,7 @@ def build_parser() -> argparse.ArgumentParser:
                      help="fmi (default): every component as an FMU through fmpy, exporting "
                           "missing or stale FMUs first; direct: l1fmu components in-process")
     run.add_argument("--fmu-dir", default="fmus", help="folder of the exported FMUs (default: fmus)")
+    run.add_argument("-q", "--quiet", action="store_true", help="no progress line")
     run.set_defaults(func=_cmd_run)
 
     exp = sub.add_parser("export", help="build FMI 2.0 co-simulation FMUs of the components")
@@ -197,6 +215,7 @@ def build_parser() -> argparse.ArgumentParser:
     rep.add_argument("--fmu-dir", default="fmus", help="folder of the exported FMUs (default: fmus)")
     rep.add_argument("--scenarios", default="scenarios",
                      help="folder of the paper's scenario files (default: scenarios)")
+    rep.add_argument("-q", "--quiet", action="store_true", help="no progress line")
     rep.set_defaults(func=_cmd_report)
 
     add_sweep_parser(sub)
@@ -268,6 +287,7 @@ def main(argv: list[str] | None = None) -> int:
     the default action: a signal then ends the process as the signal's default would.)
     """
     args = build_parser().parse_args(argv)
+    tempdirs.remove_leftovers()  # of earlier l1fmu processes that were killed
     interrupted: Interrupted | None = None
     with _signal_handlers() as handled:
         try:

@@ -13,6 +13,23 @@ class PathError(L1fmuError):
     """An output path that cannot be used; the message says why."""
 
 
+def folder_place(path: str | Path, what: str) -> Path:
+    """``path``, checked to be a folder or a place where one can be made.
+
+    Raises
+    ------
+    PathError
+        When ``path`` is a file or lies under a file.
+    """
+    path = Path(path)
+    if path.exists() and not path.is_dir():
+        raise PathError(f"{what} {path} is a file, not a folder")
+    ancestor = next((p for p in path.parents if p.exists()), None)
+    if ancestor is not None and not ancestor.is_dir():
+        raise PathError(f"{what} {path} lies under {ancestor}, which is a file")
+    return path
+
+
 def output_folder(path: str | Path, what: str) -> Path:
     """``path`` as a folder that exists (created if needed) and can be written into.
 
@@ -27,12 +44,7 @@ def output_folder(path: str | Path, what: str) -> Path:
     PathError
         When ``path`` is a file, lies under a file, cannot be created or is not writable.
     """
-    path = Path(path)
-    if path.exists() and not path.is_dir():
-        raise PathError(f"{what} {path} is a file, not a folder")
-    ancestor = next((p for p in path.parents if p.exists()), None)
-    if ancestor is not None and not ancestor.is_dir():
-        raise PathError(f"{what} {path} lies under {ancestor}, which is a file")
+    path = folder_place(path, what)
     try:
         path.mkdir(parents=True, exist_ok=True)
         with tempfile.TemporaryFile(dir=path):

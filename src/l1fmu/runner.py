@@ -2,9 +2,6 @@
 
 from __future__ import annotations
 
-import json
-import os
-import tempfile
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -13,11 +10,14 @@ from typing import Callable
 from .analysis.evaluate import evaluate
 from .cosim.master import SIGNALS, Interrupted, Result, SimulationFailed, deferred_signals
 from .cosim.scenario import Scenario, build_master, load_scenario
+from .paths import folder_place
+from .runfolder import METRICS, RunFolder, write_json
 
 
 def simulate(scenario: Scenario, engine: str = "direct", fmu_dir: Path | None = None,
              progress: Callable[[float], None] | None = None, *,
-             fmus: dict[str, Path] | None = None) -> Result:
+             fmus: dict[str, Path] | None = None,
+             on_rows: Callable[[Result], None] | None = None) -> Result:
     """Simulate a validated scenario and return the recorded signals.
 
     Parameters
@@ -32,6 +32,8 @@ def simulate(scenario: Scenario, engine: str = "direct", fmu_dir: Path | None = 
     fmus : dict, optional
         ``fmi`` engine: the FMU file of each l1fmu component type, already checked by
         ``l1fmu.cosim.fmu.ensure_fmus`` (else it runs here).
+    on_rows : callable, optional
+        Called now and then with everything recorded so far (``Master.run``).
 
     Raises
     ------
@@ -49,7 +51,7 @@ def simulate(scenario: Scenario, engine: str = "direct", fmu_dir: Path | None = 
     # run stops at a step boundary; no signal lands inside an FMU call or its log callback
     with deferred_signals():
         master = build_master(scenario, engine, fmu_dir, fmus=fmus)
-        return master.run(progress)
+        return master.run(progress, on_rows)
 
 
 @dataclass
@@ -85,65 +87,64 @@ class RunReport:
 
 def run_to_folder(path: str | Path, out: Path, engine: str = "direct", fmu_dir: Path | None = None,
                   progress: Callable[[float], None] | None = None) -> RunReport:
-    """Load a scenario, simulate it and write ``results.csv`` and ``metrics.json`` into ``out``.
+    """Load a scenario, simulate it and write ``results.csv``, ``metrics.json`` and
+    ``run.json`` into ``out`` (see ``l1fmu.runfolder``).
 
-    A failing run still writes everything recorded up to the failure; the report carries it.
-    An interrupted run (SIGINT or SIGTERM with l1fmu's handler installed, see
-    ``l1fmu.cosim.master.handle_signal``) writes ``results.csv`` up to the step boundary where
-    it stopped and an empty ``metrics.json`` (``{}``, as for a failed run: metrics of a cut
-    horizon would mislead), then raises ``Interrupted`` with ``saved`` set to the csv. A run
-    interrupted before its first communication point writes nothing. The files are written
-    completely (a signal meanwhile is noted and raised afterwards) and each replaced at once.
+    The run holds ``out`` for its whole life (a second run into it is refused), streams
+    ``results.csv`` as it goes (a kill keeps every row up to the last flush) and records how it
+    ended in ``run.json``. A failing run still writes everything recorded up to the failure;
+    the report carries it. An interrupted run (SIGINT or SIGTERM with l1fmu's handler
+    installed, see ``l1fmu.cosim.master.handle_signal``) writes ``results.csv`` up to the step
+    boundary where it stopped and an empty ``metrics.json`` (``{}``, as for a failed run:
+    metrics of a cut horizon would mislead), then raises ``Interrupted`` with ``saved`` set to
+    the csv. A run interrupted before its first communication point writes only ``run.json``.
+    The files are completed (a signal meanwhile is noted and raised afterwards).
 
     Raises
     ------
     l1fmu.errors.ScenarioError
-        When the file has problems (nothing is simulated).
+        When the file has problems (nothing is simulated, ``out`` is not touched).
+    l1fmu.runfolder.FolderInUse
+        When another run holds ``out``.
     l1fmu.cosim.master.Interrupted
         After writing what was recorded, when the run was interrupted.
     """
     scenario = load_scenario(path)
+    if engine == "fmi":
+        folder_place(fmu_dir or "fmus", "the FMU folder (--fmu-dir)")
     out.mkdir(parents=True, exist_ok=True)
-    fmus = None
-    if engine == "fmi":  # a missing FMU is exported first; an interrupt stops that at once
-        from .cosim.fmu import ensure_fmus
+    with RunFolder(out, path, title=scenario.title, engine=engine) as folder:
+        fmus = None
+        if engine == "fmi":  # a missing FMU is exported first; an interrupt stops that at once
+            from .cosim.fmu import ensure_fmus
 
-        fmus = ensure_fmus([s.type for s in scenario.components.values() if s.type], fmu_dir)
-    with deferred_signals():  # from here on a signal stops the run at a step boundary
-        t0 = time.perf_counter()
-        failure = interrupted = None
-        try:
-            result = simulate(scenario, engine, fmu_dir, progress, fmus=fmus)
-        except SimulationFailed as exc:
-            failure, result = exc, exc.result
-        except Interrupted as exc:
-            if exc.result is None:
-                raise
-            interrupted, result = exc, exc.result
-        wall = time.perf_counter() - t0
-        _write_atomically(out / "results.csv", result.to_csv)
-        metrics = evaluate(scenario.metrics, result) if failure is None and interrupted is None \
-            else {}
-        _write_atomically(out / "metrics.json",
-                          lambda p: p.write_text(json.dumps(metrics, indent=2) + "\n"))
-        if interrupted is None and failure is None and SIGNALS.pending is not None:
-            interrupted = Interrupted(SIGNALS.take(), result, scenario.stop)  # after the last step
-        if interrupted is not None:
-            interrupted.saved = out / "results.csv"
-            raise interrupted
+            fmus = ensure_fmus([s.type for s in scenario.components.values() if s.type], fmu_dir)
+        with deferred_signals():  # from here on a signal stops the run at a step boundary
+            stream = folder.results()
+            t0 = time.perf_counter()
+            failure = interrupted = None
+            try:
+                result = simulate(scenario, engine, fmu_dir, progress, fmus=fmus,
+                                  on_rows=stream.update)
+            except SimulationFailed as exc:
+                failure, result = exc, exc.result
+            except Interrupted as exc:
+                if exc.result is None:
+                    raise
+                interrupted, result = exc, exc.result
+            wall = time.perf_counter() - t0
+            stream.close(result)
+            metrics = evaluate(scenario.metrics, result) if failure is None and interrupted is None \
+                else {}
+            write_json(out / METRICS, metrics)
+            if interrupted is None and failure is None and SIGNALS.pending is not None:
+                interrupted = Interrupted(SIGNALS.take(), result, scenario.stop)  # after the last step
+            if interrupted is not None:
+                folder.finish("interrupted", interrupted.exit_code, str(interrupted), stream)
+                interrupted.saved = stream.final
+                raise interrupted
+            if failure is not None:
+                folder.finish("failed", 1, str(failure), stream)
+            else:
+                folder.finish("done", 0, None, stream)
     return RunReport(scenario, result, metrics, scenario.n_steps, wall, failure)
-
-
-def _write_atomically(path: Path, write: Callable[[Path], None]) -> None:
-    """``write(tmp)`` beside ``path`` (a name of this process's own), then rename: ``path`` is
-    never half-written, whoever else writes it at the same time."""
-    fd, name = tempfile.mkstemp(dir=path.parent, prefix=f"{path.name}.", suffix=".tmp")
-    os.close(fd)
-    tmp = Path(name)
-    try:
-        write(tmp)
-        os.chmod(tmp, 0o644)
-        tmp.replace(path)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise

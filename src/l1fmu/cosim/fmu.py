@@ -12,9 +12,7 @@ from __future__ import annotations
 import ctypes
 import itertools
 import re
-import shutil
 import sys
-import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -22,6 +20,7 @@ from fmpy import extract, read_model_description
 from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
                        fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
 
+from .. import tempdirs
 from ..errors import L1fmuError, SlaveError
 from .master import check_signals, deferred_signals
 from .slave import Port, Slave
@@ -53,8 +52,8 @@ def _install_logger_proxy(callbacks: fmi2CallbackFunctions) -> None:
     addLoggerProxy(ctypes.byref(callbacks))
 _ELEMENT = re.compile(r"^(.*)\[(\d+)(?:,(\d+))?\]$")
 _MAX_LOG_LINES = 200
-EXTRACT_PREFIX = "l1fmu_fmu_"
-"""Prefix of the temporary folders FMUs are extracted to (``tempfile.mkdtemp``)."""
+EXTRACT_PREFIX = f"{tempdirs.PREFIX}fmu-"
+"""Prefix of the temporary folders FMUs are extracted to (``l1fmu.tempdirs.make``)."""
 
 
 def read_ports(path: Path) -> tuple[dict[str, Port], dict[str, list[str]]]:
@@ -123,8 +122,8 @@ class FmuSlave(Slave):
             try:
                 self.md = _read_description(self.path)
                 self.ports, self.groups = _ports(self.md)
-                self._unzipped = tempfile.mkdtemp(prefix=EXTRACT_PREFIX)
-                self._unzipped = extract(str(self.path), unzipdir=self._unzipped)
+                self._unzipped = str(tempdirs.make("fmu"))
+                extract(str(self.path), unzipdir=self._unzipped)
                 self._instantiate()
                 check_signals()
             except BaseException:
@@ -309,7 +308,7 @@ class FmuSlave(Slave):
             finally:
                 _LOGS.pop(getattr(self, "_key", None), None)
                 if self._unzipped is not None:
-                    shutil.rmtree(self._unzipped, ignore_errors=True)
+                    tempdirs.remove(self._unzipped)
                     self._unzipped = None
 
 

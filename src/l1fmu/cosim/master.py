@@ -119,12 +119,6 @@ class Result:
         except ValueError:
             raise KeyError(f"'{name}' was not recorded") from None
 
-    def to_csv(self, path) -> None:
-        """Write ``time`` then one column per name, full double precision."""
-        header = ",".join(["time", *self.columns])
-        np.savetxt(path, np.column_stack([self.time, self.data]), delimiter=",",
-                   header=header, comments="", fmt="%.17g")
-
 
 @dataclass
 class Recording:
@@ -374,10 +368,19 @@ class Master:
         self._bias = [dict() for _ in self.slaves]
 
     # ------------------------------------------------------------------------------------
-    def run(self, progress: Callable[[float], None] | None = None) -> Result:
+    def run(self, progress: Callable[[float], None] | None = None,
+            on_rows: Callable[[Result], None] | None = None) -> Result:
         """Initialise, step from start to stop, and return the recorded signals.
 
         Every slave is closed on every path (also on errors and interrupts).
+
+        Parameters
+        ----------
+        progress : callable, optional
+            Called with the completed fraction in [0, 1] every 1000 steps or so.
+        on_rows : callable, optional
+            Called as often with everything recorded so far (a ``Result`` of views: rows
+            already given do not change), e.g. to stream it to a file.
 
         Raises
         ------
@@ -389,9 +392,10 @@ class Master:
             boundary (or after the last step); it carries the results recorded until then.
         """
         with deferred_signals():
-            return self._run(progress)
+            return self._run(progress, on_rows)
 
-    def _run(self, progress: Callable[[float], None] | None) -> Result:
+    def _run(self, progress: Callable[[float], None] | None,
+             on_rows: Callable[[Result], None] | None) -> Result:
         wall0 = _time.perf_counter()
         rec = self.recording
         n_rows = self.n_steps // rec.decimation + 1
@@ -406,6 +410,12 @@ class Master:
         def results() -> Result:
             return Result(rec.names, times[:row], data[:row],
                           Result(list(rec.full_rate), full_times[:done], full[:done]))
+
+        def report(fraction: float) -> None:
+            if progress is not None:
+                progress(fraction)
+            if on_rows is not None:
+                on_rows(results())
 
         try:
             self._initialize()
@@ -432,8 +442,7 @@ class Master:
                     if reached < end:
                         self._native_failure(loop.stop)
                     k = end
-                    if progress is not None:
-                        progress(k / self.n_steps)
+                    report(k / self.n_steps)
                     continue
                 t = self.start + k * self.h
                 record_step = (k + 1) % rec.decimation == 0
@@ -459,8 +468,8 @@ class Master:
                 if record_step:
                     data[row] = row_values
                     row += 1
-                if progress is not None and k % 1000 == 0:
-                    progress((k + 1) / self.n_steps)
+                if k % 1000 == 0:
+                    report((k + 1) / self.n_steps)
                 k += 1
         except SlaveError as err:
             raise SimulationFailed(err, results()) from err

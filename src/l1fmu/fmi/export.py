@@ -32,7 +32,7 @@ import zipfile
 from dataclasses import dataclass
 from pathlib import Path
 
-from .. import __version__, components
+from .. import __version__, components, tempdirs
 from ..errors import L1fmuError
 from ..notice import announce_if_slow
 from .model_description import interface_guid, model_description_xml
@@ -89,8 +89,8 @@ def export(names: list[str] | None = None, out: Path = Path("fmus")) -> list[Exp
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     results = []
-    with tempfile.TemporaryDirectory(prefix="l1fmu_export_") as tmp:
-        tmp = Path(tmp)
+    tmp = tempdirs.make("export")
+    try:
         try:
             layer = build_layer(tmp / "layer.so", Path(fmpy_init).parent / "c-code")
         except BuildError as exc:
@@ -117,6 +117,8 @@ def export(names: list[str] | None = None, out: Path = Path("fmus")) -> list[Exp
             target = fmu_path(name, out)
             _post_process(Path(built), target, cls, mid, layer.read_bytes())
             results.append(ExportedFmu(name, target, guid))
+    finally:
+        tempdirs.remove(tmp)
     return results
 
 
