@@ -393,6 +393,20 @@ def test_a_hundred_runs_through_fmus_all_exit_cleanly(fmu_dir, tmp_path):
     assert not failed, f"{len(failed)} of 100 runs failed, first: {failed[0]}"
 
 
+def test_two_threads_instantiating_at_once_both_get_their_instance(native_host, fmu_file,
+                                                                   tmp_path):
+    """Both threads of the host instantiate the same FMU at the same moment, so both import
+    its Python module at once (before the layer serialised instantiation, 6 of 40 processes
+    failed: "partially initialized module 'l1fmu.components.rov'")."""
+    folder, mid, guid = _extract(fmu_file("rov"), tmp_path)
+    args = ["--threads=2", folder, mid, guid, H, 5, _vr("rov", "tau[1]"), 200.0, "--",
+            _vr("rov", "eta[1]")]
+    with ThreadPoolExecutor(os.cpu_count() or 2) as pool:
+        outcomes = list(pool.map(lambda _: _host(native_host, *args), range(20)))
+    failed = [p.stderr for p in outcomes if p.returncode != 0]
+    assert not failed, f"{len(failed)} of 20 failed:\n{failed[0][-600:]}"
+
+
 def test_a_hundred_native_host_processes_all_exit_cleanly(native_host, fmu_file, tmp_path):
     folder, mid, guid = _extract(fmu_file("rov"), tmp_path)
     args = [folder, mid, guid, H, 50, _vr("rov", "tau[1]"), 10.0, "--", _vr("rov", "eta[1]")]
@@ -423,21 +437,34 @@ def test_two_exports_into_one_folder_at_once_both_succeed_with_identical_fmus(tm
             assert (folder / f"l1fmu_{n}.fmu").read_bytes() == (alone / f"l1fmu_{n}.fmu").read_bytes()
 
 
-def test_two_runs_at_once_on_a_fresh_fmu_folder_or_into_one_folder_both_succeed(tmp_path):
+def test_two_runs_at_once_on_a_fresh_fmu_folder_both_succeed_or_one_is_refused(tmp_path):
+    """Two runs on a fresh FMU folder both export what they need and succeed; two runs into one
+    --out: the second to start is refused at once (exit 2, one line), or both succeed one after
+    the other; the folder always holds one complete run."""
     exe = str(Path(sys.executable).with_name("l1fmu"))
     scenario = _short_scenario(tmp_path)
-    for k in range(5):
+    for k in range(10):
         fmus = tmp_path / f"fmus{k}"
         procs = _parallel([[exe, "run", str(scenario), "--out", str(tmp_path / f"out{k}_{j}"),
-                            "--fmu-dir", str(fmus)] for j in range(2)], dict(os.environ))
+                            "--fmu-dir", str(fmus), "--quiet"] for j in range(2)], dict(os.environ))
         assert [p.returncode for p in procs] == [0, 0], procs[0].stderr + procs[1].stderr
         first, second = ((tmp_path / f"out{k}_{j}" / "results.csv").read_text() for j in range(2))
         assert first == second and len(first.splitlines()) == 50 // 10 + 2  # header, t = 0
         assert not list(fmus.glob("*.tmp"))
     shared = tmp_path / "shared"
+    refused = 0
     for k in range(5):
         procs = _parallel([[exe, "run", str(scenario), "--out", str(shared), "--fmu-dir",
-                            str(tmp_path / "fmus0")]] * 2, dict(os.environ))
-        assert [p.returncode for p in procs] == [0, 0], procs[0].stderr + procs[1].stderr
+                            str(tmp_path / "fmus0"), "--quiet"]] * 2, dict(os.environ))
+        codes = sorted(p.returncode for p in procs)
+        assert codes in ([0, 0], [0, 2]), procs[0].stderr + procs[1].stderr
+        if codes == [0, 2]:
+            refused += 1
+            err = next(p.stderr for p in procs if p.returncode == 2)
+            assert err.startswith(f"error: --out {shared} is in use by another l1fmu run (pid ")
+            assert len(err.strip().splitlines()) == 1
         assert (shared / "results.csv").read_text() == first, "complete, never two runs mixed"
-        assert sorted(p.name for p in shared.iterdir()) == ["metrics.json", "results.csv"]
+        assert json.loads((shared / "run.json").read_text())["status"] == "done"
+        assert sorted(p.name for p in shared.iterdir()) == [".l1fmu-run.lock", "metrics.json",
+                                                            "results.csv", "run.json"]
+    print(f"one of two runs refused in {refused} of 5 tries")

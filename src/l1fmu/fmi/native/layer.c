@@ -151,6 +151,12 @@ static struct {
 } wrapped;
 
 static pthread_once_t wrapped_once = PTHREAD_ONCE_INIT;
+/* Held around pythonfmu's fmi2Instantiate: it imports the FMU's Python module, and two threads
+ * importing the same modules at once can make Python's import deadlock detection hand one of
+ * them a partially initialised module (seen with a two-thread host: 6 of 40 processes failed
+ * with "partially initialized module 'l1fmu.components.rov'"). Instantiation is rare; the
+ * data plane never takes this lock. */
+static pthread_mutex_t instantiate_lock = PTHREAD_MUTEX_INITIALIZER;
 
 static void exit_fix(void) {
     if (wrapped.finalize)
@@ -330,8 +336,10 @@ LAYER_API fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuTyp
     set_categories(in, loggingOn, 0, NULL);
     Instance *prev = tls_current;
     tls_current = in;
+    pthread_mutex_lock(&instantiate_lock);
     in->inner = wrapped.Instantiate(instanceName, fmuType, fmuGUID, fmuResourceLocation,
                                     &in->mine, visible, loggingOn);
+    pthread_mutex_unlock(&instantiate_lock);
     tls_current = prev;
     if (!in->inner) {
         free(in->name);
