@@ -31,6 +31,23 @@ def test_identity_inside_the_inner_set(direction, y, fraction, theta_max):
     assert np.array_equal(proj(theta, y, theta_max, EPS), y)
 
 
+def test_identity_inside_and_on_the_inner_boundary_for_200_seeds():
+    """The property of ``test_identity_inside_the_inner_set`` under 200 different seeds (it was
+    flaky when it compared exactly on the boundary): strictly inside, exactly the identity; on
+    the inner boundary, the identity up to round-off (f(θ) = 0 holds only to about 1e-15)."""
+    for seed in range(200):
+        rng = np.random.default_rng(seed)
+        theta_max = rng.uniform(0.1, 50.0)
+        inner = theta_max / np.sqrt(1 + EPS)
+        for _ in range(20):
+            y = rng.uniform(-1e3, 1e3, size=3)
+            inside = _scaled(rng.normal(size=3), rng.uniform(0.0, 0.999) * inner)
+            assert np.array_equal(proj(inside, y, theta_max, EPS), y), seed
+            boundary = _scaled(rng.normal(size=3), inner)
+            assert np.allclose(proj(boundary, y, theta_max, EPS), y, rtol=1e-12,
+                               atol=1e-12 * np.abs(y).max()), seed
+
+
 @settings(max_examples=500, deadline=None)
 @given(vectors(4), vectors(4), vectors(4), st.floats(0.0, 1.0), st.floats(0.0, 1.0),
        st.floats(0.1, 50.0))
