@@ -432,7 +432,8 @@ def test_two_exports_into_one_folder_at_once_both_succeed_with_identical_fmus(tm
         folder = tmp_path / f"fmus{k}"
         procs = _parallel([[exe, "export", *names, "--out", str(folder)]] * 2, dict(os.environ))
         assert [p.returncode for p in procs] == [0, 0], procs[0].stderr + procs[1].stderr
-        assert sorted(p.name for p in folder.iterdir()) == sorted(f"l1fmu_{n}.fmu" for n in names)
+        assert sorted(p.name for p in folder.iterdir()) == sorted(
+            [".l1fmu-export.lock", *(f"l1fmu_{n}.fmu" for n in names)])
         for n in names:
             assert (folder / f"l1fmu_{n}.fmu").read_bytes() == (alone / f"l1fmu_{n}.fmu").read_bytes()
 
@@ -448,6 +449,8 @@ def test_two_runs_at_once_on_a_fresh_fmu_folder_both_succeed_or_one_is_refused(t
         procs = _parallel([[exe, "run", str(scenario), "--out", str(tmp_path / f"out{k}_{j}"),
                             "--fmu-dir", str(fmus), "--quiet"] for j in range(2)], dict(os.environ))
         assert [p.returncode for p in procs] == [0, 0], procs[0].stderr + procs[1].stderr
+        exported = [p.stderr.count("exporting ") for p in procs]
+        assert sorted(exported) == [0, 3], exported  # one exports, the other waits and uses them
         first, second = ((tmp_path / f"out{k}_{j}" / "results.csv").read_text() for j in range(2))
         assert first == second and len(first.splitlines()) == 50 // 10 + 2  # header, t = 0
         assert not list(fmus.glob("*.tmp"))

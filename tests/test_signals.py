@@ -544,7 +544,7 @@ def test_export_command_interrupted_while_writing_an_fmu_leaves_no_tmp(monkeypat
     assert main(["export", "rov", "single_link", "--out", str(tmp_path)]) == 143
     assert signal.getsignal(signal.SIGTERM) is previous  # restored
     assert [n.split(".")[0] for n in seen] == ["l1fmu_rov", "l1fmu_single_link"]
-    assert sorted(p.name for p in tmp_path.iterdir()) == ["l1fmu_rov.fmu"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == [".l1fmu-export.lock", "l1fmu_rov.fmu"]
     _check_fmu_folder(tmp_path)
 
 

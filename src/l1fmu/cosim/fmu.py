@@ -317,29 +317,38 @@ def ensure_fmus(component_types: list[str], fmu_dir: Path | None) -> dict[str, P
     or stale first, in one export.
 
     Stale means the FMU's GUID differs from the interface the installed l1fmu describes (the
-    FMU imports the installed l1fmu, so only an interface change makes it outdated).
+    FMU imports the installed l1fmu, so only an interface change makes it outdated). One
+    process at a time exports into a folder (``l1fmu.fmi.export.folder_lock``): a process that
+    finds another one exporting waits, then exports only what is still missing.
     """
     from .. import components
-    from ..fmi.export import export, fmu_path, model_identifier
+    from ..fmi.export import export, fmu_path, folder_lock, model_identifier
     from ..paths import output_folder
     from ..fmi.model_description import interface_guid
 
     folder = Path(fmu_dir) if fmu_dir is not None else Path("fmus")
     paths = {t: fmu_path(t, folder) for t in dict.fromkeys(component_types)}
-    todo = {}
-    for ctype, path in paths.items():
-        expected = interface_guid(model_identifier(ctype), components.get(ctype))
-        if not path.is_file():
-            todo[ctype] = "missing"
-            continue
-        try:
-            if read_model_description(str(path), validate=False).guid != expected:
-                todo[ctype] = "stale: its interface differs from the installed l1fmu"
-        except Exception:
-            todo[ctype] = "unreadable"
-    if todo:
+
+    def outdated() -> dict[str, str]:
+        todo = {}
+        for ctype, path in paths.items():
+            expected = interface_guid(model_identifier(ctype), components.get(ctype))
+            if not path.is_file():
+                todo[ctype] = "missing"
+                continue
+            try:
+                if read_model_description(str(path), validate=False).guid != expected:
+                    todo[ctype] = "stale: its interface differs from the installed l1fmu"
+            except Exception:
+                todo[ctype] = "unreadable"
+        return todo
+
+    if outdated():
         output_folder(folder, "the FMU folder (--fmu-dir)")
-        for ctype, reason in todo.items():
-            print(f"exporting {paths[ctype]} ({reason})", file=sys.stderr)
-        export(list(todo), folder)
+        with folder_lock(folder):  # another process may be exporting them: wait, look again
+            todo = outdated()
+            for ctype, reason in todo.items():
+                print(f"exporting {paths[ctype]} ({reason})", file=sys.stderr)
+            if todo:
+                export(list(todo), folder)
     return paths

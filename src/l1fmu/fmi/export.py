@@ -22,6 +22,8 @@ exported it; it refuses to instantiate when that l1fmu describes another interfa
 
 from __future__ import annotations
 
+import contextlib
+import fcntl
 import html
 import importlib.metadata
 import os
@@ -62,6 +64,43 @@ def fmu_path(component_type: str, folder: Path) -> Path:
     return Path(folder) / f"{model_identifier(component_type)}.fmu"
 
 
+EXPORT_LOCK = ".l1fmu-export.lock"
+_held: dict[str, list[int]] = {}
+"""Folder -> [descriptor of its locked export lock, depth], for the locks this process holds."""
+
+
+@contextlib.contextmanager
+def folder_lock(out: Path):
+    """Hold the export lock of folder ``out`` (``.l1fmu-export.lock``, ``flock``): one process at
+    a time writes FMUs into a folder, the others wait (saying so after 2 s). Re-entrant within
+    a process. Readers need no lock: an FMU file appears in one rename, complete."""
+    out = Path(out)
+    key = str(out.resolve())
+    if key in _held:
+        _held[key][1] += 1
+        try:
+            yield
+        finally:
+            _held[key][1] -= 1
+        return
+    out.mkdir(parents=True, exist_ok=True)
+    fd = os.open(out / EXPORT_LOCK, os.O_RDWR | os.O_CREAT | os.O_CLOEXEC, 0o644)
+    try:
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except BlockingIOError:
+            with announce_if_slow(f"waiting for another l1fmu process to finish exporting into "
+                                  f"{out} ..."):
+                fcntl.flock(fd, fcntl.LOCK_EX)
+        _held[key] = [fd, 1]
+        try:
+            yield
+        finally:
+            del _held[key]
+    finally:
+        os.close(fd)
+
+
 def export(names: list[str] | None = None, out: Path = Path("fmus")) -> list[ExportedFmu]:
     """Build FMUs of the named component types (default: all).
 
@@ -78,48 +117,53 @@ def export(names: list[str] | None = None, out: Path = Path("fmus")) -> list[Exp
         For an unknown component type, or a failed build (the native layer needs a C
         compiler, Python's headers and a shared libpython).
     """
-    from fmpy import __file__ as fmpy_init
-    from pythonfmu import FmuBuilder
-
     names = list(names) if names else components.names()
     unknown = [n for n in names if n not in components.names()]
     if unknown:
         raise L1fmuError(f"unknown component type(s) {', '.join(unknown)} "
                          f"(known: {', '.join(components.names())})")
     out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
     results = []
-    tmp = tempdirs.make("export")
-    try:
+    with folder_lock(out):
+        tmp = tempdirs.make("export")
         try:
-            layer = build_layer(tmp / "layer.so", Path(fmpy_init).parent / "c-code")
-        except BuildError as exc:
-            raise L1fmuError(f"cannot export FMUs: {exc}") from None
-        _compile_kernels(names)
-        for name in names:
-            mid = model_identifier(name)
-            cls = components.get(name)
-            guid = interface_guid(mid, cls)
-            work = tmp / mid
-            work.mkdir()
-            script = work / f"{mid}.py"
-            script.write_text(_script(name, mid, guid))
-            docs = work / "documentation"
-            docs.mkdir()
-            (docs / "index.html").write_text(_index_html(cls, mid))
-            (docs / "externalDependencies.txt").write_text(_external_dependencies())
-            try:
-                built = FmuBuilder.build_FMU(script, dest=work / "build", documentation_folder=docs)
-            except Exception as exc:
-                raise L1fmuError(f"pythonfmu could not build {mid}: {exc}") from exc
-            finally:
-                sys.modules.pop(mid, None)
-            target = fmu_path(name, out)
-            _post_process(Path(built), target, cls, mid, layer.read_bytes())
-            results.append(ExportedFmu(name, target, guid))
-    finally:
-        tempdirs.remove(tmp)
+            _build_into(names, out, tmp, results)
+        finally:
+            tempdirs.remove(tmp)
     return results
+
+
+def _build_into(names: list[str], out: Path, tmp: Path, results: list[ExportedFmu]) -> None:
+    """Build the FMUs of ``names`` in ``tmp`` and write them into ``out``."""
+    from fmpy import __file__ as fmpy_init
+    from pythonfmu import FmuBuilder
+
+    try:
+        layer = build_layer(tmp / "layer.so", Path(fmpy_init).parent / "c-code")
+    except BuildError as exc:
+        raise L1fmuError(f"cannot export FMUs: {exc}") from None
+    _compile_kernels(names)
+    for name in names:
+        mid = model_identifier(name)
+        cls = components.get(name)
+        guid = interface_guid(mid, cls)
+        work = tmp / mid
+        work.mkdir()
+        script = work / f"{mid}.py"
+        script.write_text(_script(name, mid, guid))
+        docs = work / "documentation"
+        docs.mkdir()
+        (docs / "index.html").write_text(_index_html(cls, mid))
+        (docs / "externalDependencies.txt").write_text(_external_dependencies())
+        try:
+            built = FmuBuilder.build_FMU(script, dest=work / "build", documentation_folder=docs)
+        except Exception as exc:
+            raise L1fmuError(f"pythonfmu could not build {mid}: {exc}") from exc
+        finally:
+            sys.modules.pop(mid, None)
+        target = fmu_path(name, out)
+        _post_process(Path(built), target, cls, mid, layer.read_bytes())
+        results.append(ExportedFmu(name, target, guid))
 
 
 def _compile_kernels(names: list[str]) -> None:
