@@ -207,12 +207,14 @@ def _check_run(code: int, err: str, signum: int, out: Path, tmp: Path,
     assert _leftovers(tmp) == []
     assert not list(out.glob("*.tmp"))  # no half-written results.csv or metrics.json
     assert not (out / "results.csv.partial").exists()
-    record = json.loads((out / "run.json").read_text())
-    assert (record["status"], record["exit_code"]) == ("interrupted", code)
-    assert record["reason"] == f"interrupted by {SIGNAL_NAMES[signum]}"
+    if (out / "run.json").exists():  # the run had taken its folder
+        record = json.loads((out / "run.json").read_text())
+        assert (record["status"], record["exit_code"]) == ("interrupted", code)
+        assert record["reason"] == f"interrupted by {SIGNAL_NAMES[signum]}"
     if NO_RESULTS.match(line):
         assert not (out / "results.csv").exists() and not (out / "metrics.json").exists()
         return None
+    assert (out / "run.json").exists()
     match = WITH_RESULTS.match(line)
     assert match, line
     assert Path(match.group(4)) == out / "results.csv"

@@ -3,6 +3,8 @@ with one clear line, not a traceback after the simulation has run."""
 
 from __future__ import annotations
 
+import os
+import secrets
 import tempfile
 from pathlib import Path
 
@@ -67,3 +69,14 @@ def output_file(path: str | Path, what: str) -> Path:
         raise PathError(f"{what} {path} is a folder, not a file")
     output_folder(path.parent, f"the folder of {what}")
     return path
+
+
+def temporary_sibling(path: str | Path, suffix: str = ".tmp") -> Path:
+    """A name beside ``path`` that is this process's own (``<name>.<pid>.<random><suffix>``),
+    for writing a file that is then renamed to ``path``.
+
+    Only a name: the caller creates the file inside its ``try``, so an interrupt before it
+    leaves nothing to remove (``tempfile.mkstemp`` creates the file before the ``try`` can
+    own it)."""
+    path = Path(path)
+    return path.with_name(f"{path.stem}.{os.getpid()}.{secrets.token_hex(4)}{suffix}")

@@ -32,13 +32,12 @@ import os
 import socket
 import subprocess
 import sys
-import tempfile
 import time
 from pathlib import Path
 from typing import Any, Callable
 
 from . import tempdirs
-from .paths import PathError
+from .paths import PathError, temporary_sibling
 
 LOCK_NAME = ".l1fmu-run.lock"
 RUN_JSON = "run.json"
@@ -57,9 +56,7 @@ class FolderInUse(PathError):
 def write_atomically(path: Path, write: Callable[[Path], None]) -> None:
     """``write(tmp)`` beside ``path`` (a name of this process's own), then rename: ``path`` is
     never half-written, whoever else writes it at the same time."""
-    fd, name = tempfile.mkstemp(dir=path.parent, prefix=f"{path.name}.", suffix=".tmp")
-    os.close(fd)
-    tmp = Path(name)
+    tmp = temporary_sibling(path)
     try:
         write(tmp)
         os.chmod(tmp, 0o644)

@@ -29,7 +29,6 @@ import importlib.metadata
 import os
 import sys
 import sysconfig
-import tempfile
 import zipfile
 from dataclasses import dataclass
 from pathlib import Path
@@ -37,6 +36,7 @@ from pathlib import Path
 from .. import __version__, components, tempdirs
 from ..errors import L1fmuError
 from ..notice import announce_if_slow
+from ..paths import temporary_sibling
 from .model_description import interface_guid, model_description_xml
 from .native import WRAPPED_LIBRARY, BuildError, build_layer
 
@@ -245,10 +245,7 @@ def _post_process(built: Path, target: Path, cls, mid: str, layer: bytes) -> Non
     entries[binary] = layer
     # a name of this process's own (several processes may export into one folder at once),
     # renamed into place when complete: no reader ever sees a half-written FMU
-    fd, tmp_name = tempfile.mkstemp(dir=target.parent, prefix=f"{target.stem}.",
-                                    suffix=".fmu.tmp")
-    os.close(fd)
-    tmp_target = Path(tmp_name)
+    tmp_target = temporary_sibling(target, ".fmu.tmp")
     try:
         with zipfile.ZipFile(tmp_target, "w", zipfile.ZIP_DEFLATED) as zout:
             for name in sorted(entries):
