@@ -27,7 +27,7 @@ import pytest
 from l1fmu import components
 from l1fmu.cosim.master import SimulationFailed
 from l1fmu.cosim.scenario import load_scenario, parse_scenario
-from l1fmu.errors import ConstraintViolation, SlaveError
+from l1fmu.errors import ConstraintViolation, ParameterError, SlaveError
 from l1fmu.runner import simulate
 
 if sys.version_info >= (3, 11):
@@ -206,32 +206,52 @@ def test_case_I_respects_the_barriers():
 
 
 # ---- refusal of starts outside the barriers ---------------------------------------------------
-@pytest.mark.parametrize("change, expected", [
-    ({"e_x0": [1.2, 0.5, 0.4, 0.0, 0.36, 0.4]}, "e_x[1]"),
-    ({"dv0": [0.0, 0.0, 0.0, 0.0, 0.0, 0.8]}, "e_v[6]"),   # e_v,6(0) = 0.2 + 0.8 ≥ 0.9
-])
-def test_start_outside_the_barriers_is_refused(change, expected):
+def test_start_outside_the_position_barrier_is_a_parameter_error():
+    """e_x(0) = e_x0 (angles wrapped) depends on parameters only: refused at construction."""
+    params = _load_dict("rov_position_blf")["components"]["ctrl"]["parameters"]
+    params["e_x0"] = [1.2, 0.5, 0.4, 0.0, 0.36, 0.4]
+    with pytest.raises(ParameterError, match=r"barrier constraints: \|e_x0\[1\]\| = 1\.2 must be "
+                       r"below delta_ex\[1\] = 1\.1"):
+        components.create("blf_6dof", **params)
+    params["e_x0"] = [0.5, 0.5, 0.4, 2.0 * math.pi, 0.36, 0.4]     # wraps to 0: inside
+    components.create("blf_6dof", **params)
+
+
+def test_start_outside_the_velocity_barrier_is_refused_at_initialisation():
+    """With J(η), e_v(0) = J(η)⁻¹(dv0 + k_x e_x0) depends on the measured η: checked there."""
     data = _load_dict("rov_position_blf")
     data["experiment"]["stop"] = 0.01
-    data["components"]["ctrl"]["parameters"].update(change)
-    with pytest.raises(SimulationFailed) as info:
+    data["components"]["ctrl"]["parameters"]["dv0"] = [0.0, 0.0, 0.0, 0.0, 0.0, 0.8]
+    with pytest.raises(SimulationFailed) as info:       # e_v,6(0) = 0.2 + 0.8 ≥ 0.9
         simulate(parse_scenario(data))
     err = info.value.error
     assert isinstance(err, SlaveError)
     assert err.component == "ctrl" and err.status == "ConstraintViolation"
     assert "outside the barrier constraints" in str(info.value)
-    assert expected in str(info.value)
+    assert "e_v[6]" in str(info.value)
     # directly, the component raises the typed error
     ctrl = components.create("blf_6dof", **data["components"]["ctrl"]["parameters"])
     with pytest.raises(ConstraintViolation, match=r"outside the barrier"):
         ctrl.initialize(0.0)
 
 
-def test_case_I_start_outside_is_refused():
-    ctrl = components.create("blf_1dof", e_x0=[0.5])          # |e_x(0)| = Δe_x: not inside
-    with pytest.raises(ConstraintViolation, match=r"e_x\[1\]"):
-        ctrl.initialize(0.0)
+def test_case_I_start_outside_is_a_parameter_error():
+    """J = 1: e_x(0) = e_x0 and e_v(0) = dv0 + k_x e_x0, both known from the parameters."""
+    with pytest.raises(ParameterError, match=r"\|e_x0\[1\]\| = 0\.5 must be below"):
+        components.create("blf_1dof", e_x0=[0.5])          # |e_x(0)| = Δe_x: not inside
+    with pytest.raises(ParameterError, match=r"\|e_v\(0\)\[1\]\| = \|dv0 \+ k_x e_x0\| = 1\.6 "):
+        components.create("blf_1dof", e_x0=[0.4], dv0=[1.2])  # 1.2 + 1 * 0.4 ≥ Δe_v = 1.5
     components.create("blf_1dof", e_x0=[0.49]).initialize(0.0)  # just inside: accepted
+
+
+def test_a_value_set_after_construction_is_checked_at_initialisation():
+    """Values written into ``values`` (as fmi2SetReal does) are checked when initialising."""
+    ctrl = components.create("blf_1dof")
+    ctrl.v("e_x0")[0] = 0.7
+    ctrl.v("mu_bounds")[:] = [2.0, 1.0]
+    with pytest.raises(ParameterError) as info:
+        ctrl.initialize(0.0)
+    assert "mu_bounds" in str(info.value) and "e_x0[1]" in str(info.value)
 
 
 def test_crossing_is_counted_and_can_stop_the_run():

@@ -127,6 +127,16 @@ def test_plan_lists_every_problem_before_running(scenario):
         plan(scenario, ["rov.added_mass_scale=uniform(0.8,1.2)"])
 
 
+def test_a_grid_value_that_fails_a_parameter_check_is_found_before_running(scenario):
+    """e_x0[1] = 2 puts the start outside delta_ex = 1.1, known from the parameters alone."""
+    with pytest.raises(ScenarioError) as info:
+        plan(scenario, ["ctrl.e_x0[1]=0.5,2.0", "ctrl.mu_bounds[1]=0.3,5.0"])
+    text = str(info.value)
+    assert "2 problem(s)" in text
+    assert "--vary ctrl.e_x0[1]: value 2.0" in text and "|e_x0[1]| = 2 must be below" in text
+    assert "--vary ctrl.mu_bounds[1]: value 5.0" in text and "'mu_bounds' must be increasing" in text
+
+
 def test_apply_parameters_element_and_base(scenario):
     data = tomllib.loads(scenario.read_text())
     out = apply_parameters(data, {"ctrl.k_v[1]": 900.0, "ctrl.gamma_theta": 1e4})
@@ -173,17 +183,18 @@ def test_local_cluster_sweep_matches_in_process_runs(scenario, fmus, tmp_path, m
 
 
 def test_failing_run_recorded_and_rerun_skips_finished(scenario, fmus, cluster, tmp_path):
-    """e_x(0)[1] = 2 > delta_ex = 1.1: the BLF refuses to start (ConstraintViolation); the
+    """dv0[6] = 0.8 puts e_v(0)[6] = 0.2 + 0.8 beyond delta_ev = 0.9 (a start that depends on the
+    plant's η, so found at initialisation): the BLF refuses to start (ConstraintViolation); the
     other runs complete. A re-run runs only the failed ones again."""
-    varies = ["ctrl.e_x0[1]=0.5,2.0", "ctrl.gamma_theta=5e4,5e5"]
+    varies = ["ctrl.dv0[6]=0.0,0.8", "ctrl.gamma_theta=5e4,5e5"]
     out = tmp_path / "out"
     first = run_sweep(scenario, varies, out=out, scheduler=cluster.scheduler_address,
                       fmu_dir=fmus, plots=False)
     assert first.ran == 4 and first.count("ok") == 2 and first.count("failed") == 2
     for rec in records(out):
-        if rec["parameters"]["ctrl.e_x0[1]"] == 2.0:
+        if rec["parameters"]["ctrl.dv0[6]"] == 0.8:
             assert rec["status"] == "failed" and rec["error_type"] == "SimulationFailed"
-            assert "ConstraintViolation" in rec["error"] and "delta_ex" in rec["error"]
+            assert "ConstraintViolation" in rec["error"] and "delta_ev" in rec["error"]
             assert rec["metrics"] == {}
         else:
             assert rec["status"] == "ok" and rec["metrics"]["x"]["iae"] > 0
@@ -195,7 +206,7 @@ def test_failing_run_recorded_and_rerun_skips_finished(scenario, fmus, cluster, 
                        fmu_dir=fmus, plots=False,
                        progress=lambda d, t, rec: ran.append(rec["parameters"]))
     assert second.ran == 2 and second.skipped == 2 and len(ran) == 2
-    assert all(p["ctrl.e_x0[1]"] == 2.0 for p in ran)  # only the failed runs ran again
+    assert all(p["ctrl.dv0[6]"] == 0.8 for p in ran)  # only the failed runs ran again
     assert len(records(out)) == 6 and second.count("failed") == 2
     assert len((out / "results.csv").read_text().splitlines()) == 5
 

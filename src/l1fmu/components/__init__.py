@@ -6,7 +6,7 @@ import sys
 from importlib import import_module
 
 from ..notice import announce_if_slow
-from .base import Component, ScalarVariable, Variable
+from .base import Component, Inconsistency, ScalarVariable, Variable
 
 _REGISTRY = {
     "rov": ("rov", "RovPlant"),
@@ -46,4 +46,4 @@ def create(name: str, **parameters: object) -> Component:
     return get(name)(**parameters)
 
 
-__all__ = ["Component", "ScalarVariable", "Variable", "create", "get", "names"]
+__all__ = ["Component", "Inconsistency", "ScalarVariable", "Variable", "create", "get", "names"]

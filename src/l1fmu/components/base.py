@@ -143,6 +143,22 @@ class ScalarVariable:
         return self.variable.element_unit(self.index)
 
 
+@dataclass(frozen=True)
+class Inconsistency:
+    """A problem of a combination of parameter values, found by ``check_parameters``.
+
+    Attributes
+    ----------
+    parameters : tuple of str
+        Base names of the parameters the problem depends on.
+    message : str
+        What is wrong, naming those parameters and their values.
+    """
+
+    parameters: tuple[str, ...]
+    message: str
+
+
 @dataclass
 class _Layout:
     """Name lookup tables built once per component class."""
@@ -154,6 +170,10 @@ class _Layout:
     n_real: int
     input_offsets: np.ndarray | slice
     offset_by_vr: np.ndarray
+    param_scalars: np.ndarray
+    param_offsets: np.ndarray
+    param_min: np.ndarray
+    param_max: np.ndarray
 
 
 class Component:
@@ -173,16 +193,19 @@ class Component:
     re-bound, and ``x`` and ``p`` only by initialisation and ``set_state`` (after which the FMU
     adapter registers them again); everything else writes into them in place.
 
-    Subclasses implement ``_prepare`` (returns ``p``; raises ``ParameterError`` for a bad
-    parameter combination) and ``_initialize`` (sets ``x`` and the outputs at ``t0``), and set
-    ``kernel`` (the compiled step, ``kernel(t, h, values, x, p) -> status``) and
-    ``native_kernel`` (the same as a C callback).
+    Subclasses implement ``_prepare`` (returns ``p``) and ``_initialize`` (sets ``x`` and the
+    outputs at ``t0``), and set ``kernel`` (the compiled step, ``kernel(t, h, values, x, p) ->
+    status``) and ``native_kernel`` (the same as a C callback). Every check that depends on
+    parameters only goes into ``check_parameters``, which runs when parameters are set together
+    (construction) and again at initialisation, before ``_prepare``; ``_prepare`` and
+    ``_initialize`` may rely on it.
 
     Parameters
     ----------
     **parameters
         Parameter values by base name (``eta0=[...]``) or element name (``"eta0[3]"``).
-        Unknown names raise ``ParameterError``.
+        Unknown names, invalid values and inconsistent combinations raise one
+        ``ParameterError`` listing them all.
     """
 
     type_name: ClassVar[str] = ""
@@ -265,15 +288,67 @@ class Component:
 
     # ---- parameters ----------------------------------------------------------------------
     def set_parameters(self, parameters: dict[str, object]) -> None:
-        """Set several parameters; every unknown or invalid one is reported at once."""
-        errors = []
+        """Set several parameters, then check their combination (``parameter_problems``).
+
+        Raises
+        ------
+        ParameterError
+            Listing every problem, as ``"type: problem; problem"``.
+        """
+        problems = self.parameter_problems(parameters)
+        if problems:
+            raise ParameterError(f"{self.type_name}: " + "; ".join(m for _, m in problems))
+
+    def parameter_problems(self, parameters: dict[str, object]) -> list[tuple[str, str]]:
+        """Set ``parameters`` and list every problem: unknown names and refused values, then
+        what ``check_parameters`` finds in the values as set.
+
+        Returns
+        -------
+        list of (str, str)
+            ``(name, message)``. ``name`` is the given name of a refused parameter; for an
+            inconsistency, the given name of the first parameter it involves (else the base
+            name of its first). An inconsistency that involves a refused parameter is left
+            out: it was checked with the old value.
+        """
+        problems, given, refused = [], {}, set()
         for name, value in parameters.items():
+            base = name.split("[", 1)[0]
+            given.setdefault(base, name)
             try:
                 self.set_parameter(name, value)
             except ParameterError as exc:
-                errors.append(str(exc))
-        if errors:
-            raise ParameterError(f"{self.type_name}: " + "; ".join(errors))
+                problems.append((name, str(exc)))
+                refused.add(base)
+        for p in self.check_parameters():
+            if refused.isdisjoint(p.parameters):
+                place = next((given[b] for b in p.parameters if b in given), p.parameters[0])
+                problems.append((place, p.message))
+        return problems
+
+    def check_parameters(self) -> list[Inconsistency]:
+        """Every problem of the parameter values as they stand; empty when they are usable.
+
+        The base class checks that each Real parameter is finite and within its bounds (values
+        set through ``set_parameter`` always are; values written into ``values`` directly, as
+        an FMU's fmi2SetReal does, are checked here). Subclasses add the checks that involve
+        several parameters or derived design data and extend the list of ``super()``.
+        """
+        layout = self._layout
+        vals = self.values[layout.param_offsets]
+        bad = ~(np.isfinite(vals) & (vals >= layout.param_min) & (vals <= layout.param_max))
+        problems = []
+        for k in np.flatnonzero(bad):
+            s = layout.scalars[layout.param_scalars[k]]
+            problems.append(Inconsistency((s.variable.name,), _bound_problem(s.name, s.variable,
+                                                                             float(vals[k]))))
+        return problems
+
+    def require_valid_parameters(self) -> None:
+        """Raise ``ParameterError`` listing every problem of ``check_parameters``, if any."""
+        problems = self.check_parameters()
+        if problems:
+            raise ParameterError(f"{self.type_name}: " + "; ".join(p.message for p in problems))
 
     def set_parameter(self, name: str, value: object) -> None:
         """Set a parameter by base or element name, checking type, size and bounds."""
@@ -287,16 +362,25 @@ class Component:
         if self.initialized and var.variability == "fixed":
             raise ParameterError(f"'{name}' is a fixed parameter and cannot change after initialisation")
         if var.type == "Real":
-            arr = np.asarray(value, dtype=float).ravel() if _is_number_like(value) else None
+            arr = _reals(value)
             if arr is None:
                 raise ParameterError(f"'{name}' expects a number or a list of {len(elements)} numbers, "
                                      f"got {value!r}")
+            table = len(var.shape) == 2 and len(elements) == var.size
+            if arr.ndim == 2 and not (table and arr.shape == var.shape):
+                expected = (f"{var.shape[0]} rows of {var.shape[1]} values" if table
+                            else f"{len(elements)} value(s)")
+                raise ParameterError(f"'{name}' expects {expected}, got {arr.shape[0]} rows of "
+                                     f"{arr.shape[1]}")
+            arr = arr.ravel()
             if arr.size == 1 and len(elements) > 1:
                 arr = np.full(len(elements), arr[0])
             if arr.size != len(elements):
                 raise ParameterError(f"'{name}' expects {len(elements)} value(s), got {arr.size}")
-            for v in arr:
-                _check_bounds(name, var, v)
+            for element, v in zip(elements, arr):
+                problem = _bound_problem(element.name if len(elements) > 1 else name, var, v)
+                if problem is not None:
+                    raise ParameterError(problem)
             self.values[[e.offset for e in elements]] = arr
         else:
             self.options[var.name] = _coerce_option(name, var, value)
@@ -321,8 +405,14 @@ class Component:
 
         Starts again from the parameters on every call, so it may be repeated while the
         master propagates outputs to inputs.
+
+        Raises
+        ------
+        ParameterError
+            If ``check_parameters`` finds a problem (e.g. a value set through FMI).
         """
         self.time = float(t0)
+        self.require_valid_parameters()
         self.p = self._prepare()
         self._initialize(self.time)
 
@@ -457,7 +547,14 @@ def _build_layout(variables: tuple[Variable, ...]) -> _Layout:
     elif np.array_equal(inputs, np.arange(inputs[0], inputs[0] + len(inputs))):
         inputs = slice(int(inputs[0]), int(inputs[0]) + len(inputs))
     offsets = np.array([s.offset for s in scalars], dtype=np.intp)
-    return _Layout(by_var, slices, scalars, by_name, offset, inputs, offsets)
+    params = [s for s in scalars if s.variable.causality == "parameter" and s.offset >= 0]
+    return _Layout(by_var, slices, scalars, by_name, offset, inputs, offsets,
+                   np.array([s.value_reference for s in params], dtype=np.intp),
+                   np.array([s.offset for s in params], dtype=np.intp),
+                   np.array([-math.inf if s.variable.min is None else s.variable.min
+                             for s in params]),
+                   np.array([math.inf if s.variable.max is None else s.variable.max
+                             for s in params]))
 
 
 def _unknown(name: str, known: dict) -> str:
@@ -466,22 +563,31 @@ def _unknown(name: str, known: dict) -> str:
     return f"unknown variable '{name}'{hint}"
 
 
-def _is_number_like(value: object) -> bool:
-    if isinstance(value, (bool, str)):
-        return False
+def _reals(value: object) -> np.ndarray | None:
+    """``value`` as a float array of at most two dimensions if it is a number or a (nested)
+    list of numbers (no bools, no strings), else None."""
+    if _has_non_number(value):
+        return None
     try:
-        arr = np.asarray(value, dtype=float)
-    except (TypeError, ValueError):
-        return False
-    return arr.ndim <= 2
+        arr = np.asarray(value)
+    except ValueError:  # ragged nesting
+        return None
+    if arr.dtype.kind not in "iuf" or arr.ndim > 2:
+        return None
+    return arr.astype(float)
 
 
-def _check_bounds(name: str, var: Variable, value: float) -> None:
+def _has_non_number(value: object) -> bool:
+    if isinstance(value, (list, tuple)):
+        return any(_has_non_number(v) for v in value)
+    return isinstance(value, (bool, np.bool_, str))
+
+
+def _bound_problem(name: str, var: Variable, value: float) -> str | None:
+    """Why ``value`` of element ``name`` is not finite or outside its bounds, or None."""
     if not math.isfinite(value):
-        raise ParameterError(f"'{name}' must be finite, got {value}")
-    problem = var.out_of_bounds(name, value)
-    if problem is not None:
-        raise ParameterError(problem)
+        return f"'{name}' must be finite, got {value}"
+    return var.out_of_bounds(name, value)
 
 
 def _coerce_option(name: str, var: Variable, value: object) -> object:
@@ -491,11 +597,14 @@ def _coerce_option(name: str, var: Variable, value: object) -> object:
         if var.choices and value not in var.choices:
             raise ParameterError(f"'{name}' = {value!r} is not one of {', '.join(var.choices)}")
         return value
+    integer = isinstance(value, (int, np.integer)) and not isinstance(value, (bool, np.bool_))
     if var.type == "Boolean":
-        if not isinstance(value, (bool, np.bool_)) and value not in (0, 1):
+        if not (isinstance(value, (bool, np.bool_)) or (integer and value in (0, 1))):
             raise ParameterError(f"'{name}' expects true or false, got {value!r}")
         return bool(value)
-    if isinstance(value, (bool, str)) or not float(value).is_integer():
+    if not integer:
         raise ParameterError(f"'{name}' expects an integer, got {value!r}")
-    _check_bounds(name, var, float(value))
+    problem = _bound_problem(name, var, float(value))
+    if problem is not None:
+        raise ParameterError(problem)
     return int(value)

@@ -61,11 +61,10 @@ import numpy as np
 import scipy.linalg
 from numba import carray, cfunc
 
-from ..errors import ParameterError
 from ..math.integrators import make_rk4_into
 from ..math.jit import jit
 from ..math.projection import proj_1, proj_interval, proj_into
-from .base import RK4_STEP, Component, Variable
+from .base import RK4_STEP, Component, Inconsistency, Variable
 from .kernel import (KERNEL_OPTIONS, KERNEL_SIGNATURE, STATUS_BAD_SUBSTEP,
                      STATUS_NEEDS_PREPARATION, finite_status, substeps)
 
@@ -626,6 +625,35 @@ class _L1Controller(Component):
         raise NotImplementedError
 
     # ---- design ---------------------------------------------------------------------------
+    def check_parameters(self) -> list[Inconsistency]:
+        """``Component.check_parameters`` and the design conditions: A_m Hurwitz and
+        ``C A_m⁻¹ B`` regular (K_g defined), ``omega_min < omega_max`` and, with continuous
+        adaptation, ``omega0`` in ``[omega_min, omega_max]``, per channel."""
+        problems = super().check_parameters()
+        d = self._design()
+        A, B, C = d["A"], d["B"], d["C"]
+        if np.isfinite(A).all():
+            lam = np.linalg.eigvals(A)
+            if np.any(lam.real >= 0.0):
+                problems.append(Inconsistency(("a_m",), "A_m ('a_m') is not Hurwitz: eigenvalues "
+                                              + ", ".join(f"{z:.4g}" for z in lam)))
+            elif abs(np.linalg.det(C @ np.linalg.solve(A, B))) < 1e-300:
+                problems.append(Inconsistency(("a_m",), "C A_m⁻¹ B is singular for this 'a_m': "
+                                              "K_g is undefined"))
+        lo, hi, w0 = self.v("omega_min"), self.v("omega_max"), self.v("omega0")
+        continuous = self.options["adaptation"] == "continuous"
+        for i in range(len(lo)):
+            suffix = f"[{i + 1}]"
+            if not lo[i] < hi[i]:
+                problems.append(Inconsistency(("omega_min", "omega_max"), (
+                    f"'omega_min{suffix}' = {lo[i]:g} must be below "
+                    f"'omega_max{suffix}' = {hi[i]:g}")))
+            elif continuous and not lo[i] <= w0[i] <= hi[i]:
+                problems.append(Inconsistency(("omega0", "omega_min", "omega_max", "adaptation"), (
+                    f"'omega0{suffix}' = {w0[i]:g} must lie in [omega_min, omega_max] = "
+                    f"[{lo[i]:g}, {hi[i]:g}] (continuous adaptation)")))
+        return problems
+
     def design(self) -> dict:
         """Design matrices for the current parameters.
 
@@ -638,22 +666,16 @@ class _L1Controller(Component):
         Raises
         ------
         ParameterError
-            If A_m is not Hurwitz, ω bounds are inconsistent or ``C A_m⁻¹ B`` is singular.
+            If ``check_parameters`` finds a problem (A_m not Hurwitz, inconsistent ω bounds, ...).
         """
+        self.require_valid_parameters()
+        return self._checked_design()
+
+    def _checked_design(self) -> dict:
+        """``design()`` for parameters that ``check_parameters`` accepted."""
         d = self._design()
         A, B, C = d["A"], d["B"], d["C"]
-        lam = np.linalg.eigvals(A)
-        if np.any(lam.real >= 0.0):
-            raise ParameterError(f"{self.type_name}: A_m is not Hurwitz (eigenvalues {lam})")
-        lo, hi, w0 = self.v("omega_min"), self.v("omega_max"), self.v("omega0")
-        if np.any(lo >= hi):
-            raise ParameterError(f"{self.type_name}: omega_min must be below omega_max")
-        if self.options["adaptation"] == "continuous" and np.any((w0 < lo) | (w0 > hi)):
-            raise ParameterError(f"{self.type_name}: omega0 must lie in [omega_min, omega_max]")
-        dc = C @ np.linalg.solve(A, B)
-        if abs(np.linalg.det(dc)) < 1e-300:
-            raise ParameterError(f"{self.type_name}: C A_m⁻¹ B is singular, K_g undefined")
-        d["K_g"] = np.diag(self.v("kc")) @ -np.linalg.inv(dc)
+        d["K_g"] = np.diag(self.v("kc")) @ -np.linalg.inv(C @ np.linalg.solve(A, B))
         d["P"] = scipy.linalg.solve_continuous_lyapunov(A.T, -d["Q"])
         return d
 
@@ -677,7 +699,7 @@ class _L1Controller(Component):
 
     # ---- life cycle -------------------------------------------------------------------------
     def _prepare(self) -> np.ndarray:
-        d = self.design()
+        d = self._checked_design()
         self._design_cache = d
         A, B = d["A"], d["B"]
         n_x, m = B.shape
@@ -755,11 +777,18 @@ class L1Controller1(_L1Controller):
         1, 2, ("rad", "rad/s"), "rad/s2", (2,), "N.m", "rad", "rad/s",
         {"regressor": "state", "gamma": (1e4, 1e4, 1e4), "theta_max": 5.0, "sigma_max": 10.0})
 
+    def check_parameters(self) -> list[Inconsistency]:
+        """``_L1Controller.check_parameters`` and: ``a_m`` is in companion form."""
+        problems = super().check_parameters()
+        a = self.v("a_m")
+        if a[0, 0] != 0.0 or a[0, 1] != 1.0:
+            problems.append(Inconsistency(("a_m",), (
+                f"'a_m' must be in companion form [[0, 1], [a21, a22]] (x = [φ, φ̇], B = [0, 1]), "
+                f"got first row [{a[0, 0]:g}, {a[0, 1]:g}]")))
+        return problems
+
     def _design(self) -> dict:
         A = self.v("a_m").copy()
-        if A[0, 0] != 0.0 or A[0, 1] != 1.0:
-            raise ParameterError("l1_1dof: a_m must be in companion form [[0, 1], [a21, a22]] "
-                                 "(x = [φ, φ̇], B = [0, 1])")
         return {"A": A, "B": np.array([[0.0], [1.0]]), "C": np.array([[1.0, 0.0]]),
                 "Q": np.diag(self.v("q")), "K_m": np.zeros((1, 2)), "k": self.v("k").copy(),
                 "xsel": 0, "task": 0, "kp": np.zeros(1)}

@@ -45,11 +45,11 @@ import math
 import numpy as np
 from numba import carray, cfunc
 
-from ..errors import ConstraintViolation, ParameterError
+from ..errors import ConstraintViolation
 from ..math.integrators import make_rk4_into
 from ..math.jit import jit
 from ..math.projection import proj_1, proj_into, proj_scalar
-from .base import RK4_STEP, Component, Variable
+from .base import RK4_STEP, Component, Inconsistency, Variable
 from .kernel import (KERNEL_OPTIONS, KERNEL_SIGNATURE, STATUS_BAD_SUBSTEP, STATUS_BARRIER,
                      finite_status, substeps)
 
@@ -550,6 +550,35 @@ class _BlfController(Component):
         assert sl["r"].stop - sl["eta"].start == 3 * self.n
 
     # ---- parameters ---------------------------------------------------------------------
+    def check_parameters(self) -> list[Inconsistency]:
+        """``Component.check_parameters`` and: ``mu_bounds`` increasing, and the start inside
+        the barriers (Theorem 1) as far as it depends on parameters alone: ``|e_x(0)| <
+        delta_ex`` with ``e_x(0) = e_x0`` (angles wrapped) on every axis and, for the single
+        link (J = 1), ``|e_v(0)| < delta_ev`` with ``e_v(0) = dv0 + k_x e_x0``. With J(η) the
+        velocity error at the start depends on the measured η; initialisation checks it."""
+        problems = super().check_parameters()
+        lo, hi = self.v("mu_bounds")
+        if not lo < hi:
+            problems.append(Inconsistency(("mu_bounds",), f"'mu_bounds' must be increasing, got "
+                                          f"[{lo:g}, {hi:g}]"))
+        e_x = self.v("e_x0").copy()
+        if self.kinematics:
+            e_x[3:6] = (e_x[3:6] + math.pi) % (2.0 * math.pi) - math.pi
+        dex = self.v("delta_ex")
+        for i in np.flatnonzero(~(np.abs(e_x) < dex)):
+            problems.append(Inconsistency(("e_x0", "delta_ex"), (
+                f"the start is outside the barrier constraints: |e_x0[{i + 1}]| = "
+                f"{abs(e_x[i]):.6g} must be below delta_ex[{i + 1}] = {dex[i]:.6g}")))
+        if not self.kinematics:
+            e_v = self.v("dv0") + self.v("k_x") * e_x
+            dev = self.v("delta_ev")
+            for i in np.flatnonzero(~(np.abs(e_v) < dev)):
+                problems.append(Inconsistency(("dv0", "k_x", "e_x0", "delta_ev"), (
+                    f"the start is outside the barrier constraints: |e_v(0)[{i + 1}]| = "
+                    f"|dv0 + k_x e_x0| = {abs(e_v[i]):.6g} must be below delta_ev[{i + 1}] = "
+                    f"{dev[i]:.6g}")))
+        return problems
+
     def _params(self) -> np.ndarray:
         n, m = self.n, self.m
         v = self.v
@@ -558,9 +587,6 @@ class _BlfController(Component):
         mnom = v("M_nom").copy()
         mu_nom = mnom / wbar
         lo, hi = v("mu_bounds")
-        if not lo < hi:
-            raise ParameterError(f"{self.type_name}: mu_bounds must be increasing, got "
-                                 f"[{lo:g}, {hi:g}]")
         k_m = -(mnom * am + v("D_nom")) / wbar
         if self.options["task"] == "position":
             k_g = v("K_p") * mnom
@@ -589,7 +615,14 @@ class _BlfController(Component):
         return p
 
     def model_constants(self) -> dict[str, np.ndarray]:
-        """Derived constants (for tests and documentation): K_m, K_g, Λ, F, μ bounds."""
+        """Derived constants (for tests and documentation): K_m, K_g, Λ, F, μ bounds.
+
+        Raises
+        ------
+        ParameterError
+            If ``check_parameters`` finds a problem.
+        """
+        self.require_valid_parameters()
         p = self._params()
         n = self.n
         get = {name: p[P_ARR + k * n:P_ARR + (k + 1) * n].copy() for k, name in enumerate(_ARRAYS)}

@@ -12,7 +12,7 @@ import numpy as np
 from numba import carray, cfunc
 
 from ..math.jit import jit
-from .base import Component, Variable
+from .base import Component, Inconsistency, Variable
 from .kernel import KERNEL_OPTIONS, KERNEL_SIGNATURE, finite_status
 
 GENERALISED_FORCE_UNITS = ("N", "N", "N", "N.m", "N.m", "N.m")
@@ -118,11 +118,22 @@ class ReferenceGenerator(Component):
     kernel = staticmethod(reference_kernel)
     native_kernel = native_reference_kernel
 
-    def _prepare(self) -> np.ndarray:
+    def check_parameters(self) -> list[Inconsistency]:
+        """``Component.check_parameters`` and: the used table entries are in ascending time."""
+        problems = super().check_parameters()
         count = int(self.options["step_count"])
         times = self.v("step_times")[:count]
-        if np.any(np.diff(times) < 0):
-            raise ValueError("step_times must be ascending")
+        down = np.flatnonzero(np.diff(times) < 0)
+        if len(down):
+            j = int(down[0]) + 1
+            problems.append(Inconsistency(("step_times", "step_count"), (
+                f"'step_times' must be ascending over the step_count = {count} used entries, "
+                f"but step_times[{j + 1}] = {times[j]:g} comes after step_times[{j}] = "
+                f"{times[j - 1]:g}")))
+        return problems
+
+    def _prepare(self) -> np.ndarray:
+        count = int(self.options["step_count"])
         return np.array([self.channels, self.table, count, *(self.offset(name) for name in (
             "offset", "amplitude", "frequency", "phase", "step_times", "step_values", "r"))],
             dtype=float)

@@ -17,7 +17,8 @@ See docs/sweeps.md.
 """
 
 from .runner import RunStore, SweepReport, run_sweep
-from .spec import Plan, Run, Vary, apply_parameters, make_plan, parse_vary, plan, run_id
+from .spec import (Plan, Run, Vary, VaryError, apply_parameters, make_plan, parse_vary, plan,
+                   run_id)
 
-__all__ = ["Plan", "Run", "RunStore", "SweepReport", "Vary", "apply_parameters", "make_plan",
-           "parse_vary", "plan", "run_id", "run_sweep"]
+__all__ = ["Plan", "Run", "RunStore", "SweepReport", "Vary", "VaryError", "apply_parameters",
+           "make_plan", "parse_vary", "plan", "run_id", "run_sweep"]

@@ -23,7 +23,11 @@ import contextlib
 import datetime as _dt
 import json
 import os
+import shutil
+import signal
+import socket
 import sys
+import tempfile
 import time
 import uuid
 from dataclasses import dataclass, field
@@ -31,8 +35,9 @@ from pathlib import Path
 from typing import Any, Callable, Sequence
 
 from .. import __version__
-from ..cosim.master import deferred_signals
+from ..cosim.master import Interrupted, deferred_signals
 from ..errors import L1fmuError
+from ..notice import announce_if_slow
 from .spec import Plan, Run, Vary, make_plan
 
 ProgressCallback = Callable[[int, int, dict], None]
@@ -94,8 +99,10 @@ class RunStore:
         return latest, bad
 
     def append(self, record: dict) -> None:
+        """Append ``record`` as one line, on disk when this returns; a signal meanwhile is
+        taken once the line is complete (``deferred_signals``)."""
         line = json.dumps(record, separators=(",", ":")) + "\n"
-        with self.path.open("a") as fh:
+        with deferred_signals(), self.path.open("a") as fh:
             fh.write(line)
             fh.flush()
             os.fsync(fh.fileno())
@@ -109,35 +116,121 @@ def _task(plan: Plan, run: Run, engine: str, fmus: dict[str, str], fmu_dir: str 
             "sweep": token}
 
 
-def _connect(workers: int | None, scheduler: str | None, connect_timeout: float):
-    """A Dask client: on an existing scheduler (address or scheduler file) or a LocalCluster."""
+def _connect(workers: int | None, scheduler: str | None, connect_timeout: float,
+             worker_timeout: float):
+    """A Dask client on an existing scheduler (address or scheduler file) or on a new
+    LocalCluster: ``(client, cluster, scratch)``, the last two None for a scheduler;
+    ``scratch`` is the local cluster's folder, to be removed once the cluster is closed."""
+    import dask
     from distributed import Client, LocalCluster
 
     if scheduler is not None:
         if workers is not None:
             raise L1fmuError("give either workers (a local cluster) or a scheduler, not both")
-        try:
-            if Path(scheduler).is_file():
-                client = Client(scheduler_file=str(scheduler), timeout=connect_timeout)
-            else:
-                client = Client(scheduler, timeout=connect_timeout)
-        except (OSError, TimeoutError) as exc:
-            raise L1fmuError(f"cannot connect to the Dask scheduler at {scheduler}: "
-                             f"{exc}") from None
-        try:
-            client.wait_for_workers(1, timeout=connect_timeout)
-        except TimeoutError:
-            client.close()
-            raise L1fmuError(f"no Dask worker joined the scheduler at {scheduler} within "
-                             f"{connect_timeout:g} s (start one with `dask worker {scheduler}`)") \
-                from None
-        return client, None
+        return _scheduler_client(scheduler, connect_timeout, worker_timeout), None, None
     n = 2 if workers is None else workers
     if isinstance(n, bool) or not isinstance(n, int) or n < 1:
         raise L1fmuError(f"workers must be a positive integer, got {workers!r}")
-    cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
-                           dashboard_address=":0")
-    return Client(cluster), cluster
+    scratch = Path(tempfile.mkdtemp(prefix="l1fmu-dask-"))
+    try:
+        # the scheduler and every worker put their dask-scratch-space there, not in the
+        # temporary folder where it would stay behind
+        with _signals_blocked(), dask.config.set({"temporary-directory": str(scratch)}):
+            cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
+                                   dashboard_address=":0")
+    except BaseException:
+        shutil.rmtree(scratch, ignore_errors=True)
+        raise
+    try:
+        return Client(cluster), cluster, scratch
+    except BaseException:
+        cluster.close()
+        shutil.rmtree(scratch, ignore_errors=True)
+        raise
+
+
+def _scheduler_client(scheduler: str, connect_timeout: float, worker_timeout: float):
+    """A client of the scheduler at ``scheduler`` (an address or a scheduler file) once it has
+    a worker; saying what it waits for once that takes 2 s.
+
+    Raises
+    ------
+    l1fmu.errors.L1fmuError
+        Naming the address tried, when ``scheduler`` is neither a scheduler file nor an
+        address, the scheduler cannot be reached within ``connect_timeout`` s, or no worker
+        joins within ``worker_timeout`` s.
+    """
+    from distributed import Client
+    from distributed.comm.addressing import parse_address, parse_host_port
+
+    address = scheduler
+    if Path(scheduler).is_file():
+        try:
+            address = json.loads(Path(scheduler).read_text())["address"]
+        except (OSError, ValueError, KeyError, TypeError) as exc:
+            raise L1fmuError(f"--scheduler {scheduler}: not a Dask scheduler file (no 'address' "
+                             f"in it: {type(exc).__name__}: {exc})") from None
+        where = f"the Dask scheduler at {address} (from {scheduler})"
+    else:
+        where = f"the Dask scheduler at {address}"
+    try:
+        scheme, location = parse_address(str(address))
+        endpoint = parse_host_port(location) if scheme in ("tcp", "tls") else None
+    except (ValueError, TypeError) as exc:
+        raise L1fmuError(f"--scheduler {scheduler}: neither a scheduler file nor an address like "
+                         f"tcp://host:8786 ({exc})") from None
+    with announce_if_slow(f"connecting to {where}, for at most {connect_timeout:g} s ..."):
+        try:
+            client = Client(address, timeout=connect_timeout)
+        except Exception as exc:  # distributed raises OSError and others
+            reason = _unreachable(endpoint) if endpoint else f"{type(exc).__name__}: {exc}"
+            raise L1fmuError(f"cannot connect to {where} within {connect_timeout:g} s: {reason}; "
+                             "check that the scheduler runs and that the address is right") \
+                from None
+    with announce_if_slow(f"connected to {where}; waiting for a Dask worker to join, for at "
+                          f"most {worker_timeout:g} s ..."):
+        try:
+            client.wait_for_workers(1, timeout=worker_timeout)
+        except TimeoutError:
+            client.close()
+            raise L1fmuError(f"no Dask worker joined {where} within {worker_timeout:g} s "
+                             f"(start one with `dask worker {address}`)") from None
+    return client
+
+
+def _unreachable(endpoint: tuple[str, int], timeout: float = 2.0) -> str:
+    """Why a Dask client could not connect to ``(host, port)``, from one plain TCP connection
+    attempt (distributed's own error only says that it timed out)."""
+    try:
+        socket.create_connection(endpoint, timeout=timeout).close()
+    except OSError as exc:
+        return f"{type(exc).__name__}: {exc}" if str(exc) else type(exc).__name__
+    return "the port accepts connections, but no Dask scheduler answered"
+
+
+@contextlib.contextmanager
+def _signals_blocked():
+    """SIGINT and SIGTERM blocked in this thread while the block runs.
+
+    Threads and processes started meanwhile inherit the blocked mask: the worker processes of
+    a LocalCluster (spawned from its event-loop thread, also when a worker is restarted) then
+    never take a Ctrl-C or a SIGTERM sent to the whole process group. Only this process does,
+    and it stops the runs and closes the cluster; a worker still ends when its nanny closes it
+    (or kills it) and when this process dies (distributed's parent-alive pipe). A signal that
+    arrives meanwhile is delivered to this thread when the block ends.
+
+    multiprocessing's resource tracker is started first: starting it unblocks both signals in
+    the thread that starts it, which would otherwise be the cluster's event-loop thread.
+    """
+    from multiprocessing import resource_tracker
+
+    resource_tracker.ensure_running()
+    signals = {signal.SIGINT, signal.SIGTERM}
+    previous = signal.pthread_sigmask(signal.SIG_BLOCK, signals)
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, previous)
 
 
 def _preflight(client, fmus: dict[str, str]) -> None:
@@ -164,7 +257,8 @@ def run_sweep(scenario_path: str | Path, varies: Sequence[Vary | str], samples: 
               scheduler: str | None = None, timeout: float | None = None, engine: str = "fmi",
               fmu_dir: str | Path | None = None, progress: ProgressCallback | None = None,
               retry_failed: bool = True, reuse_instances: bool = True,
-              connect_timeout: float = 60.0, plots: bool = True) -> SweepReport:
+              connect_timeout: float = 5.0, worker_timeout: float = 60.0,
+              plots: bool = True) -> SweepReport:
     """Run a parameter sweep of a scenario on Dask distributed.
 
     Parameters
@@ -197,7 +291,9 @@ def run_sweep(scenario_path: str | Path, varies: Sequence[Vary | str], samples: 
     reuse_instances : bool
         Reuse FMU instances across the runs of a worker (fmi2Reset).
     connect_timeout : float
-        How long to wait for an existing scheduler and its first worker, s.
+        How long to try reaching an existing scheduler, s.
+    worker_timeout : float
+        How long to wait for the first worker of an existing scheduler, s.
     plots : bool
         Write the PNG plots (needs matplotlib).
 
@@ -232,9 +328,12 @@ def run_sweep(scenario_path: str | Path, varies: Sequence[Vary | str], samples: 
     try:
         if todo:
             ran = _execute(plan, todo, store, latest, engine, fmu_dir, timeout, workers,
-                           scheduler, progress, reuse_instances, connect_timeout)
-    except KeyboardInterrupt:
-        _finish(out, plan, store, 0, skipped, t_start, plots)  # what finished is kept
+                           scheduler, progress, reuse_instances, connect_timeout, worker_timeout)
+    except KeyboardInterrupt as exc:
+        report = _finish(out, plan, store, 0, skipped, t_start, plots)  # what finished is kept
+        if isinstance(exc, Interrupted):
+            done = sum(r is not None for r in report.records)
+            exc.note = f"after {done} of {len(plan.runs)} runs; their records are in {store.path}"
         raise
     return _finish(out, plan, store, ran, skipped, t_start, plots)
 
@@ -250,7 +349,7 @@ def _finish(out, plan, store, ran, skipped, t_start, plots) -> SweepReport:
 
 
 def _execute(plan, todo, store, latest, engine, fmu_dir, timeout, workers, scheduler, progress,
-             reuse, connect_timeout) -> int:
+             reuse, connect_timeout, worker_timeout) -> int:
     from distributed import as_completed
 
     fmus: dict[str, str] = {}
@@ -259,7 +358,7 @@ def _execute(plan, todo, store, latest, engine, fmu_dir, timeout, workers, sched
 
         types = [c["type"] for c in plan.data.get("components", {}).values() if "type" in c]
         fmus = {t: str(p.resolve()) for t, p in ensure_fmus(types, fmu_dir).items()}
-    client = cluster = None
+    client = cluster = scratch = None
     futures = []
     ran = 0
     token = uuid.uuid4().hex[:8]
@@ -267,7 +366,8 @@ def _execute(plan, todo, store, latest, engine, fmu_dir, timeout, workers, sched
         # a local cluster starts in full (a half-started one leaves worker processes behind);
         # a signal meanwhile stops the sweep right after, with the cluster closed below
         with deferred_signals() if scheduler is None else contextlib.nullcontext():
-            client, cluster = _connect(workers, scheduler, connect_timeout)
+            client, cluster, scratch = _connect(workers, scheduler, connect_timeout,
+                                                worker_timeout)
         from .plugin import SlavePoolPlugin
 
         _preflight(client, fmus)
@@ -315,6 +415,8 @@ def _execute(plan, todo, store, latest, engine, fmu_dir, timeout, workers, sched
                 client.close()
             if cluster is not None:
                 cluster.close()
+            if scratch is not None:
+                shutil.rmtree(scratch, ignore_errors=True)
     return ran
 
 

@@ -54,6 +54,20 @@ _WORD = re.compile(r"^[A-Za-z_][\w.\-]*$")
 _MAX_GRID = 100_000
 
 
+class VaryError(L1fmuError):
+    """A ``--vary`` option that cannot be parsed.
+
+    Attributes
+    ----------
+    problem : l1fmu.errors.Problem
+        Where (``--vary 'TEXT'``) and what is wrong.
+    """
+
+    def __init__(self, text: str, message: str):
+        self.problem = Problem(f"--vary {text!r}", message)
+        super().__init__(str(self.problem))
+
+
 @dataclass(frozen=True)
 class Vary:
     """One varied parameter.
@@ -132,46 +146,45 @@ def parse_vary(spec: str) -> Vary:
 
     Raises
     ------
-    L1fmuError
+    VaryError
         On bad syntax, with the offending part and what is expected.
     """
     text = spec.strip()
     name, eq, body = text.partition("=")
     name, body = name.strip(), body.strip()
-    where = f"--vary {text!r}"
     if not eq or not name or not body:
-        raise L1fmuError(f"{where}: expected NAME=SPEC, e.g. ctrl.gamma_theta=5e3,5e4 or "
-                         "rov.added_mass_scale=uniform(0.8,1.2)")
+        raise VaryError(text, "expected NAME=SPEC, e.g. ctrl.gamma_theta=5e3,5e4 or "
+                        "rov.added_mass_scale=uniform(0.8,1.2)")
     if not _NAME.match(name):
-        raise L1fmuError(f"{where}: '{name}' is not component.parameter (an element is "
-                         "component.parameter[i] or [i,j], e.g. ctrl.k_v[1])")
+        raise VaryError(text, f"'{name}' is not component.parameter (an element is "
+                        "component.parameter[i] or [i,j], e.g. ctrl.k_v[1])")
     call = _CALL.match(body)
     if call:
         func, inner = call.group(1), call.group(2)
         args = [a.strip() for a in inner.split(",")] if inner.strip() else []
         known = DISTRIBUTIONS + GRID_FUNCTIONS
         if func not in known:
-            raise L1fmuError(f"{where}: unknown function '{func}' (known: {', '.join(known)}, "
-                             "or a comma-separated grid)")
+            raise VaryError(text, f"unknown function '{func}' (known: {', '.join(known)}, "
+                            "or a comma-separated grid)")
         nums = [_number(a) for a in args]
         if any(n is None for n in nums):
             bad = [a for a, n in zip(args, nums) if n is None]
-            raise L1fmuError(f"{where}: {func}() takes numbers, got {', '.join(map(repr, bad))}")
+            raise VaryError(text, f"{func}() takes numbers, got {', '.join(map(repr, bad))}")
         if func in GRID_FUNCTIONS:
-            return Vary(name, "grid", _grid_function(where, func, nums), (), text)
+            return Vary(name, "grid", _grid_function(text, func, nums), (), text)
         if len(nums) != 2:
-            raise L1fmuError(f"{where}: {func}() takes 2 numbers, got {len(nums)}")
+            raise VaryError(text, f"{func}() takes 2 numbers, got {len(nums)}")
         a, b = (float(n) for n in nums)
         if func == "uniform" and not a < b:
-            raise L1fmuError(f"{where}: uniform(a,b) needs a < b")
+            raise VaryError(text, "uniform(a,b) needs a < b")
         if func == "loguniform" and not 0 < a < b:
-            raise L1fmuError(f"{where}: loguniform(a,b) needs 0 < a < b")
+            raise VaryError(text, "loguniform(a,b) needs 0 < a < b")
         if func == "normal" and not b > 0:
-            raise L1fmuError(f"{where}: normal(mu,sigma) needs sigma > 0")
+            raise VaryError(text, "normal(mu,sigma) needs sigma > 0")
         return Vary(name, func, (), (a, b), text)
     if "(" in body or ")" in body:
-        raise L1fmuError(f"{where}: '{body}' is neither a grid nor FUNCTION(args) "
-                         f"(known: {', '.join(DISTRIBUTIONS + GRID_FUNCTIONS)})")
+        raise VaryError(text, f"'{body}' is neither a grid nor FUNCTION(args) "
+                        f"(known: {', '.join(DISTRIBUTIONS + GRID_FUNCTIONS)})")
     items = [item.strip() for item in body.split(",")]
     values: list[Any] = []
     for item in items:
@@ -183,9 +196,9 @@ def parse_vary(spec: str) -> Vary:
         elif _WORD.match(item):
             values.append(item)
         else:
-            raise L1fmuError(f"{where}: grid value {item!r} is not a number, true/false or a word")
+            raise VaryError(text, f"grid value {item!r} is not a number, true/false or a word")
     if len(set(map(repr, values))) != len(values):
-        raise L1fmuError(f"{where}: a grid value is repeated")
+        raise VaryError(text, "a grid value is repeated")
     return Vary(name, "grid", tuple(values), (), text)
 
 
@@ -202,12 +215,12 @@ def _number(text: str) -> float | int | None:
     return value
 
 
-def _grid_function(where: str, func: str, nums: list) -> tuple:
+def _grid_function(text: str, func: str, nums: list) -> tuple:
     if len(nums) != 3 or not float(nums[2]).is_integer() or nums[2] < 1:
-        raise L1fmuError(f"{where}: {func}(a,b,n) takes two numbers and a count n >= 1")
+        raise VaryError(text, f"{func}(a,b,n) takes two numbers and a count n >= 1")
     a, b, n = float(nums[0]), float(nums[1]), int(nums[2])
     if func == "geomspace" and not (a > 0 and b > 0):
-        raise L1fmuError(f"{where}: geomspace(a,b,n) needs a > 0 and b > 0")
+        raise VaryError(text, "geomspace(a,b,n) needs a > 0 and b > 0")
     values = np.linspace(a, b, n) if func == "linspace" else np.geomspace(a, b, n)
     return tuple(float(v) for v in values)
 
@@ -234,9 +247,9 @@ def _normalise(value: Any, vtype: str) -> Any:
 
 
 def _check(scenario, varies: Sequence[Vary], data: dict, text: str, source: str,
-           base_dir: Path) -> list[Vary]:
-    """Check every varied name (and every grid value) against the scenario; all problems at
-    once. Returns the variations with grid values in the parameters' types."""
+           base_dir: Path) -> tuple[list[Vary], list[Problem]]:
+    """Check every varied name (and every grid value) against the scenario. Returns the
+    variations that passed, with grid values in the parameters' types, and every problem."""
     from ..cosim.scenario import parse_scenario
 
     problems: list[Problem] = []
@@ -300,9 +313,7 @@ def _check(scenario, varies: Sequence[Vary], data: dict, text: str, source: str,
                 bad = True
         if not bad:
             out.append(Vary(v.name, "grid", tuple(values), (), v.text))
-    if problems:
-        raise ScenarioError(source, problems)
-    return out
+    return out, problems
 
 
 def _base(name: str) -> str:
@@ -356,24 +367,37 @@ def make_plan(scenario: str | Path, varies: Sequence[Vary | str], samples: int |
     from ..cosim.scenario import load_scenario
 
     path = Path(scenario)
-    parsed = [v if isinstance(v, Vary) else parse_vary(v) for v in varies]
+    problems: list[Problem] = []
+    parsed: list[Vary] = []
+    for v in varies:
+        try:
+            parsed.append(v if isinstance(v, Vary) else parse_vary(v))
+        except VaryError as exc:
+            problems.append(exc.problem)
     names = [v.name for v in parsed]
     dupes = sorted({n for n in names if names.count(n) > 1})
     if dupes:
-        raise L1fmuError(f"--vary: {', '.join(dupes)} given more than once")
-    base = load_scenario(path)
+        problems.append(Problem("--vary", f"{', '.join(dupes)} given more than once"))
+    rand = [v for v in parsed if v.random]
+    if rand and samples is None:
+        problems.append(Problem("--samples", f"random variation(s) "
+                                f"{', '.join(v.name for v in rand)} need a number of samples "
+                                "(--samples N)"))
+    if samples is not None and (isinstance(samples, bool) or not isinstance(samples, int)
+                                or samples < 1):
+        problems.append(Problem("--samples", f"must be a positive integer, got {samples!r}"))
+    try:
+        base = load_scenario(path)
+    except ScenarioError as exc:
+        raise ScenarioError(exc.source, exc.problems + problems) from None
     text = path.read_text()
     data = tomllib.loads(text)
     base_dir = path.parent.resolve()
-    checked = _check(base, parsed, data, text, str(path), base_dir)
+    checked, found = _check(base, [v for v in parsed if v.name not in dupes], data, text,
+                            str(path), base_dir)
+    if problems or found:
+        raise ScenarioError(str(path), problems + found)
     grid = [v for v in checked if not v.random]
-    rand = [v for v in checked if v.random]
-    if rand and samples is None:
-        raise L1fmuError(f"random variation(s) {', '.join(v.name for v in rand)} need a number "
-                         "of samples (--samples N)")
-    if samples is not None and (isinstance(samples, bool) or not isinstance(samples, int)
-                                or samples < 1):
-        raise L1fmuError(f"--samples must be a positive integer, got {samples!r}")
     n_grid = math.prod(len(v.values) for v in grid)
     n_samples = samples if rand else 1
     if n_grid * n_samples > _MAX_GRID:
@@ -408,8 +432,10 @@ def plan(scenario: str | Path, varies: Sequence[Vary | str], samples: int | None
     Raises
     ------
     l1fmu.errors.ScenarioError
-        Listing every unknown component or parameter, wrong type and invalid grid value.
+        Listing every problem of the scenario and of the variations at once: bad
+        ``NAME=SPEC`` syntax, unknown components or parameters, wrong types, invalid grid
+        values, a missing or invalid ``samples``.
     l1fmu.errors.L1fmuError
-        For bad ``NAME=SPEC`` syntax or a missing ``samples``.
+        When the sweep has too many runs.
     """
     return make_plan(scenario, varies, samples, seed).runs
