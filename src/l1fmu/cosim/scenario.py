@@ -321,19 +321,10 @@ class _Validator:
             except KeyError as exc:
                 self.problem(path + ("type",), exc.args[0])
                 return None
-            instance, refused = cls(), False
-            for pname, value in params.items():
-                try:
-                    instance.set_parameter(pname, value)
-                except L1fmuError as exc:
-                    self.problem(path + ("parameters", pname), str(exc))
-                    refused = True
-            if not refused:
-                try:
-                    cls(**params)   # what construction checks beyond each value on its own
-                except L1fmuError as exc:
-                    for part in str(exc).split(": ", 1)[-1].split("; "):
-                        self.problem(path + ("parameters",), part)
+            # each refused value and each inconsistency, at the key of the parameter at fault
+            for pname, message in cls().parameter_problems(params):
+                self.problem(path + (("parameters", pname) if pname in params else ("parameters",)),
+                             message)
             ports, groups = _class_ports(cls)
             return str(spec["type"]), None, dict(ports), {k: list(v) for k, v in groups.items()}
         fmu = (self.base_dir / str(spec["fmu"])).resolve()

@@ -23,18 +23,16 @@ import contextlib
 import datetime as _dt
 import json
 import os
-import shutil
 import signal
 import socket
 import sys
-import tempfile
 import time
 import uuid
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable, Sequence
 
-from .. import __version__
+from .. import __version__, tempdirs
 from ..cosim.master import Interrupted, deferred_signals
 from ..errors import L1fmuError
 from ..notice import announce_if_slow
@@ -131,7 +129,7 @@ def _connect(workers: int | None, scheduler: str | None, connect_timeout: float,
     n = 2 if workers is None else workers
     if isinstance(n, bool) or not isinstance(n, int) or n < 1:
         raise L1fmuError(f"workers must be a positive integer, got {workers!r}")
-    scratch = Path(tempfile.mkdtemp(prefix="l1fmu-dask-"))
+    scratch = tempdirs.make("dask")
     try:
         # the scheduler and every worker put their dask-scratch-space there, not in the
         # temporary folder where it would stay behind
@@ -139,13 +137,13 @@ def _connect(workers: int | None, scheduler: str | None, connect_timeout: float,
             cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
                                    dashboard_address=":0")
     except BaseException:
-        shutil.rmtree(scratch, ignore_errors=True)
+        tempdirs.remove(scratch)
         raise
     try:
         return Client(cluster), cluster, scratch
     except BaseException:
         cluster.close()
-        shutil.rmtree(scratch, ignore_errors=True)
+        tempdirs.remove(scratch)
         raise
 
 
@@ -416,7 +414,7 @@ def _execute(plan, todo, store, latest, engine, fmu_dir, timeout, workers, sched
             if cluster is not None:
                 cluster.close()
             if scratch is not None:
-                shutil.rmtree(scratch, ignore_errors=True)
+                tempdirs.remove(scratch)
     return ran
 
 
