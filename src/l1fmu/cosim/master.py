@@ -385,11 +385,12 @@ class Master:
         Raises
         ------
         SimulationFailed
-            When a slave fails, or on a ``KeyboardInterrupt`` raised inside a slave call (the
-            default SIGINT handler); it carries the results recorded until then.
+            When a slave fails; it carries the results recorded until then.
         Interrupted
             On SIGINT or SIGTERM noted by ``handle_signal``: the run stops at the next step
-            boundary (or after the last step); it carries the results recorded until then.
+            boundary (or after the last step). Also on a ``KeyboardInterrupt`` raised inside a
+            call (Python's default SIGINT handler): then at once, with the results of the
+            steps completed before it. Either way it carries the results recorded until then.
         """
         with deferred_signals():
             return self._run(progress, on_rows)
@@ -477,10 +478,9 @@ class Master:
             if exc.result is None:  # noted during the initialisation: stop at the start time
                 exc.result, exc.t = results(), float(full_times[done - 1]) if done else None
             raise
-        except KeyboardInterrupt as exc:
+        except KeyboardInterrupt as exc:  # Python's default SIGINT handler, inside a call
             t_stop = float(full_times[done - 1]) if done else self.start
-            raise SimulationFailed(SlaveError("(master)", "run", t_stop, "interrupted",
-                                              "  stopped by the user (Ctrl-C)"), results()) from exc
+            raise Interrupted(_signal.SIGINT, results(), t_stop) from exc
         finally:
             self.close()
             self.timing.total = _time.perf_counter() - wall0
