@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import signal
+
 import numpy as np
 import pytest
 
@@ -9,7 +11,7 @@ from l1fmu.cosim.master import Connection, Event, Master, Recording, dependency_
 from l1fmu.cosim.scenario import build_master, parse_scenario
 from l1fmu.cosim.slave import Port, Slave
 from l1fmu.errors import SlaveError
-from l1fmu.cosim.master import SimulationFailed
+from l1fmu.cosim.master import Interrupted, SimulationFailed
 
 
 class Mock(Slave):
@@ -208,8 +210,9 @@ def test_ctrl_c_keeps_the_results_and_closes_every_slave():
 
     plant = Interrupting("plant", "integrator", x0=1.0)
     rec = Recording({0: np.array([1])}, ["plant.y"])
-    with pytest.raises(SimulationFailed) as info:
+    with pytest.raises(Interrupted) as info:  # Python's default handler: an interrupt by SIGINT
         Master([plant], [], 0.0, 1.0, 0.1, recording=rec).run()
-    assert info.value.error.status == "interrupted"
+    assert (info.value.signum, info.value.exit_code) == (signal.SIGINT, 130)
+    assert info.value.t == pytest.approx(0.3)
     assert info.value.result.time[-1] == pytest.approx(0.3) and len(info.value.result.time) == 4
     assert plant.closed == 1

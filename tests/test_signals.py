@@ -481,30 +481,6 @@ def test_signal_inside_a_step_stops_the_master_at_the_next_step_boundary(handler
     assert SIGNALS.pending is None
 
 
-class Raising(Counter):
-    """Raises KeyboardInterrupt inside its 8th step, as Python's default SIGINT handler does."""
-
-    def do_step(self, t, h):
-        if self.steps == 7:
-            raise KeyboardInterrupt
-        self.steps += 1
-
-
-def test_keyboard_interrupt_inside_a_call_is_an_interrupt_with_the_completed_steps():
-    """Without l1fmu's handler (a script calling the API), Ctrl-C raises KeyboardInterrupt
-    inside a slave call: the master reports an interrupt by SIGINT (exit code 130), not a
-    failure of a component, and keeps the 7 completed steps."""
-    slave = Raising("a")
-    master = Master([slave], [], 0.0, 1.0, 0.01,
-                    recording=Recording({0: np.array([0])}, ["a.y"]))
-    with pytest.raises(Interrupted) as info:
-        master.run()
-    exc = info.value
-    assert (exc.signum, exc.exit_code) == (signal.SIGINT, 130)
-    assert exc.t == pytest.approx(0.07, abs=1e-12) and slave.closed == 1
-    assert np.array_equal(exc.result.data[:, 0], np.arange(8))  # t = 0 and 7 steps
-
-
 def test_signal_while_closing_closes_every_slave_then_interrupts(handlers):
     first, second = Counter("a", signal_on_close=True), Counter("b")
     rec = Recording({0: np.array([0])}, ["a.y"])
