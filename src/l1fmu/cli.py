@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import os
 import signal
 import sys
 import threading
@@ -278,6 +279,13 @@ def _load_extension_modules() -> None:
     import scipy.linalg  # noqa: F401
 
 
+def _silence_stdout() -> None:
+    """Point stdout at /dev/null, so that flushing it at exit raises no second BrokenPipeError."""
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    os.dup2(devnull, sys.stdout.fileno())
+    os.close(devnull)
+
+
 def main(argv: list[str] | None = None) -> int:
     """Entry point of the ``l1fmu`` console script; returns the exit code.
 
@@ -309,6 +317,9 @@ def main(argv: list[str] | None = None) -> int:
         except L1fmuError as exc:
             print(f"error: {exc}", file=sys.stderr)
             code = 2
+        except BrokenPipeError:  # the reader of our output has gone (`l1fmu components | head`)
+            _silence_stdout()
+            code = 128 + signal.SIGPIPE  # what the shell reports for a program SIGPIPE ended
         if interrupted is None and SIGNALS.received is not None:
             # noted, but the command ended otherwise (e.g. the signal cut a compiler short)
             interrupted = Interrupted(SIGNALS.received)
