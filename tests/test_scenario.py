@@ -4,9 +4,12 @@ from __future__ import annotations
 
 import subprocess
 import sys
+import tomllib
 from pathlib import Path
 
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -240,3 +243,11 @@ def test_the_cli_reports_bad_input_without_a_traceback(tmp_path):
     assert "connections[2] (line 4): component 'rov' has no variable 'etaa'" in proc.stderr
     assert "Traceback" not in proc.stderr
     assert not (tmp_path / "out" / "results.csv").exists()
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.text())
+def test_to_toml_writes_any_string_so_that_toml_reads_it_back(text):
+    """Titles with newlines (a multi-line description), quotes, backslashes and control
+    characters were written as invalid TOML."""
+    assert tomllib.loads(to_toml({"title": text, "description": text}))["title"] == text

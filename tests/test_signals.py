@@ -62,7 +62,6 @@ NO_RESULTS = re.compile(r"^interrupted by (SIGINT|SIGTERM) before the first comm
 # ---- fixtures -------------------------------------------------------------------------------
 def _scenario(stop: float) -> dict:
     data = tomllib.loads((ROOT / "scenarios" / "rov_xy_sequence_blf.toml").read_text())
-    data.pop("description")  # multi-line; to_toml writes single-line strings
     data["experiment"]["stop"] = stop
     data["metrics"] = data["metrics"][:1]  # one metric: small full-rate buffers for 1000 s
     return data

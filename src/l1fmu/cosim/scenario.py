@@ -41,6 +41,7 @@ A scenario is a TOML file (or the same structure as a dict)::
 from __future__ import annotations
 
 import functools
+import json
 import math
 import re
 import sys
@@ -627,8 +628,8 @@ def _toml_value(value: Any) -> str:
         return str(int(value))
     if isinstance(value, (float, np.floating)):
         return repr(float(value))
-    if isinstance(value, str):
-        return '"' + value.replace("\\", "\\\\").replace('"', '\\"') + '"'
+    if isinstance(value, str):  # JSON's escapes are TOML's; DEL must be escaped in TOML too
+        return json.dumps(value, ensure_ascii=False).replace("\x7f", "\\u007f")
     if isinstance(value, (list, tuple, np.ndarray)):
         return "[" + ", ".join(_toml_value(v) for v in value) + "]"
     raise TypeError(f"cannot write {value!r} as TOML")
