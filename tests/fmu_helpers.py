@@ -4,6 +4,7 @@ capturing its log lines."""
 from __future__ import annotations
 
 import ctypes
+import os
 import shutil
 import subprocess
 import zipfile
@@ -122,6 +123,16 @@ def log_capture():
     return callbacks, lines
 
 
+def native_env(**extra: str) -> dict[str, str]:
+    """What a native host gets: PATH=/usr/bin:/bin, no LD_PRELOAD, no PYTHONPATH, no virtual
+    environment; XDG_CACHE_HOME if this process has one (where the FMUs' code and its compiled
+    kernels are cached), and ``extra``."""
+    env = {"PATH": "/usr/bin:/bin", **extra}
+    if os.environ.get("XDG_CACHE_HOME"):
+        env.setdefault("XDG_CACHE_HOME", os.environ["XDG_CACHE_HOME"])
+    return env
+
+
 def run_native(host: Path, fmu: Path, tmp: Path, steps: int, sets: dict[int, float],
                 outputs: list[int]) -> np.ndarray:
     folder = tmp / fmu.stem
@@ -132,8 +143,7 @@ def run_native(host: Path, fmu: Path, tmp: Path, steps: int, sets: dict[int, flo
     for vr, value in sets.items():
         args += [str(vr), repr(float(value))]
     args += ["--", *map(str, outputs)]
-    env = {"PATH": "/usr/bin:/bin"}
-    assert "LD_PRELOAD" not in env and "PYTHONPATH" not in env
+    env = native_env()
     proc = subprocess.run(args, capture_output=True, text=True, env=env, timeout=120)
     assert proc.returncode == 0, proc.stderr
     return np.array([float(line) for line in proc.stdout.split()])

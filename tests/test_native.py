@@ -26,13 +26,12 @@ from l1fmu import components
 from l1fmu.components.kernel import KERNEL_SIGNATURE, MESSAGES, STATUS_NONFINITE
 from l1fmu.fmi.native import DATA_PLANE_VARIABLE
 
-from fmu_helpers import (H, SOURCE_PARAMETERS, close_fmu, log_capture, open_fmu,
+from fmu_helpers import (H, SOURCE_PARAMETERS, close_fmu, log_capture, native_env, open_fmu,
                          output_vrs, run_fmu, run_in_process)
 
 ROOT = Path(__file__).resolve().parents[1]
 FIXTURES = Path(__file__).parent / "fixtures"
-NATIVE_ENV = {"PATH": "/usr/bin:/bin"}
-"""What a native host gets: no LD_PRELOAD, no PYTHONPATH, no virtual environment."""
+NATIVE_ENV = native_env()
 
 
 def _vr(name: str, element: str) -> int:
@@ -171,6 +170,17 @@ def test_a_native_host_gets_error_for_nan_inputs_and_bad_steps(native_host, fmu_
     assert "input tau[1] is not finite" in proc.stderr
 
 
+def test_the_layer_does_not_link_libpython(fmu_file, tmp_path):
+    """It finds the interpreter at run time (a libpython of the exporting environment linked in
+    would tie the FMU to it, and load a second Python into a host of another build)."""
+    layer = tmp_path / "layer.so"
+    with zipfile.ZipFile(fmu_file("rov")) as zf:
+        layer.write_bytes(zf.read("binaries/linux64/l1fmu_rov.so"))
+    dynamic = subprocess.run(["readelf", "-d", str(layer)], capture_output=True, text=True,
+                             check=True).stdout
+    assert "(NEEDED)" in dynamic and "libpython" not in dynamic
+
+
 def test_two_threads_of_a_native_host_step_two_instances_correctly(native_host, fmu_file,
                                                                     tmp_path):
     folder, mid, guid = _extract(fmu_file("rov"), tmp_path)
@@ -180,6 +190,7 @@ def test_two_threads_of_a_native_host_step_two_instances_correctly(native_host, 
     one = _host(native_host, "--threads=1", *args)
     two = _host(native_host, "--threads=2", *args)
     assert one.returncode == 0 and two.returncode == 0, one.stderr + two.stderr
+    assert "instantiate_s " in one.stderr and "instantiate_s " in two.stderr
     single = np.array(one.stdout.split(), dtype=float)
     both = np.array(two.stdout.split(), dtype=float).reshape(2, -1)
     np.testing.assert_array_equal(both[0], single)

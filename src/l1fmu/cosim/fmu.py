@@ -312,41 +312,46 @@ class FmuSlave(Slave):
                     self._unzipped = None
 
 
+def stale_fmus(component_types: list[str], folder: Path) -> dict[str, str]:
+    """The FMUs of ``component_types`` in ``folder`` that ``l1fmu export`` would build
+    differently now, each with the reason: missing, unreadable, or stale, where the build digest
+    recorded in the FMU (``resources/l1fmu_build.json``) differs from today's
+    (``l1fmu.fmi.export.build_digest``: its carried code, native layer, loader, pythonfmu's
+    version or Python's minor version changed)."""
+    from ..fmi.export import build_digest, fmu_path, read_build_info
+
+    digest = build_digest()
+    todo = {}
+    for ctype in dict.fromkeys(component_types):
+        path = fmu_path(ctype, folder)
+        if not path.is_file():
+            todo[ctype] = "missing"
+            continue
+        info = read_build_info(path)
+        if info is None:
+            todo[ctype] = "stale: exported by an earlier l1fmu (no build record)"
+        elif info.get("build") != digest:
+            todo[ctype] = ("stale: its code or native layer differs from what `l1fmu export` "
+                           "builds now")
+    return todo
+
+
 def ensure_fmus(component_types: list[str], fmu_dir: Path | None) -> dict[str, Path]:
     """FMUs of l1fmu component types in ``fmu_dir`` (default ``fmus``), exporting those missing
-    or stale first, in one export.
+    or stale (``stale_fmus``) first, in one export.
 
-    Stale means the FMU's GUID differs from the interface the installed l1fmu describes (the
-    FMU imports the installed l1fmu, so only an interface change makes it outdated). One
-    process at a time exports into a folder (``l1fmu.fmi.export.folder_lock``): a process that
-    finds another one exporting waits, then exports only what is still missing.
+    One process at a time exports into a folder (``l1fmu.fmi.export.folder_lock``): a process
+    that finds another one exporting waits, then exports only what is still missing or stale.
     """
-    from .. import components
-    from ..fmi.export import export, fmu_path, folder_lock, model_identifier
+    from ..fmi.export import DEFAULT_FOLDER, export, fmu_path, folder_lock
     from ..paths import output_folder
-    from ..fmi.model_description import interface_guid
 
-    folder = Path(fmu_dir) if fmu_dir is not None else Path("fmus")
+    folder = Path(fmu_dir) if fmu_dir is not None else DEFAULT_FOLDER
     paths = {t: fmu_path(t, folder) for t in dict.fromkeys(component_types)}
-
-    def outdated() -> dict[str, str]:
-        todo = {}
-        for ctype, path in paths.items():
-            expected = interface_guid(model_identifier(ctype), components.get(ctype))
-            if not path.is_file():
-                todo[ctype] = "missing"
-                continue
-            try:
-                if read_model_description(str(path), validate=False).guid != expected:
-                    todo[ctype] = "stale: its interface differs from the installed l1fmu"
-            except Exception:
-                todo[ctype] = "unreadable"
-        return todo
-
-    if outdated():
+    if stale_fmus(list(paths), folder):
         output_folder(folder, "the FMU folder (--fmu-dir)")
         with folder_lock(folder):  # another process may be exporting them: wait, look again
-            todo = outdated()
+            todo = stale_fmus(list(paths), folder)
             for ctype, reason in todo.items():
                 print(f"exporting {paths[ctype]} ({reason})", file=sys.stderr)
             if todo:

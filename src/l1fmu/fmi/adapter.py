@@ -1,7 +1,8 @@
 """The one generic adapter from an l1fmu component to pythonfmu's ``Fmi2Slave``.
 
-Every FMU that ``l1fmu export`` builds contains a two-line module that subclasses
-``ComponentSlave`` and names its component type; everything else is here. The FMU's binary is
+Every FMU that ``l1fmu export`` builds carries this module in its own copy of l1fmu's code
+and an entry module that subclasses ``ComponentSlave`` and names its component type;
+everything else is here. The FMU's binary is
 l1fmu's native layer (``native/layer.c``), which forwards the control plane to pythonfmu and so
 to this class, and serves the data plane (fmi2SetReal of inputs, fmi2GetReal, fmi2DoStep)
 itself through the ``Plane`` this class registers: the component's buffers and its compiled
@@ -65,14 +66,12 @@ def hold_namespace(namespace: dict) -> None:
 class ComponentSlave(Fmi2Slave):
     """An FMI 2.0 co-simulation slave around one l1fmu component.
 
-    Subclasses set ``component_type`` (a registered component name) and ``built_guid`` (the
-    GUID written into the FMU at export). An FMU whose installed l1fmu describes a different
-    interface than the one it was built for refuses to instantiate, with a message saying to
-    re-export.
+    Subclasses set ``component_type`` (a registered component name) and ``boot_notes``
+    (warnings of the FMU's loader, logged at instantiation).
     """
 
     component_type: ClassVar[str] = ""
-    built_guid: ClassVar[str] = ""
+    boot_notes: ClassVar[tuple[str, ...]] = ()
     log_categories = LOG_CATEGORIES
 
     def __init__(self, **kwargs):
@@ -82,9 +81,6 @@ class ComponentSlave(Fmi2Slave):
         loading = time.monotonic() - started
         self.modelName = type(self).__name__
         self.guid = interface_guid(self.modelName, cls)
-        if self.built_guid and self.built_guid != self.guid:
-            raise RuntimeError(f"{self.modelName} was exported for interface {self.built_guid} but "
-                               f"the installed l1fmu gives {self.guid}: run `l1fmu export` again")
         self.component = cls()
         scalars = cls.scalar_variables()
         self._offsets = np.array([s.offset for s in scalars], dtype=np.intp)
@@ -114,6 +110,8 @@ class ComponentSlave(Fmi2Slave):
         self._t0 = 0.0
         self._stop = math.inf
         self._failure: str | None = None
+        for note in self.boot_notes:
+            self._warn(note)
         if self.resources and not self._plane.linked:
             self._warn("the FMU's native layer was not found beside its resources: every call "
                        "runs through pythonfmu (slower, and failures return fmi2Discard)")

@@ -1,34 +1,45 @@
-"""``l1fmu export``: build every component into a standalone FMI 2.0 co-simulation FMU.
+"""``l1fmu export``: build every component into a self-contained FMI 2.0 co-simulation FMU.
 
-Each FMU is built by pythonfmu's ``FmuBuilder`` from a generated two-line module (a subclass of
-``ComponentSlave`` named after the model identifier ``l1fmu_<type>``, so module, class and
-identifier are unique per FMU and any set of them loads in one process), then post-processed:
+Each FMU carries the l1fmu code it runs: the modules the adapter and the components import
+(``carried_files``), as a package named by their digest, ``l1fmu_code_<digest>``, in
+``resources/``, with the loader ``resources/l1fmu_boot.py`` (``boot``) and the build record
+``resources/l1fmu_build.json``. It never imports an l1fmu installed elsewhere: from its host it
+needs only CPython of the export's minor version with numpy, scipy and numba
+(``RUNTIME_REQUIREMENTS``; pythonfmu's Python side is in the FMU too).
+
+An FMU is built by pythonfmu's ``FmuBuilder`` from a generated entry module ``l1fmu_<type>``
+(module, class and identifier unique per FMU, so any set of them loads in one process), then
+post-processed:
 
 * ``modelDescription.xml`` is replaced by l1fmu's own (units, output dependencies,
   InitialUnknowns, DefaultExperiment, a GUID derived from the interface);
 * the binary ``binaries/linux64/<id>.so`` is l1fmu's native layer (``native/layer.c``,
-  compiled once per export against this environment's libpython); pythonfmu's library goes
-  beside it as ``l1fmu_pythonfmu.so``, and pythonfmu's other platforms (win64) are left out,
-  since the FMU's Python side runs only where it was exported;
-* every compiled kernel is compiled and cached before the FMUs are written, so that the
+  compiled once per export); pythonfmu's library goes beside it as ``l1fmu_pythonfmu.so``, and
+  pythonfmu's other platforms (win64) are left out;
+* the carried package is copied into the FMU code cache and imported from there, and every
+  kernel is compiled into numba's cache beside it before the FMUs are written, so that the
   first instantiation does not compile;
 * ``documentation/`` gets an index and ``externalDependencies.txt``;
 * the archive is written deterministically (sorted entries, fixed timestamps), so the same
   source and environment give the same FMU file.
 
-The FMU imports the installed ``l1fmu`` package, numpy and numba of the environment that
-exported it; it refuses to instantiate when that l1fmu describes another interface.
+``build_digest`` covers what an FMU runs (the carried code, the loader, the layer's source,
+this module, pythonfmu's version, Python's minor version); an FMU whose recorded digest differs
+from today's is stale (``l1fmu.cosim.fmu.stale_fmus``). Exporting into
+the default folder ``fmus`` also writes its ``README.md`` (``readme_text``).
 """
 
 from __future__ import annotations
 
+import ast
 import contextlib
 import fcntl
+import hashlib
 import html
 import importlib.metadata
+import json
 import os
 import sys
-import sysconfig
 import zipfile
 from dataclasses import dataclass
 from pathlib import Path
@@ -37,12 +48,23 @@ from .. import __version__, components, tempdirs
 from ..errors import L1fmuError
 from ..notice import announce_if_slow
 from ..paths import temporary_sibling
+from . import boot
 from .model_description import interface_guid, model_description_xml
+from .native import SOURCE as LAYER_SOURCE
 from .native import WRAPPED_LIBRARY, BuildError, build_layer
 
 PREFIX = "l1fmu_"
+CODE_PREFIX = "l1fmu_code_"
+BOOT_FILE = "l1fmu_boot.py"
+DEFAULT_FOLDER = Path("fmus")
+"""Where ``l1fmu export`` and ``l1fmu run`` put FMUs by default (relative to the working
+folder); an export into it also writes its README.md."""
+RUNTIME_REQUIREMENTS = {"numpy": "1.26", "scipy": "1.11", "numba": "0.59"}
+"""What the carried code imports besides the standard library and pythonfmu (which the FMU
+carries), with the minimum versions of pyproject.toml."""
+_PACKAGE = Path(__file__).resolve().parents[1]
+_CARRIED_ROOTS = ("fmi/adapter.py", "components/__init__.py")
 _ZIP_DATE = (1980, 1, 1, 0, 0, 0)
-_DEPENDENCIES = ("numpy", "scipy", "numba", "pythonfmu")
 
 
 @dataclass(frozen=True)
@@ -101,7 +123,104 @@ def folder_lock(out: Path):
         os.close(fd)
 
 
-def export(names: list[str] | None = None, out: Path = Path("fmus")) -> list[ExportedFmu]:
+def _imports(rel: str, source: bytes) -> tuple[set[str], set[str]]:
+    """Modules of the package that the module ``rel`` imports relatively (as relative paths of
+    their files, where they exist), and the top-level names it imports absolutely."""
+    package = rel.split("/")[:-1]
+    relative, absolute = set(), set()
+    for node in ast.walk(ast.parse(source)):
+        if isinstance(node, ast.Import):
+            absolute.update(alias.name.split(".")[0] for alias in node.names)
+        elif isinstance(node, ast.ImportFrom) and node.level == 0:
+            absolute.add(node.module.split(".")[0])
+        elif isinstance(node, ast.ImportFrom):
+            base = [part for part in package[:len(package) - node.level + 1]
+                    + (node.module or "").split(".") if part]
+            for target in (base, *(base + [alias.name] for alias in node.names)):
+                if target:
+                    relative.update(("/".join(target) + ".py", "/".join(target + ["__init__.py"])))
+    return relative, absolute
+
+
+def carried_files(root: Path = _PACKAGE) -> dict[str, bytes]:
+    """The files of the l1fmu package (at ``root``) that an FMU runs: the adapter, every
+    component module and what they import, with their packages' ``__init__.py``.
+
+    Raises
+    ------
+    L1fmuError
+        If one of them imports ``l1fmu`` absolutely (the carried copy would then run the
+        installed package) or a third-party package outside ``RUNTIME_REQUIREMENTS``.
+    """
+    todo = list(_CARRIED_ROOTS) + sorted(p.relative_to(root).as_posix()
+                                         for p in (root / "components").glob("*.py"))
+    files: dict[str, bytes] = {}
+    while todo:
+        rel = todo.pop()
+        if rel in files or not (root / rel).is_file():
+            continue
+        files[rel] = (root / rel).read_bytes()
+        parts = rel.split("/")[:-1]
+        todo += ["/".join(parts[:k] + ["__init__.py"]) for k in range(len(parts) + 1)]
+        relative, absolute = _imports(rel, files[rel])
+        todo += sorted(relative)
+        foreign = absolute - set(sys.stdlib_module_names) - set(RUNTIME_REQUIREMENTS) - {
+            "__future__", "pythonfmu"}
+        if foreign:
+            raise L1fmuError(f"the FMUs cannot carry l1fmu/{rel}: it imports "
+                             f"{', '.join(sorted(foreign))} (import l1fmu's own modules "
+                             "relatively; other packages must be in RUNTIME_REQUIREMENTS)")
+    return dict(sorted(files.items()))
+
+
+def _digest(*parts: bytes) -> str:
+    h = hashlib.sha256()
+    for part in parts:
+        h.update(len(part).to_bytes(8, "little") + part)
+    return h.hexdigest()
+
+
+def code_package(files: dict[str, bytes]) -> str:
+    """Name of the carried package of ``files``: ``l1fmu_code_`` and 16 hex digits of their
+    digest."""
+    return CODE_PREFIX + _digest(*(p for rel, data in files.items()
+                                   for p in (rel.encode(), data)))[:16]
+
+
+def _boot_name(root: Path = _PACKAGE) -> str:
+    """Module name the FMUs give their loader: unique per loader source."""
+    return "l1fmu_boot_" + _digest((root / "fmi" / "boot.py").read_bytes())[:16]
+
+
+def build_digest(root: Path = _PACKAGE) -> str:
+    """Digest of what an FMU exported from the l1fmu package at ``root`` runs: the carried
+    code, the loader, the native layer's source, this module (the entry module,
+    post-processing, documentation), pythonfmu's version and Python's minor version. The
+    exporting environment is not part of it: an FMU exported from another environment runs
+    the same and is not rebuilt."""
+    files = carried_files(root)
+    return _digest(code_package(files).encode(), *(
+        (root / rel).read_bytes() for rel in ("fmi/boot.py", "fmi/native/layer.c", "fmi/export.py")),
+        importlib.metadata.version("pythonfmu").encode(), ("%d.%d" % sys.version_info[:2]).encode())
+
+
+def build_info(digest: str, package: str) -> dict:
+    """The build record written as ``resources/l1fmu_build.json``."""
+    return {"build": digest, "package": package, "python": "%d.%d" % sys.version_info[:2],
+            "requirements": list(RUNTIME_REQUIREMENTS.items()), "exported_with": sys.executable,
+            "l1fmu": __version__}
+
+
+def read_build_info(fmu: Path) -> dict | None:
+    """The build record of an FMU file, or None if it has none (not exported by this l1fmu)."""
+    try:
+        with zipfile.ZipFile(fmu) as zf:
+            return json.loads(zf.read(f"resources/{boot.BUILD_INFO}"))
+    except (OSError, KeyError, ValueError, zipfile.BadZipFile):
+        return None
+
+
+def export(names: list[str] | None = None, out: Path = DEFAULT_FOLDER) -> list[ExportedFmu]:
     """Build FMUs of the named component types (default: all).
 
     Parameters
@@ -109,13 +228,14 @@ def export(names: list[str] | None = None, out: Path = Path("fmus")) -> list[Exp
     names : list of str, optional
         Component types (see ``l1fmu components``).
     out : path
-        Destination folder, created if needed.
+        Destination folder, created if needed. For the default folder its README.md is
+        written too.
 
     Raises
     ------
     L1fmuError
         For an unknown component type, or a failed build (the native layer needs a C
-        compiler, Python's headers and a shared libpython).
+        compiler and Python's headers).
     """
     names = list(names) if names else components.names()
     unknown = [n for n in names if n not in components.names()]
@@ -127,34 +247,65 @@ def export(names: list[str] | None = None, out: Path = Path("fmus")) -> list[Exp
     with folder_lock(out):
         tmp = tempdirs.make("export")
         try:
-            _build_into(names, out, tmp, results)
+            carried = _build_into(names, out, tmp, results)
+            if out.resolve() == DEFAULT_FOLDER.resolve():
+                _write(out / "README.md", readme_text(carried).encode())
         finally:
             tempdirs.remove(tmp)
     return results
 
 
-def _build_into(names: list[str], out: Path, tmp: Path, results: list[ExportedFmu]) -> None:
-    """Build the FMUs of ``names`` in ``tmp`` and write them into ``out``."""
+def _load_carried(resources: Path, package: str):
+    """The carried ``components`` package, imported (under its own name) from the FMU code
+    cache, as the FMUs will import it; None if the cache cannot be used (the FMUs then compile
+    their kernels at every instantiation, which is said on stderr)."""
+    loaded = sys.modules.get(package + ".components")
+    if loaded is not None:
+        return loaded
+    folder, why = boot.materialize(resources / package, package)
+    if folder is None:
+        print(f"warning: the FMU code cache {boot.cache_root()} cannot be used ({why}): the "
+              "FMUs will compile their kernels at every instantiation", file=sys.stderr)
+        return None
+    boot._import(package, folder)
+    return sys.modules[package + ".components"]
+
+
+def _build_into(names: list[str], out: Path, tmp: Path, results: list[ExportedFmu]):
+    """Build the FMUs of ``names`` in ``tmp`` and write them into ``out``; returns the
+    ``components`` package they carry (or the installed one when the cache is unusable)."""
     from fmpy import __file__ as fmpy_init
     from pythonfmu import FmuBuilder
 
     try:
-        layer = build_layer(tmp / "layer.so", Path(fmpy_init).parent / "c-code")
+        layer = build_layer(tmp / "layer.so", Path(fmpy_init).parent / "c-code").read_bytes()
     except BuildError as exc:
         raise L1fmuError(f"cannot export FMUs: {exc}") from None
-    _compile_kernels(names)
+    files = carried_files()
+    package = code_package(files)
+    info = json.dumps(build_info(build_digest(), package), indent=1, sort_keys=True) + "\n"
+    resources = {f"{package}/{rel}": data for rel, data in files.items()}
+    resources[BOOT_FILE] = (_PACKAGE / "fmi" / "boot.py").read_bytes()
+    resources[boot.BUILD_INFO] = info.encode()
+    staging = tmp / "resources"
+    for rel, data in resources.items():
+        (staging / rel).parent.mkdir(parents=True, exist_ok=True)
+        (staging / rel).write_bytes(data)
+    carried = _load_carried(staging, package)
+    if carried is not None:
+        _compile_kernels(carried, names)
     for name in names:
         mid = model_identifier(name)
-        cls = components.get(name)
+        cls = (carried or components).get(name)
         guid = interface_guid(mid, cls)
         work = tmp / mid
-        work.mkdir()
-        script = work / f"{mid}.py"
-        script.write_text(_script(name, mid, guid))
         docs = work / "documentation"
-        docs.mkdir()
+        docs.mkdir(parents=True)
+        # the entry module beside the carried code, as in the FMU: pythonfmu imports it
+        script = staging / f"{mid}.py"
+        script.write_text(_script(name, mid, package))
         (docs / "index.html").write_text(_index_html(cls, mid))
-        (docs / "externalDependencies.txt").write_text(_external_dependencies())
+        (docs / "externalDependencies.txt").write_text(_external_dependencies(package))
         try:
             built = FmuBuilder.build_FMU(script, dest=work / "build", documentation_folder=docs)
         except Exception as exc:
@@ -162,29 +313,45 @@ def _build_into(names: list[str], out: Path, tmp: Path, results: list[ExportedFm
         finally:
             sys.modules.pop(mid, None)
         target = fmu_path(name, out)
-        _post_process(Path(built), target, cls, mid, layer.read_bytes())
+        _post_process(Path(built), target, cls, mid, layer, resources)
         results.append(ExportedFmu(name, target, guid))
+    if carried is None:
+        for module in [m for m in sys.modules if m == package or m.startswith(package + ".")]:
+            del sys.modules[module]
+    return carried or components
 
 
-def _compile_kernels(names: list[str]) -> None:
-    """Initialise and step each component once in-process, so that numba compiles (or loads)
-    everything the FMUs run into its cache, where the FMUs' interpreter finds it."""
+def _compile_kernels(carried, names: list[str]) -> None:
+    """Initialise and step each component of the carried package once, so that numba compiles
+    (or loads) everything the FMUs run into its cache, beside the cached copy."""
     for name in names:
-        comp = components.create(name)
-        with announce_if_slow(f"compiling what {name} runs at initialisation (numba, once) ..."):
+        with announce_if_slow(f"compiling what {name} runs (numba, once per version of "
+                              "l1fmu's code) ..."):
+            comp = carried.create(name)
             comp.enter_initialization(0.0)
             comp.exit_initialization()
             comp.step(0.0, comp.default_step)
 
 
-def _script(name: str, mid: str, guid: str) -> str:
-    return (f'"""FMU entry module generated by `l1fmu export` for the component \'{name}\'."""\n\n'
-            "import l1fmu.fmi.adapter as _adapter\n\n"
+def _script(name: str, mid: str, package: str) -> str:
+    return (f'"""FMU entry module generated by `l1fmu export` for the component \'{name}\': '
+            f"it loads\nthe FMU's own code (resources/{package}) with resources/{BOOT_FILE}."
+            '"""\n\n'
+            "import importlib.util as _util\nimport os as _os\nimport sys as _sys\n\n"
+            f'_BOOT = "{_boot_name()}"\n'
+            "_boot = _sys.modules.get(_BOOT)\n"
+            "if _boot is None:\n"
+            "    _spec = _util.spec_from_file_location(\n"
+            f'        _BOOT, _os.path.join(_os.path.dirname(__file__), "{BOOT_FILE}"))\n'
+            "    _boot = _util.module_from_spec(_spec)\n"
+            "    _spec.loader.exec_module(_boot)\n"
+            "    _boot = _sys.modules.setdefault(_BOOT, _boot)\n"
+            f'_adapter = _boot.load(__file__, "{mid}", "{package}")\n'
             "_adapter.hold_namespace(globals())\n\n\n"
             f"class {mid}(_adapter.ComponentSlave):\n"
             f'    """l1fmu component \'{name}\' as an FMI 2.0 co-simulation slave."""\n\n'
             f'    component_type = "{name}"\n'
-            f'    built_guid = "{guid}"\n')
+            "    boot_notes = tuple(_boot.NOTES)\n")
 
 
 def _index_html(cls, mid: str) -> str:
@@ -204,41 +371,132 @@ def _index_html(cls, mid: str) -> str:
             "</th><th>description</th></tr>\n" + "\n".join(rows) + "\n</table>\n</body></html>\n")
 
 
-def _external_dependencies() -> str:
+def _external_dependencies(package: str) -> str:
     versions = []
-    for dist in ("l1fmu", *_DEPENDENCIES):
+    for dist in RUNTIME_REQUIREMENTS:
         try:
-            versions.append(f"  {dist} {importlib.metadata.version(dist)}")
+            found = f"exported with {importlib.metadata.version(dist)}"
         except importlib.metadata.PackageNotFoundError:
-            versions.append(f"  {dist} (not installed)")
+            found = "not installed at export"
+        versions.append(f"  {dist} >= {RUNTIME_REQUIREMENTS[dist]} ({found})")
+    minor = "%d.%d" % sys.version_info[:2]
     return "\n".join([
-        "This FMU runs Python code. It needs:",
-        f"* CPython {sys.version_info.major}.{sys.version_info.minor} (exported with "
-        f"{sys.version.split()[0]} at {sys.executable})",
-        "* these packages installed in the Python environment that loads it:",
+        "This FMU runs Python code: l1fmu " + __version__ + "'s modules it needs, carried in",
+        f"resources/{package} and imported under that name (never an l1fmu installed",
+        "elsewhere), and pythonfmu's Python side (resources/pythonfmu). It needs:",
+        f"* CPython {minor} (exported with {sys.version.split()[0]} at {sys.executable})",
+        "* these packages in the Python environment that runs it:",
         *versions,
-        "The FMU contains no model code of its own: its module imports the installed l1fmu,",
-        "and refuses to instantiate if that l1fmu describes a different interface (re-export).",
         "",
-        "Platforms: linux64 only (the Python side runs where it was exported).",
-        "binaries/linux64/<id>.so is l1fmu's native layer: it serves fmi2SetReal, fmi2GetReal",
-        "and fmi2DoStep without Python and forwards the rest to pythonfmu's library",
+        "Python hosts (fmpy, libcosimpy, ...) run it with their own interpreter. Native hosts (C",
+        "programs, fmusim, ...): binaries/linux64/<id>.so, l1fmu's native layer, starts the first",
+        "interpreter that can run it, of: the one named by the environment variable L1FMU_PYTHON",
+        f"(only that one, if set); the exporting interpreter {sys.executable}, if it",
+        f"still exists; each python{minor} on PATH. It needs a shared libpython (pyenv, Debian and",
+        "conda Pythons have one). The choice is written to the FMI log; if no interpreter or",
+        "package fits, fmi2Instantiate returns NULL and the log says what was tried.",
+        "",
+        "At its first instantiation on a machine the FMU copies its code into",
+        f"$XDG_CACHE_HOME/l1fmu/fmu-code/{package} (default ~/.cache/...),",
+        "where numba caches its compiled kernels (the first instantiation compiles them, unless",
+        "this machine exported it).",
+        "",
+        "Platforms: linux64 only. The native layer serves fmi2SetReal, fmi2GetReal and",
+        "fmi2DoStep without Python and forwards the rest to pythonfmu's library",
         f"(binaries/linux64/{WRAPPED_LIBRARY}).",
-        "Python hosts (fmpy, libcosimpy, ...) run it with their own interpreter. Native hosts",
-        "(C programs, fmusim, ...): the layer loads libpython "
-        f"({sysconfig.get_config_var('LIBDIR')}/{sysconfig.get_config_var('INSTSONAME')})",
-        "and starts the interpreter of the exporting environment "
-        f"({sys.executable}); set the environment variable L1FMU_PYTHON to another",
-        "python executable (with l1fmu installed) to use that one instead.",
         "L1FMU_DATA_PLANE=python sends every call through Python (for comparisons).",
     ]) + "\n"
 
 
-def _post_process(built: Path, target: Path, cls, mid: str, layer: bytes) -> None:
+def _cell(text: str) -> str:
+    return text.replace("|", "\\|").replace("\n", " ")
+
+
+def _start(var) -> str:
+    if var.causality == "output":
+        return ""
+    values = var.start_values()
+    if len(set(map(str, values))) == 1:
+        return str(values[0])
+    return ", ".join(map(str, values)) if len(values) <= 6 else "(per element, see the FMU)"
+
+
+def _unit(var) -> str:
+    units = [var.element_unit(i) for i in range(len(var.start_values()))] \
+        if not isinstance(var.unit, str) else [var.unit]
+    return ", ".join(units) if len(set(units)) > 1 else units[0]
+
+
+_CAUSALITY_ORDER = {"input": 0, "output": 1, "parameter": 2}
+
+
+def readme_text(package=components) -> str:
+    """``fmus/README.md``: every FMU with its interface, how to build, run and check them,
+    generated from the components of ``package`` (default: the installed ones)."""
+    minimums = ", ".join(f"{n} >= {v}" for n, v in RUNTIME_REQUIREMENTS.items())
+    lines = [
+        "# FMUs",
+        "",
+        "<!-- Generated by `l1fmu export` (into this folder) from the components: do not edit. -->",
+        "",
+        "One FMI 2.0 co-simulation FMU per l1fmu component. The `.fmu` files are not tracked:",
+        "build them here with `l1fmu export` (all, or `l1fmu export rov blf_6dof`), or let",
+        "`l1fmu run` export the ones a scenario needs (it also rebuilds an FMU whose code, native",
+        "layer or interface differs from what `l1fmu export` would build now). Exporting needs a C",
+        "compiler and Python's headers.",
+        "",
+        "**What a host needs.** Each FMU carries the l1fmu code it runs; the host needs CPython",
+        "of the minor version that exported it, with " + minimums + ", on",
+        "Linux x86-64 (each FMU's `documentation/externalDependencies.txt` says exactly what).",
+        "Python hosts (fmpy, libcosimpy) run it on their own interpreter. Native hosts (fmusim, a",
+        "C program) start the first interpreter that can run it: `L1FMU_PYTHON` if set, else the",
+        "exporting interpreter if it still exists, else each `python3.X` on `PATH`; the FMI log",
+        "names the choice, or says what was tried when none fits (fmi2Instantiate then returns",
+        "NULL). The first instantiation on a machine copies the code into",
+        "`$XDG_CACHE_HOME/l1fmu/fmu-code/` (default `~/.cache`), where numba caches its kernels.",
+        "",
+        "**How to check them.** `l1fmu check fmus/*.fmu` runs fmpy's validation and the",
+        "conformance checklist; `fmpy simulate fmus/l1fmu_rov.fmu` runs one.",
+        "",
+        "| FMU | type | what it is |",
+        "|---|---|---|",
+    ]
+    for name in package.names():
+        cls = package.get(name)
+        lines.append(f"| `{model_identifier(name)}.fmu` | `{name}` | {_cell(cls.summary)} |")
+    for name in package.names():
+        cls = package.get(name)
+        lines += ["", f"## {model_identifier(name)}.fmu", "", _cell(cls.summary), "",
+                  "| variable | causality | type | shape | unit | start | description |",
+                  "|---|---|---|---|---|---|---|"]
+        for var in sorted(cls.variables(), key=lambda v: _CAUSALITY_ORDER[v.causality]):
+            causality = var.causality if var.causality != "parameter" else \
+                f"parameter ({var.variability or 'fixed'})"
+            shape = "×".join(map(str, var.shape)) or "scalar"
+            lines.append(f"| `{var.name}` | {causality} | {var.type} | {shape} | "
+                         f"{_cell(_unit(var))} | {_cell(_start(var))} | {_cell(var.description)} |")
+    return "\n".join(lines) + "\n"
+
+
+def _write(target: Path, data: bytes) -> None:
+    """Write ``target`` under a name of this process and rename it into place."""
+    tmp = temporary_sibling(target, ".md.tmp")
+    try:
+        tmp.write_bytes(data)
+        os.chmod(tmp, 0o644)
+        tmp.replace(target)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+
+
+def _post_process(built: Path, target: Path, cls, mid: str, layer: bytes,
+                  resources: dict[str, bytes]) -> None:
     with zipfile.ZipFile(built) as zin:
         entries = {info.filename: zin.read(info) for info in zin.infolist()
                    if not info.is_dir() and (not info.filename.startswith("binaries/")
                                              or info.filename.startswith("binaries/linux64/"))}
+    entries.update((f"resources/{rel}", data) for rel, data in resources.items())
     entries["modelDescription.xml"] = model_description_xml(cls, mid)
     binary = f"binaries/linux64/{mid}.so"
     entries[f"binaries/linux64/{WRAPPED_LIBRARY}"] = entries.pop(binary)

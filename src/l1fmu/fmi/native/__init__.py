@@ -33,7 +33,8 @@ DATA_PLANE_VARIABLE = "L1FMU_DATA_PLANE"
 CTL_TIME, CTL_STOP_LIMIT, CTL_FAST, CTL_ERROR, CTL_KERNEL_STATUS, CTL_SIZE = range(6)
 """Slots of the control block shared with the layer (see ``layer.c``)."""
 
-_SOURCE = Path(__file__).with_name("layer.c")
+SOURCE = Path(__file__).with_name("layer.c")
+"""The layer's source (part of every FMU's build digest)."""
 _P_DOUBLE = ctypes.POINTER(ctypes.c_double)
 _P_INT64 = ctypes.POINTER(ctypes.c_int64)
 
@@ -192,7 +193,11 @@ class BuildError(RuntimeError):
 
 
 def build_layer(target: Path, fmi_headers: Path) -> Path:
-    """Compile ``layer.c`` for this interpreter into ``target``.
+    """Compile ``layer.c`` for this interpreter's minor version into ``target``.
+
+    The layer does not link libpython (``-z defs`` proves it calls nothing of it directly): it
+    finds the interpreter at run time (see ``layer.c``). This interpreter is recorded in it as
+    the one to try after ``L1FMU_PYTHON``.
 
     Parameters
     ----------
@@ -204,28 +209,24 @@ def build_layer(target: Path, fmi_headers: Path) -> Path:
     Raises
     ------
     BuildError
-        Without a Linux platform, a shared libpython or a C compiler, or if compiling fails.
+        Without a Linux platform, Python's headers or a C compiler, or if compiling fails.
     """
     cc = shutil.which("cc") or shutil.which("gcc")
+    include = sysconfig.get_paths()["include"]
     missing = []
     if not sys.platform.startswith("linux"):
         missing.append("a Linux platform")
-    if not sysconfig.get_config_var("Py_ENABLE_SHARED"):
-        missing.append("a shared libpython")
+    if not (Path(include) / "Python.h").is_file():
+        missing.append(f"Python's headers ({include}/Python.h)")
     if cc is None:
         missing.append("a C compiler (cc or gcc)")
     if missing:
         raise BuildError(f"the FMUs' native layer needs {', '.join(missing)}")
-    libdir = sysconfig.get_config_var("LIBDIR")
-    library = sysconfig.get_config_var("LDLIBRARY")
-    link_name = library[3:].split(".so")[0] if library.startswith("lib") else "python3"
     cmd = [cc, "-shared", "-fPIC", "-O2", "-std=gnu11", "-Wall", "-Wextra", "-Werror",
-           "-fvisibility=hidden", "-Wl,-Bsymbolic",
-           f"-I{sysconfig.get_paths()['include']}", f"-I{fmi_headers}",
-           f'-DL1FMU_LIBPYTHON="{sysconfig.get_config_var("INSTSONAME")}"',
-           f'-DL1FMU_PYTHON="{sys.executable}"', f'-DL1FMU_WRAPPED="{WRAPPED_LIBRARY}"',
-           str(_SOURCE), "-o", str(target), "-Wl,--no-as-needed", f"-L{libdir}", f"-l{link_name}",
-           f"-Wl,--enable-new-dtags,-rpath,{libdir}", "-ldl", "-lpthread", "-lm"]
+           "-fvisibility=hidden", "-Wl,-Bsymbolic", "-Wl,-z,defs", f"-I{include}",
+           f"-I{fmi_headers}", f'-DL1FMU_PYTHON="{sys.executable}"',
+           f'-DL1FMU_WRAPPED="{WRAPPED_LIBRARY}"', str(SOURCE), "-o", str(target), "-ldl",
+           "-lpthread", "-lm"]
     # the compiler's own temporary files go beside the target: a signal that ends the compiler
     # leaves them in the caller's folder, not in the system's temporary directory
     proc = subprocess.run(cmd, capture_output=True, text=True,

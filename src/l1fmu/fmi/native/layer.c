@@ -27,10 +27,24 @@
  * arguments (the Python side escapes every '%'); the layer formats it and passes the text on to
  * the host's logger as the single argument of "%s", so no text can act as a format there.
  *
- * Loading Python: like a native host, this library links libpython (DT_NEEDED). Its constructor
- * re-opens libpython with RTLD_GLOBAL (extension modules need the Py* symbols) and, when no
- * interpreter runs yet, starts the exporting environment's one (L1FMU_PYTHON, overridable by
- * the environment variable of that name) with signal handlers left to the host.
+ * Python: this library does not link libpython; it calls the few functions it needs through
+ * pointers looked up at load time. In a Python host (fmpy, libcosimpy) the process's own
+ * interpreter runs the FMU, if its minor version is the one of the export. In a native host the
+ * constructor chooses an interpreter by this rule, the first that can run the FMU:
+ *
+ *   1. the one named by the environment variable L1FMU_PYTHON, if set (no other is tried);
+ *   2. the interpreter that exported the FMU (L1FMU_PYTHON at compile time), if it still exists;
+ *   3. each python3.<minor> on PATH, in PATH's order.
+ *
+ * "Can run it" is asked of the candidate itself: it runs resources/l1fmu_boot.py as a probe
+ * (bounded by PROBE_TIMEOUT_S), which checks the version and the packages and names its
+ * executable and shared libpython. The layer then opens that libpython with RTLD_GLOBAL
+ * (extension modules and pythonfmu's library need the Py* symbols) and starts the interpreter
+ * with the candidate as program name, so it sees that environment's site-packages, with signal
+ * handlers left to the host. The choice is logged at every fmi2Instantiate with logging on; when
+ * nothing can run the FMU, fmi2Instantiate logs one line saying what was tried and why each
+ * failed, and returns NULL. The Python side refuses in the same way (l1fmu_refuse) when the
+ * FMU's code cannot be loaded, e.g. a package is missing from the host's own interpreter.
  *
  * Exit: pythonfmu 0.7.0 releases its interpreter state twice at process exit (a static
  * destructor and a fini-array finalizer). The layer runs the wrapped library's finalizer once,
@@ -39,19 +53,24 @@
 #define PY_SSIZE_T_CLEAN
 #include <Python.h>
 #include <dlfcn.h>
+#include <errno.h>
+#include <fcntl.h>
 #include <math.h>
+#include <poll.h>
 #include <pthread.h>
+#include <signal.h>
+#include <spawn.h>
 #include <stdarg.h>
 #include <stdint.h>
 #include <stdio.h>
 #include <stdlib.h>
 #include <string.h>
+#include <sys/wait.h>
+#include <time.h>
+#include <unistd.h>
 
 #include "fmi2Functions.h"
 
-#ifndef L1FMU_LIBPYTHON
-#error "define L1FMU_LIBPYTHON"
-#endif
 #ifndef L1FMU_PYTHON
 #error "define L1FMU_PYTHON"
 #endif
@@ -108,6 +127,7 @@ typedef struct {
     int logging_on;
     int log_errors;                     /* the category of kernel failures is enabled */
     int fatal;
+    char refusal[2048];                 /* why the Python side refused to instantiate */
     l1fmu_plane plane;
 } Instance;
 
@@ -197,32 +217,259 @@ static void load_wrapped(void) {
     atexit(exit_fix);
 }
 
-/* ---- loading and unloading ------------------------------------------------------------- */
+/* ---- choosing and starting Python (see the file comment) ------------------------------- */
 
-__attribute__((constructor)) static void layer_load(void) {
-    if (!dlopen(L1FMU_LIBPYTHON, RTLD_NOW | RTLD_GLOBAL | RTLD_NOLOAD) &&
-        !dlopen(L1FMU_LIBPYTHON, RTLD_NOW | RTLD_GLOBAL))
-        fprintf(stderr, "l1fmu: cannot load %s: %s\n", L1FMU_LIBPYTHON, dlerror());
-    if (Py_IsInitialized())
-        return;
-    const char *exe = getenv("L1FMU_PYTHON");
-    if (!exe || !*exe)
-        exe = L1FMU_PYTHON;
+#define STR_(x) #x
+#define STR(x) STR_(x)
+#define PY_WANT STR(PY_MAJOR_VERSION) "." STR(PY_MINOR_VERSION)
+#define PROBE_TIMEOUT_S 30.0
+
+extern char **environ;
+
+/* What the layer calls in libpython, looked up by name: the layer does not link libpython. */
+static struct {
+    __typeof__(Py_IsInitialized) *IsInitialized;
+    __typeof__(Py_GetVersion) *GetVersion;
+    __typeof__(PyConfig_InitPythonConfig) *InitPythonConfig;
+    __typeof__(PyConfig_SetBytesString) *SetBytesString;
+    __typeof__(Py_InitializeFromConfig) *InitializeFromConfig;
+    __typeof__(PyConfig_Clear) *Clear;
+    __typeof__(PyStatus_Exception) *Exception;
+    __typeof__(PyEval_SaveThread) *SaveThread;
+} py;
+
+static struct {
+    char note[3072];  /* which interpreter runs the FMU, and why: logged at instantiation */
+    char error[4096]; /* why none can: every fmi2Instantiate logs it and returns NULL */
+} python;
+
+#define LOOKUP(handle, field, name) (*(void **)&py.field = dlsym(handle, name))
+
+/* Look up py's functions in handle; 1 if every one is there. */
+static int lookup_python(void *handle) {
+    return LOOKUP(handle, IsInitialized, "Py_IsInitialized") &&
+           LOOKUP(handle, GetVersion, "Py_GetVersion") &&
+           LOOKUP(handle, InitPythonConfig, "PyConfig_InitPythonConfig") &&
+           LOOKUP(handle, SetBytesString, "PyConfig_SetBytesString") &&
+           LOOKUP(handle, InitializeFromConfig, "Py_InitializeFromConfig") &&
+           LOOKUP(handle, Clear, "PyConfig_Clear") &&
+           LOOKUP(handle, Exception, "PyStatus_Exception") &&
+           LOOKUP(handle, SaveThread, "PyEval_SaveThread");
+}
+
+/* Whether the looked-up libpython is of the minor version the layer was compiled for. */
+static int python_version_ok(void) {
+    const char *v = py.GetVersion();
+    return strncmp(v, PY_WANT, strlen(PY_WANT)) == 0 && v[strlen(PY_WANT)] == '.';
+}
+
+static double monotonic_s(void) {
+    struct timespec ts;
+    clock_gettime(CLOCK_MONOTONIC, &ts);
+    return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
+}
+
+/* snprintf for diagnostics (a message cut at the end of its buffer is still useful). */
+__attribute__((format(printf, 3, 4))) static void say(char *buffer, size_t size,
+                                                      const char *format, ...) {
+    va_list args;
+    va_start(args, format);
+    vsnprintf(buffer, size, format, args);
+    va_end(args);
+}
+
+/* Append a "; "-separated item to a message buffer. */
+static void append(char *buffer, size_t size, const char *text) {
+    size_t used = strlen(buffer);
+    say(buffer + used, size - used, "%s%s", used ? "; " : "", text);
+}
+
+/* Run "exe RESOURCES/l1fmu_boot.py RESOURCES" and read its answer line into out (stdin and
+ * stderr are /dev/null). 0 if it answered; a child still running at the deadline is killed, so
+ * this never hangs. */
+static int probe(const char *exe, const char *resources, char *out, size_t n) {
+    char boot[4096];
+    say(boot, sizeof boot, "%s/l1fmu_boot.py", resources);
+    int fds[2];
+    if (pipe2(fds, O_CLOEXEC) != 0)
+        return -1;
+    posix_spawn_file_actions_t actions;
+    posix_spawn_file_actions_init(&actions);
+    posix_spawn_file_actions_addopen(&actions, 0, "/dev/null", O_RDONLY, 0);
+    posix_spawn_file_actions_adddup2(&actions, fds[1], 1);
+    posix_spawn_file_actions_addopen(&actions, 2, "/dev/null", O_WRONLY, 0);
+    char *argv[] = {(char *)exe, boot, (char *)resources, NULL};
+    pid_t pid;
+    int failed = posix_spawn(&pid, exe, &actions, NULL, argv, environ);
+    posix_spawn_file_actions_destroy(&actions);
+    close(fds[1]);
+    double deadline = monotonic_s() + PROBE_TIMEOUT_S;
+    size_t len = 0;
+    while (!failed && len + 1 < n) {
+        int left_ms = (int)((deadline - monotonic_s()) * 1000.0);
+        struct pollfd p = {fds[0], POLLIN, 0};
+        int r = left_ms > 0 ? poll(&p, 1, left_ms) : 0;
+        if (r < 0 && errno == EINTR)
+            continue;
+        if (r <= 0)
+            break;
+        ssize_t k = read(fds[0], out + len, n - 1 - len);
+        if (k < 0 && errno == EINTR)
+            continue;
+        if (k <= 0)
+            break;
+        len += (size_t)k;
+    }
+    close(fds[0]);
+    out[len] = '\0';
+    if (failed)
+        return -1;
+    int status;
+    pid_t done;
+    while ((done = waitpid(pid, &status, WNOHANG)) == 0 || (done < 0 && errno == EINTR)) {
+        if (monotonic_s() > deadline) {
+            kill(pid, SIGKILL);
+            waitpid(pid, &status, 0);
+            return -1;
+        }
+        nanosleep(&(struct timespec){0, 2000000}, NULL);
+    }
+    return len ? 0 : -1;
+}
+
+/* Start the looked-up libpython with program as its program name. */
+static int start_python(const char *program) {
     PyConfig config;
-    PyConfig_InitPythonConfig(&config);
+    py.InitPythonConfig(&config);
     config.install_signal_handlers = 0;
     config.parse_argv = 0;
-    PyStatus status = PyConfig_SetBytesString(&config, &config.program_name, exe);
-    if (!PyStatus_Exception(status))
-        status = Py_InitializeFromConfig(&config);
-    PyConfig_Clear(&config);
-    if (PyStatus_Exception(status)) {
-        fprintf(stderr, "l1fmu: starting Python (%s) failed: %s\n", exe,
-                status.err_msg ? status.err_msg : "unknown error");
+    PyStatus status = py.SetBytesString(&config, &config.program_name, program);
+    if (!py.Exception(status))
+        status = py.InitializeFromConfig(&config);
+    py.Clear(&config);
+    if (py.Exception(status)) {
+        say(python.error, sizeof python.error, "l1fmu: starting Python %s failed: %s",
+                 program, status.err_msg ? status.err_msg : "unknown error");
+        return -1;
+    }
+    py.SaveThread();
+    return 0;
+}
+
+/* Try one candidate interpreter. 1: it runs now (its executable is in program); 0: it cannot run
+ * the FMU (why says so) and nothing was changed; -1: starting it failed (python.error). */
+static int try_python(const char *exe, const char *resources, int loaded, char *program,
+                      size_t program_size, char *why, size_t why_size) {
+    char answer[4096];
+    if (access(exe, X_OK) != 0) {
+        say(why, why_size, "%s: %s", exe, strerror(errno));
+        return 0;
+    }
+    if (probe(exe, resources, answer, sizeof answer) != 0) {
+        say(why, why_size, "%s did not answer the probe %s/l1fmu_boot.py", exe, resources);
+        return 0;
+    }
+    answer[strcspn(answer, "\n")] = '\0';
+    char *lib = strncmp(answer, "ok\t", 3) == 0 ? strchr(answer + 3, '\t') : NULL;
+    if (!lib) {
+        say(why, why_size, "%s", strncmp(answer, "no\t", 3) == 0 ? answer + 3 : answer);
+        return 0;
+    }
+    *lib++ = '\0';
+    say(program, program_size, "%s", answer + 3);
+    if (!loaded) {
+        void *handle = dlopen(lib, RTLD_NOW | RTLD_GLOBAL);
+        if (!handle) {
+            say(why, why_size, "%s: cannot load %s: %s", exe, lib, dlerror());
+            return 0;
+        }
+        if (!lookup_python(handle) || !python_version_ok()) {
+            say(why, why_size, "%s: %s is no libpython %s", exe, lib, PY_WANT);
+            dlclose(handle);
+            return 0;
+        }
+    }
+    return start_python(program) == 0 ? 1 : -1;
+}
+
+/* Choose the interpreter that runs the FMUs of this layer and start it, unless the process
+ * runs one already; the outcome is in python.note or python.error (see the file comment). */
+static void choose_python(void) {
+    int loaded = dlsym(RTLD_DEFAULT, "Py_IsInitialized") != NULL;
+    if (loaded && !lookup_python(RTLD_DEFAULT)) {
+        say(python.error, sizeof python.error, "l1fmu: the process's Python lacks %s",
+            "functions this FMU calls (Python 3.8 or later has them)");
         return;
     }
-    PyEval_SaveThread();
+    if (loaded && !python_version_ok()) {
+        say(python.error, sizeof python.error, "l1fmu: this FMU needs CPython " PY_WANT
+                 ", the process runs Python %.40s", py.GetVersion());
+        return;
+    }
+    if (loaded && py.IsInitialized()) {
+        say(python.note, sizeof python.note, "l1fmu: Python %.40s of the host process",
+                 py.GetVersion());
+        return;
+    }
+    Dl_info info;
+    char resources[4096], program[4096], why[2048], tried[2048] = "";
+    if (!dladdr((void *)&choose_python, &info) || !info.dli_fname || !strrchr(info.dli_fname, '/')) {
+        say(python.error, sizeof python.error, "l1fmu: cannot find the layer's own path");
+        return;
+    }
+    say(resources, sizeof resources, "%.*s/../../resources",
+             (int)(strrchr(info.dli_fname, '/') - info.dli_fname), info.dli_fname);
+    const char *chosen = getenv("L1FMU_PYTHON");
+    if (chosen && *chosen) {
+        int r = try_python(chosen, resources, loaded, program, sizeof program, why, sizeof why);
+        if (r > 0)
+            say(python.note, sizeof python.note, "l1fmu: Python %s (set by L1FMU_PYTHON)",
+                     program);
+        else if (r == 0)
+            say(python.error, sizeof python.error,
+                     "l1fmu: L1FMU_PYTHON=%s cannot run this FMU: %s", chosen, why);
+        return;
+    }
+    const char *reason = "the interpreter that exported this FMU";
+    int r = 0;
+    if (access(L1FMU_PYTHON, F_OK) != 0) {
+        say(why, sizeof why, "%s (%s) does not exist", L1FMU_PYTHON, reason);
+        append(tried, sizeof tried, why);
+    } else if ((r = try_python(L1FMU_PYTHON, resources, loaded, program, sizeof program, why,
+                               sizeof why)) == 0) {
+        append(tried, sizeof tried, why);
+    }
+    const char *path = getenv("PATH");
+    int found = 0;
+    for (const char *dir = path; r == 0 && dir && *dir;) {
+        size_t len = strcspn(dir, ":");
+        char exe[4096];
+        say(exe, sizeof exe, "%.*s/python" PY_WANT, (int)len, dir);
+        dir += len + (dir[len] == ':');
+        if (len == 0 || access(exe, X_OK) != 0)
+            continue;
+        found = 1;
+        reason = "the first python" PY_WANT " on PATH that can run this FMU";
+        if ((r = try_python(exe, resources, loaded, program, sizeof program, why, sizeof why)) == 0)
+            append(tried, sizeof tried, why);
+    }
+    if (r > 0) {
+        say(python.note, sizeof python.note, "l1fmu: Python %s (%s%s%s)", program, reason,
+                 tried[0] ? "; " : "", tried);
+    } else if (r == 0) {
+        if (!found) {
+            say(why, sizeof why, "no python" PY_WANT " on PATH (%s)", path ? path : "unset");
+            append(tried, sizeof tried, why);
+        }
+        say(python.error, sizeof python.error,
+                 "l1fmu: no Python can run this FMU (it needs CPython " PY_WANT " with the "
+                 "packages of documentation/externalDependencies.txt): %s", tried);
+    }
 }
+
+/* ---- loading and unloading ------------------------------------------------------------- */
+
+__attribute__((constructor)) static void layer_load(void) { choose_python(); }
 
 __attribute__((destructor)) static void layer_unload(void) {
     if (wrapped.handle) {
@@ -245,12 +492,15 @@ static void host_log(const Instance *in, fmi2Status status, const char *category
 static void wrapped_log(fmi2ComponentEnvironment env, fmi2String instance, fmi2Status status,
                         fmi2String category, fmi2String message, ...) {
     (void)instance;
+    const Instance *in = (const Instance *)env;
+    if (in->refusal[0])
+        return; /* pythonfmu's report of the refusal: the layer logs the reason instead */
     char text[8192];
     va_list args;
     va_start(args, message);
     vsnprintf(text, sizeof text, message ? message : "", args);
     va_end(args);
-    host_log((const Instance *)env, status, category, text);
+    host_log(in, status, category, text);
 }
 
 static void set_categories(Instance *in, fmi2Boolean on, size_t n, const fmi2String categories[]) {
@@ -302,6 +552,13 @@ LAYER_API int l1fmu_register(const l1fmu_plane *plane) {
     return 0;
 }
 
+/* Called by the Python side (l1fmu_boot) during fmi2Instantiate when the FMU's code cannot run
+ * here: the instantiation logs this one line as its reason and returns NULL. */
+LAYER_API void l1fmu_refuse(const char *message) {
+    if (tls_current && message)
+        snprintf(tls_current->refusal, sizeof tls_current->refusal, "%s", message);
+}
+
 /* Whether the data plane may serve a call of this instance now. */
 static int fast(const Instance *in) {
     return in && !in->fatal && in->plane.kernel && in->plane.ctl[CTL_FAST] != 0.0;
@@ -316,6 +573,15 @@ LAYER_API fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuTyp
                                         fmi2String fmuGUID, fmi2String fmuResourceLocation,
                                         const fmi2CallbackFunctions *functions,
                                         fmi2Boolean visible, fmi2Boolean loggingOn) {
+    if (python.error[0]) {
+        if (functions && functions->logger)
+            functions->logger(functions->componentEnvironment, instanceName, fmi2Error,
+                              "logStatusError", "%s", python.error);
+        return NULL;
+    }
+    if (loggingOn && functions && functions->logger)
+        functions->logger(functions->componentEnvironment, instanceName, fmi2OK, "logAll", "%s",
+                          python.note);
     pthread_once(&wrapped_once, load_wrapped);
     if (!wrapped.handle || wrapped.error[0]) {
         if (functions && functions->logger)
@@ -342,6 +608,8 @@ LAYER_API fmi2Component fmi2Instantiate(fmi2String instanceName, fmi2Type fmuTyp
     pthread_mutex_unlock(&instantiate_lock);
     tls_current = prev;
     if (!in->inner) {
+        if (in->refusal[0])
+            host_log(in, fmi2Error, "logStatusError", in->refusal);
         free(in->name);
         free(in);
         return NULL;
