@@ -11,8 +11,8 @@ from pathlib import Path
 
 import pytest
 
-from l1fmu.analysis.report import (EXPERIMENTS, GAMMAS, build_report, gamma_name, run_experiment,
-                                   scaled_stop)
+from l1fmu.analysis.experiments import COMPARISONS, jobs, run_experiment, scaled_stop
+from l1fmu.analysis.report import build_report
 from l1fmu.runner import run_to_folder
 
 if sys.version_info >= (3, 11):
@@ -35,9 +35,14 @@ def short_report(tmp_path_factory):
 
 
 def shortened(name: str, folder: Path) -> Path:
-    """The scenario file with its stop time shortened exactly as the report does."""
-    src = SCENARIOS / f"{name}.toml"
-    text = src.read_text()
+    """The scenario file with its stop time shortened and its controller parameters
+    overridden exactly as the report does."""
+    job = next(j for j in jobs(SCENARIOS) if j.name == name)
+    text = job.path.read_text()
+    for key, value in job.parameters.get("ctrl", {}).items():
+        text = re.sub(rf"^{key}\s*=.*$\n", "", text, flags=re.M)
+        text = text.replace("[components.ctrl.parameters]\n",
+                            f"[components.ctrl.parameters]\n{key} = {json.dumps(value)}\n", 1)
     exp = tomllib.loads(text)["experiment"]
     stop = scaled_stop(float(exp.get("start", 0.0)), float(exp["stop"]), float(exp["step"]), SCALE)
     text, n = re.subn(r"^stop\s*=.*$", f"stop = {stop!r}", text, count=1, flags=re.M)
@@ -87,14 +92,15 @@ def test_every_listed_figure_is_a_png(short_report):
 def test_every_table_is_in_the_markdown(short_report):
     path, doc, _ = short_report
     md = path.read_text()
-    for key in ("table1", "table3", "table3_disturbed", "position", "xy_sequence", "constraints",
-                "effort", "energy", "l1_condition", "gamma"):
+    for key in ("table1", "table3", "table3_disturbed", "table3_asymmetric", "l1_rows",
+                "comparisons", "position", "lag", "xy_sequence", "constraints", "effort", "energy",
+                "ringing", "chatter", "l1_condition", "gamma"):
         table = doc["tables"][key]
         assert f"### {table['title']}" in md, key
         assert table["rows"], key
     assert "## What we found" in md
     assert len(doc["claims"]) >= 8
-    assert set(doc["runs"]) == set(EXPERIMENTS) | {gamma_name(g) for g in GAMMAS}
+    assert set(doc["runs"]) == {job.name for job in jobs(SCENARIOS)}
     assert all(r["stop"] < 31 * SCALE + 1e-9 or "xy" in n for n, r in doc["runs"].items())
 
 
@@ -157,3 +163,71 @@ def test_fmi_engine_gives_the_metrics_of_l1fmu_run(fmu_dir, tmp_path):
     assert ref.failure is None
     same(run.metrics, json.loads((tmp_path / "out" / "metrics.json").read_text()))
     assert run.extra["report barrier e_v[1]"]["barrier_usage"] < 1.0
+
+
+def test_compared_runs_share_plant_reference_and_disturbance(short_report):
+    """Every matched pair ran with the same plant (initial state included), reference and
+    disturbance, and the BLF had no private initial offset; the asymmetric pairs are labelled."""
+    _, doc, _ = short_report
+    labelled = {r["comparison"]: r for r in doc["tables"]["comparisons"]["rows"]}
+    assert len(labelled) == len(COMPARISONS)
+    for label, blf, l1, matched in COMPARISONS:
+        a, b = doc["runs"][blf]["conditions"], doc["runs"][l1]["conditions"]
+        for key in ("plant", "reference", "disturbance", "start", "stop"):
+            assert a[key] == b[key], (label, key)
+        assert doc["runs"][l1]["controller"]["type"].startswith("l1"), label
+        ctrl = doc["runs"][blf]["controller"]
+        assert ctrl["type"].startswith("blf"), label
+        offset = any(v != 0.0 for v in ctrl["parameters"]["e_x0"] + ctrl["parameters"]["dv0"])
+        assert offset is not matched, label
+        assert labelled[label]["start"].startswith("matched" if matched else "asymmetric")
+    assert any(not c[3] for c in COMPARISONS) and any(c[3] for c in COMPARISONS)
+
+
+REFERENCE = re.compile(r"(Figs?\.|Tables?|eq\.|Theorem) \d+(?:(?:[-–]|, )\d+)*")
+NUMBER = re.compile(r"(?<![\w.])[-+]?\d+(?:\.\d+)?(?:e[-+]?\d+)?(?![\w.])")
+
+
+def _numbers(x):
+    if isinstance(x, dict):
+        for v in x.values():
+            yield from _numbers(v)
+    elif isinstance(x, list):
+        for v in x:
+            yield from _numbers(v)
+    elif isinstance(x, (int, float)) and not isinstance(x, bool):
+        yield float(x)
+
+
+def unmatched_numbers(section: str, doc: dict) -> list[str]:
+    """Numbers of a text that no value of ``doc`` rounds to (at the digits the text shows)."""
+    import numpy as np
+
+    pool = np.sort(np.array(list(_numbers(doc))))
+    text = REFERENCE.sub(" ", section.replace("−", "-"))
+    text = re.sub(r"(\d)-(?=\d)", r"\1 ", text).replace("(0)", "")
+    missing = []
+    for token in NUMBER.findall(text):
+        x = float(token)
+        mantissa = re.sub(r"e.*", "", token.lstrip("+-")).replace(".", "").lstrip("0")
+        if x == 0.0:
+            ok = bool(np.any(pool == 0.0))
+        else:
+            half = 0.5 * 10.0 ** (np.floor(np.log10(abs(x))) - max(1, len(mantissa)) + 1)
+            lo, hi = np.searchsorted(pool, [x - half * 1.000001, x + half * 1.000001])
+            ok = hi > lo
+        if not ok:
+            missing.append(token)
+    return missing
+
+
+def what_we_found(md: str) -> str:
+    return md.split("## What we found", 1)[1].split("\n## ", 1)[0]
+
+
+def test_every_number_in_what_we_found_is_in_report_json(short_report):
+    path, doc, _ = short_report
+    section = what_we_found(path.read_text())
+    assert len(NUMBER.findall(section)) > 50
+    assert unmatched_numbers(section, doc) == []
+    assert unmatched_numbers(section + " rings at 1234.5678 Hz", doc) == ["1234.5678"]

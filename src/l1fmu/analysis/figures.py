@@ -1,7 +1,11 @@
 """The report's figures (paper Figs. 3-16 and the Γ sensitivity), drawn with matplotlib (Agg).
 
 ``draw_all(runs, gamma_runs, out)`` writes one PNG per figure into ``out`` and returns
-``[(file name, caption), ...]`` in report order. Runs are ``l1fmu.analysis.report.Run``.
+``[(file name, caption), ...]`` in report order. Runs are ``l1fmu.analysis.experiments.Run``.
+
+Curves that may coincide are told apart by width: in a panel the first measured curve is the
+widest and each later one narrower on top of it; estimates are drawn dotted on top of a pale,
+wide measured curve.
 """
 
 from __future__ import annotations
@@ -9,6 +13,9 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
+
+from .experiments import controller_instance
+from .formatting import sci
 
 SIZE = (7.0, 4.0)        # in, one or two panels
 SIZE_GRID = (8.0, 5.6)   # in, 2 × 2 panels
@@ -51,13 +58,20 @@ def _plot(ax, run, name, full=False, **kw):
     return ax.plot(t, y, **kw)
 
 
+WIDTHS = (3.2, 2.0, 1.0)   # measured curves of one panel, widest first
+MEASURED = {"alpha": 0.55, "solid_capstyle": "butt"}
+ESTIMATE = {"ls": (0, (1.2, 1.2)), "lw": 1.6, "zorder": 4}
+
+
 def _tracking(ax, run, measured, axes, labels, ref=None, estimate=None):
-    """Measured (solid, labelled), estimate (dotted, same colour), set-point (dashed)."""
-    for i in axes:
+    """Measured (solid, pale, the panel's first curve widest so identical curves stay
+    visible), estimate (dotted on top, same colour), set-point (dashed)."""
+    for k, i in enumerate(axes):
         c = COLORS[(i - 1) % 6]
-        _plot(ax, run, f"{measured}[{i}]", color=c, label=labels[i - 1])
+        _plot(ax, run, f"{measured}[{i}]", color=c, label=labels[i - 1],
+              lw=WIDTHS[k % len(WIDTHS)], **MEASURED)
         if estimate is not None and run.has(f"{estimate}[{i}]"):
-            _plot(ax, run, f"{estimate}[{i}]", color=c, ls=":", lw=1.7)
+            _plot(ax, run, f"{estimate}[{i}]", color=c, **ESTIMATE)
         if ref is not None and run.has(f"{ref}[{i}]"):
             _plot(ax, run, f"{ref}[{i}]", color=c, ls="--", lw=0.9, alpha=0.7)
 
@@ -66,8 +80,8 @@ def _style_legend(fig, est_label, ref=True):
     """One figure legend for the line styles."""
     from matplotlib.lines import Line2D
 
-    handles = [Line2D([], [], color="0.3", label="measured"),
-               Line2D([], [], color="0.3", ls=":", lw=1.7, label=est_label)]
+    handles = [Line2D([], [], color="0.3", lw=2.0, label="measured", **MEASURED),
+               Line2D([], [], color="0.3", label=est_label, **ESTIMATE)]
     if ref:
         handles.append(Line2D([], [], color="0.3", ls="--", lw=0.9, label="set-point"))
     fig.legend(handles=handles, loc="upper right", ncol=len(handles), fontsize=7.5,
@@ -88,21 +102,22 @@ def fig_single_link(runs, out):
         p, c = run.plant, run.ctrl
         _plot(ax, run, f"{run.component('reference_1')}.r[1]", color="k", ls="--", lw=0.9,
               label="r (set-point)")
-        _plot(ax, run, f"{p}.eta[1]", color="C0", label=r"$\varphi$")
-        _plot(ax, run, f"{p}.nu[1]", color="C1", label=r"$\dot\varphi$")
+        _plot(ax, run, f"{p}.eta[1]", color="C0", label=r"$\varphi$", lw=3.0, **MEASURED)
+        _plot(ax, run, f"{p}.nu[1]", color="C1", label=r"$\dot\varphi$", lw=3.0, **MEASURED)
         kind = "reference model" if est[1] else "predictor"
         pos, vel = (f"{c}.{est[0]}[1]", f"{c}.{est[1]}[1]") if est[1] else (f"{c}.x_hat[1]",
                                                                            f"{c}.x_hat[2]")
-        _plot(ax, run, pos, color="C0", ls=":", lw=1.8, label=r"$\hat\varphi$ " + f"({kind})")
-        _plot(ax, run, vel, color="C1", ls=":", lw=1.8,
-              label=r"$\dot{\hat{\varphi}}$ " + f"({kind})")
+        _plot(ax, run, pos, color="navy", label=r"$\hat\varphi$ " + f"({kind})", **ESTIMATE)
+        _plot(ax, run, vel, color="darkred", label=r"$\dot{\hat{\varphi}}$ " + f"({kind})",
+              **ESTIMATE)
         ax.set_ylabel(r"$\varphi$ [rad], $\dot\varphi$ [rad/s]")
         ax.set_title(f"Case I, {title}")
         _legend(ax, ncol=2, loc="center right")
     axs[1].set_xlabel("time [s]")
     fig.tight_layout()
     return _save(fig, out, "fig03_single_link_tracking.png"), (
-        "Fig. 3 analog: case I, unit step; measured φ, φ̇ (solid) and estimated states (dotted): "
+        "Fig. 3 analog: case I, unit step; measured φ, φ̇ (wide, pale) and estimated states "
+        "(dotted, dark, on top): "
         "the BLF reference model (top), the L1 predictor (bottom)")
 
 
@@ -124,10 +139,8 @@ def fig_single_link_control(runs, out):
 # ---- ROV, BLF ---------------------------------------------------------------------------------
 def fig_coefficient(runs, out):
     plt = _plt()
-    run = runs["rov_position_blf"]
-    from .report import _ctrl_instance
-
-    ctrl = _ctrl_instance(run.scenario, run.ctrl)
+    run = runs["rov_position_blf@table2_ex0"]
+    ctrl = controller_instance(run.scenario, run.ctrl)
     dx, dv = np.ravel(ctrl.v("delta_ex")), np.ravel(ctrl.v("delta_ev"))
     fig, axs = plt.subplots(1, 2, figsize=SIZE, gridspec_kw={"width_ratios": [1.15, 1]})
     for i in range(1, 7):
@@ -155,7 +168,8 @@ def fig_coefficient(runs, out):
     fig.tight_layout()
     return _save(fig, out, "fig04_position_error_coefficient.png"), (
         "Fig. 4 analog: the position error coefficient S_x/S_v = sec²(Λe_x²)/sec²(Fe_v²), ROV "
-        "position task with the BLF controller: over time (left) and over the normalised errors "
+        "position task with the BLF controller from Table 2's e_x(0): over time (left) and over the "
+        "normalised errors "
         "with the run's trajectories (right)")
 
 
@@ -163,7 +177,7 @@ def fig_disturbance(runs, out):
     plt = _plt()
     run = runs["rov_position_blf_disturbed"]
     d = run.component("disturbance_6")
-    fig, axs = plt.subplots(2, 1, figsize=SIZE, sharex=True)
+    fig, axs = plt.subplots(2, 1, figsize=(8.0, 4.0), sharex=True)
     for i in range(1, 7):
         ax = axs[0] if i <= 3 else axs[1]
         _plot(ax, run, f"{d}.tau_d[{i}]", color=COLORS[i - 1], label=f"τ_d {TAU_LABELS[i - 1]}")
@@ -171,8 +185,8 @@ def fig_disturbance(runs, out):
     axs[1].set_ylabel("moment [N m]")
     axs[1].set_xlabel("time [s]")
     axs[0].set_title("disturbance stand-in (docs/paper-notes.md)")
-    _legend(axs[0], loc="upper right")
-    _legend(axs[1], loc="upper right")
+    for ax in axs:
+        ax.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0), ncol=1)
     fig.tight_layout()
     return _save(fig, out, "fig05_disturbance.png"), (
         "Fig. 5 analog: the time-varying disturbance applied to the ROV (the documented stand-in "
@@ -227,9 +241,9 @@ def fig_position_blf(runs, out, disturbed=False):
     n = 9 if disturbed else 6
     return _save(fig, out, f"fig{n:02d}_position_blf{'_disturbed' if disturbed else ''}.png"), (
         f"Fig. {n} analog: ROV position set-point r_p = [1, 1, 0, 0, 0, 0] with the BLF "
-        f"controller {'with' if disturbed else 'without'} disturbance: measured (solid), "
-        "reference model η_d and its body velocity (dotted, the 'estimated states'), set-point "
-        "(dashed)")
+        f"controller {'with' if disturbed else 'without'} disturbance, from rest (matched start): "
+        "measured (solid, pale; x is the widest, y on top of it), reference model η_d and its "
+        "body velocity (dotted, the 'estimated states'), set-point (dashed)")
 
 
 def fig_velocity_blf(runs, out, disturbed=False):
@@ -270,8 +284,8 @@ def fig_control_blf(runs, out, disturbed=False):
     n = 11 if disturbed else 8
     return _save(fig, out, f"fig{n:02d}_control_blf{s}.png"), (
         f"Fig. {n} analog: BLF control signals τ (full rate) {'with' if disturbed else 'without'} "
-        "disturbance: (a) position task, (b) velocity task. Note the kN peaks and 10-25 Hz "
-        "ringing in the first seconds with Table 2's Γ = 5e5")
+        "disturbance, matched starts: (a) position task, (b) velocity task (ringing bands: the "
+        "ringing table)")
 
 
 def fig_xy_sequence(runs, out):
@@ -386,10 +400,8 @@ def fig_gamma(gamma_rows, out):
     ax = axs[0]
     ax.plot(peak, iae, "o-", color="C0", label="IAE of x vs set-point")
     ax.plot(peak, iae_e, "s--", color="C1", label="IAE of e_x vs reference model")
-    from .report import _sci
-
     for gi, px, py in zip(g, peak, iae):
-        ax.annotate(f"Γ={_sci(gi)}", (px, py), textcoords="offset points", xytext=(0, 9),
+        ax.annotate(f"Γ={sci(gi)}", (px, py), textcoords="offset points", xytext=(0, 9),
                     fontsize=7.5, ha="center", rotation=30)
     ax.set_xscale("log")
     ax.set_xticks([0.5, 1, 2, 5, 10])

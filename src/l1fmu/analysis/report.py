@@ -1,13 +1,14 @@
 """The reproduction report: run the paper's experiments, tabulate them beside the paper's values,
 draw the paper's figures and say which claims hold.
 
-``build_report(out)`` runs every scenario of the paper (``scenarios/*.toml``: case study I with
+``build_report(out)`` runs every job of ``experiments.jobs`` (the paper's scenarios, ``scenarios/*.toml``: case study I with
 both controllers, the ROV position and velocity tasks with both controllers, without and with
-the disturbance stand-in, the x/y step sequence) plus a sweep of the adaptation gain Γ, and
-writes into ``out``:
+the disturbance stand-in, the x/y step sequence; Table 2's asymmetric BLF start beside the matched
+one; the paper's literal L1 configurations; a sweep of the adaptation gain Γ; a step-size study
+of the L1 controller), and writes into ``out``:
 
 * ``report.md``: the tables (paper values beside ours, the assumptions under each), the figures
-  and a "What we found" section;
+  and a "What we found" section (``l1fmu.analysis.claims``, from the tables only);
 * one PNG per figure (drawn by ``l1fmu.analysis.figures``);
 * ``report.json``: every number of every table, and per run the metrics exactly as
   ``l1fmu run`` writes them to ``metrics.json``.
@@ -23,48 +24,33 @@ The scenarios are the experiments, so they are read from a folder (``scenario_di
 
 from __future__ import annotations
 
-import dataclasses
 import json
 import math
-import sys
 import time
-from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, Callable
 
 import numpy as np
 
-from .. import components
-from ..cosim.master import Result
-from ..cosim.scenario import MetricSpec, Scenario, parse_scenario
-from .evaluate import evaluate
+from . import claims as claims_mod
+from . import figures
+from .experiments import (COMPARISONS, EXPERIMENTS, GAMMA_TABLE2, GAMMAS, L1_ROWS, STEPS,
+                          Progress, Run, controller_instance, effective_parameters, gamma_name,
+                          run_all, step_name)
+from .formatting import markdown
 from .metrics import compute
+from .spectrum import CUTOFF_HZ, highpass, ringing
 
-if sys.version_info >= (3, 11):
-    import tomllib
-else:  # pragma: no cover
-    import tomli as tomllib
+__all__ = ["EXPERIMENTS", "GAMMAS", "build_report", "write_report"]
 
-Progress = Callable[[float], None]
-
-#: The paper's experiments: scenario file stems in ``scenario_dir``.
-EXPERIMENTS = (
-    "single_link_blf", "single_link_l1",
-    "rov_position_blf", "rov_position_blf_disturbed", "rov_position_l1", "rov_position_l1_disturbed",
-    "rov_velocity_blf", "rov_velocity_blf_disturbed", "rov_velocity_l1", "rov_velocity_l1_disturbed",
-    "rov_xy_sequence_blf",
-)
-
-#: Γ sweep (beyond the paper) on the ROV position task with the BLF controller; 5e5 is Table 2.
-GAMMAS = (5e3, 1.6e4, 5e4, 1.6e5, 5e5)
-GAMMA_SCENARIO = "rov_position_blf"
-GAMMA_TABLE2 = 5e5
-
-#: High-pass corner (Hz) of the ringing measure: τ energy above it.
-RINGING_CUTOFF_HZ = 2.0   # the Γ table's column names say "2 Hz"
+#: Window (s) over which the ringing of τ is measured: the transient after the start.
+RING_WINDOW = (0.0, 3.0)
+#: High-pass corner (Hz) of the L1 chatter measure, and its window (s, after the start step).
+CHATTER_HZ = 50.0
+CHATTER_WINDOW = (0.1, 2.0)
 
 AXES6 = ("u", "v", "w", "p", "q", "r")
 POS6 = ("x", "y", "z", "roll", "pitch", "yaw")
+TAU6 = ("X", "Y", "Z", "K", "M", "N")
 
 # Paper, Table 1 ("Comparing the performance of the proposed and traditional adaptive
 # controllers for a single link robot"), copied as data.
@@ -91,192 +77,15 @@ PAPER_TABLE3 = {
 T3_METRICS = ("ietr", "iae", "overshoot", "settling_time")
 
 
-# ---- running ----------------------------------------------------------------------------------
-@dataclass
-class Run:
-    """One simulated experiment.
-
-    Attributes
-    ----------
-    name : str
-        Experiment name (scenario stem, or ``rov_position_blf@gamma=...`` for the sweep).
-    scenario : Scenario
-        As simulated (shortened horizon, extra full-rate metric signals).
-    declared : list of MetricSpec
-        The metrics the scenario file declares.
-    result : Result
-    metrics : dict
-        ``evaluate(declared, result)``: what ``l1fmu run`` writes to ``metrics.json``.
-    extra : dict
-        The report's own metrics (same ``evaluate``/``compute`` on the full-rate signals).
-    wall_time : float
-        s.
-    """
-
-    name: str
-    scenario: Scenario
-    declared: list[MetricSpec]
-    result: Result
-    metrics: dict
-    extra: dict
-    wall_time: float
-
-    def component(self, *types: str) -> str | None:
-        """Name of the first component whose type is one of ``types``."""
-        for name, spec in self.scenario.components.items():
-            if spec.type in types:
-                return name
-        return None
-
-    @property
-    def plant(self) -> str:
-        return self.component("rov", "single_link") or "plant"
-
-    @property
-    def ctrl(self) -> str:
-        return self.component("blf_1dof", "blf_6dof", "l1_1dof", "l1_6dof") or "ctrl"
-
-    @property
-    def is_blf(self) -> bool:
-        return self.scenario.components[self.ctrl].type.startswith("blf")
-
-    def value(self, signal: str, metric: str) -> float | None:
-        """A declared metric of ``signal`` (the first target that computes it)."""
-        for spec in self.declared:
-            if spec.signal == signal and metric in spec.metrics:
-                return self.metrics[spec.name][metric]
-        raise KeyError(f"{self.name}: no declared metric {metric} of {signal}")
-
-    def signal(self, name: str, full: bool = False) -> tuple[np.ndarray, np.ndarray]:
-        """``(t, y)`` of a recorded signal: full rate if asked and kept, else as recorded."""
-        r = self.result
-        if full and r.full is not None and name in r.full.columns:
-            return r.full.time, r.full[name]
-        if name in r.columns:
-            return r.time, r[name]
-        if r.full is not None and name in r.full.columns:
-            return r.full.time, r.full[name]
-        raise KeyError(f"{self.name}: '{name}' was not recorded")
-
-    def has(self, name: str) -> bool:
-        return name in self.result.columns or (self.result.full is not None
-                                               and name in self.result.full.columns)
-
-
-def scaled_stop(start: float, stop: float, step: float, scale: float) -> float:
-    """Stop time shortened by ``scale`` to a whole number of steps (at least 10 steps)."""
-    n = int(round((stop - start) / step))
-    k = n if scale >= 1.0 else max(10, int(round(n * scale)))
-    return float(round(start + k * step, 12))
-
-
-def load_experiment(path: Path, horizon_scale: float = 1.0,
-                    parameters: dict[str, dict[str, Any]] | None = None) -> tuple[Scenario, list[MetricSpec]]:
-    """Read a scenario file, shorten its horizon, override component parameters
-    (``{component: {name: value}}``) and add the report's extra metrics.
-
-    Returns the scenario to simulate and the list of metric specs the file declares.
-    """
-    text = Path(path).read_text()
-    data = tomllib.loads(text)
-    exp = data["experiment"]
-    exp["stop"] = scaled_stop(float(exp.get("start", 0.0)), float(exp["stop"]), float(exp["step"]),
-                              horizon_scale)
-    for comp, values in (parameters or {}).items():
-        data["components"][comp].setdefault("parameters", {}).update(values)
-    scenario = parse_scenario(data, source=str(path), text=text, base_dir=Path(path).parent)
-    declared = list(scenario.metrics)
-    extra = _extra_specs(scenario)
-    return dataclasses.replace(scenario, metrics=declared + extra), declared
-
-
-def _ctrl_instance(scenario: Scenario, name: str):
-    spec = scenario.components[name]
-    return components.create(spec.type, **spec.parameters)
-
-
-def _extra_specs(scenario: Scenario) -> list[MetricSpec]:
-    """Report metrics not declared by every scenario: barrier usage of every axis with the
-    controller's own Δ, the violation count, peak |τ| and ∫τ² of every channel."""
-    specs = []
-    recorded = set(scenario.record)
-    for name, spec in scenario.components.items():
-        if spec.type in ("blf_1dof", "blf_6dof"):
-            ctrl = _ctrl_instance(scenario, name)
-            for kind, delta in (("x", ctrl.v("delta_ex")), ("v", ctrl.v("delta_ev"))):
-                for i, d in enumerate(np.ravel(delta), 1):
-                    sig = f"{name}.e_{kind}[{i}]"
-                    if sig in recorded:
-                        specs.append(MetricSpec(f"report barrier e_{kind}[{i}]", sig, None,
-                                                ["barrier_usage"], {"bound": float(d)}))
-                        if kind == "x":
-                            specs.append(MetricSpec(f"report e_x[{i}]", sig, None, ["iae"], {}))
-            if f"{name}.violation" in recorded:
-                specs.append(MetricSpec("report violation", f"{name}.violation", None,
-                                        ["peak_abs"], {}))
-        if spec.type in ("blf_1dof", "blf_6dof", "l1_1dof", "l1_6dof"):
-            for sig in [s for s in scenario.record if s.startswith(f"{name}.tau[")]:
-                specs.append(MetricSpec(f"report {sig}", sig, None, ["peak_abs", "energy"], {}))
-    return specs
-
-
-def run_experiment(path: Path, engine: str = "fmi", fmu_dir: Path | None = None,
-                   horizon_scale: float = 1.0, parameters: dict | None = None,
-                   name: str | None = None, progress: Progress | None = None) -> Run:
-    """Simulate one scenario file as the report does and compute its metrics."""
-    from ..runner import simulate
-
-    scenario, declared = load_experiment(path, horizon_scale, parameters)
-    t0 = time.perf_counter()
-    result = simulate(scenario, engine, fmu_dir, progress)
-    wall = time.perf_counter() - t0
-    metrics = evaluate(declared, result)
-    extra = evaluate(scenario.metrics[len(declared):], result)
-    return Run(name or Path(path).stem, scenario, declared, result, metrics, extra, wall)
-
-
 # ---- tables -----------------------------------------------------------------------------------
-_MISSING = object()
-
-
-def _sci(g: float) -> str:
-    """5000 → "5e3", 16000 → "1.6e4"."""
-    e = int(math.floor(math.log10(abs(g)))) if g else 0
-    return f"{g / 10 ** e:g}e{e}"
-
-
-def _num(v: Any, digits: int = 4, column: str = "") -> str:
-    if v is _MISSING:
-        return "–"
-    if v is None:
-        return "not settled" if "settling" in column else "–"
-    if column == "Γ":
-        return _sci(float(v))
-    if isinstance(v, str):
-        return v
-    if isinstance(v, (bool, np.bool_)):
-        return "yes" if v else "no"
-    if isinstance(v, (int, np.integer)):
-        return str(int(v))
-    v = float(v)
-    if not math.isfinite(v):
-        return "–"
-    if v == 0.0:
-        return "0"
-    return f"{v:.{digits}g}"
-
-
-def _markdown(table: dict) -> str:
-    cols = table["columns"]
-    lines = ["| " + " | ".join(cols) + " |", "|" + "|".join("---" for _ in cols) + "|"]
-    for row in table["rows"]:
-        lines.append("| " + " | ".join(_num(row.get(c, _MISSING), column=c) for c in cols) + " |")
-    return "\n".join(lines)
-
-
 def _sum(values):
     values = list(values)
     return None if any(v is None for v in values) else float(sum(values))
+
+
+def _change(a, b):
+    """Relative change of ``a`` against ``b``, %."""
+    return None if a is None or b is None else 100.0 * (a - b) / b
 
 
 def _table1(runs: dict[str, Run]) -> dict:
@@ -287,11 +96,14 @@ def _table1(runs: dict[str, Run]) -> dict:
     for key, label in metrics:
         ours_b = blf.value(f"{blf.plant}.eta[1]", key)
         ours_l = l1.value(f"{l1.plant}.eta[1]", key)
-        rows.append({"metric": label, "key": key, "BLF (paper)": PAPER_TABLE1["blf"][key],
-                     "BLF (ours)": ours_b, "L1 (paper)": PAPER_TABLE1["l1"][key],
-                     "L1 (ours)": ours_l})
+        pb, pl = PAPER_TABLE1["blf"][key], PAPER_TABLE1["l1"][key]
+        rows.append({"metric": label, "key": key, "BLF (paper)": pb, "BLF (ours)": ours_b,
+                     "L1 (paper)": pl, "L1 (ours)": ours_l,
+                     "BLF vs L1 % (paper)": _change(pb, pl) if pl else None,
+                     "BLF vs L1 % (ours)": _change(ours_b, ours_l) if ours_l else None})
     return {"title": "Table 1 analog: case study I, single link, unit step in φ",
-            "columns": ["metric", "BLF (paper)", "BLF (ours)", "L1 (paper)", "L1 (ours)"],
+            "columns": ["metric", "BLF (paper)", "BLF (ours)", "L1 (paper)", "L1 (ours)",
+                        "BLF vs L1 % (paper)", "BLF vs L1 % (ours)"],
             "rows": rows}
 
 
@@ -299,10 +111,9 @@ T3_LABELS = {"ietr": "TR", "iae": "IAE", "overshoot": "overshoot %", "settling_t
 T3_CONTROLLERS = {"l1": "L1", "blf": "BLF"}
 
 
-def _table3(runs: dict[str, Run], disturbed: bool) -> dict:
+def _table3(runs: dict[str, Run], blf: str, l1: str, title: str, paper: bool) -> dict:
     """Rows per velocity axis and the total; keys ``"L1 TR"``, ``"BLF IAE (paper)"``, ..."""
-    suffix = "_disturbed" if disturbed else ""
-    pair = {"l1": runs[f"rov_velocity_l1{suffix}"], "blf": runs[f"rov_velocity_blf{suffix}"]}
+    pair = {"l1": runs[l1], "blf": runs[blf]}
     rows = []
     ours: dict[str, dict[str, list]] = {c: {m: [] for m in T3_METRICS} for c in pair}
     for i, axis in enumerate(AXES6, 1):
@@ -312,7 +123,7 @@ def _table3(runs: dict[str, Run], disturbed: bool) -> dict:
                 v = run.value(f"{run.plant}.nu[{i}]", m)
                 ours[c][m].append(v)
                 key = f"{T3_CONTROLLERS[c]} {T3_LABELS[m]}"
-                if not disturbed:
+                if paper:
                     row[key + " (paper)"] = PAPER_TABLE3[c][axis][j]
                 row[key] = v
         rows.append(row)
@@ -320,7 +131,7 @@ def _table3(runs: dict[str, Run], disturbed: bool) -> dict:
     for c in pair:
         for j, m in enumerate(T3_METRICS):
             key = f"{T3_CONTROLLERS[c]} {T3_LABELS[m]}"
-            if not disturbed:
+            if paper:
                 total[key + " (paper)"] = PAPER_TABLE3[c]["total"][j]
             total[key] = _sum(ours[c][m])
     rows.append(total)
@@ -329,21 +140,28 @@ def _table3(runs: dict[str, Run], disturbed: bool) -> dict:
         cols = ["axis"]
         for m in ms:
             for c in ("L1", "BLF"):
-                if not disturbed:
+                if paper:
                     cols.append(f"{c} {T3_LABELS[m]} (paper)")
                 cols.append(f"{c} {T3_LABELS[m]}")
         groups.append(cols)
-    title = ("Table 3 analog: ROV velocity task, " +
-             ("with the disturbance stand-in (the paper gives no disturbed table)" if disturbed
-              else "no disturbance"))
+    b_iae, l_iae = total["BLF IAE"], total["L1 IAE"]
+    summary = {"Σ IAE BLF": b_iae, "Σ IAE L1": l_iae, "Σ IAE BLF vs L1 %": _change(b_iae, l_iae),
+               "axes BLF lower": [a for a, r in zip(AXES6, rows) if r["BLF IAE"] < r["L1 IAE"]],
+               "max BLF overshoot %": max(r["BLF overshoot %"] or 0.0 for r in rows[:6]),
+               "blf": blf, "l1": l1}
+    summary["number of axes BLF lower"] = len(summary["axes BLF lower"])
+    if paper:
+        pb, pl = PAPER_TABLE3["blf"]["total"][1], PAPER_TABLE3["l1"]["total"][1]
+        summary.update({"Σ IAE BLF (paper)": pb, "Σ IAE L1 (paper)": pl,
+                        "Σ IAE BLF vs L1 % (paper)": _change(pb, pl)})
     return {"title": title, "columns": groups[0] + groups[1][1:], "column_groups": groups,
-            "rows": rows}
+            "rows": rows, "summary": summary}
 
 
 def _table_position(runs: dict[str, Run]) -> dict:
     rows = []
     for name in ("rov_position_blf", "rov_position_blf_disturbed", "rov_position_l1",
-                 "rov_position_l1_disturbed"):
+                 "rov_position_l1_disturbed", "rov_position_blf@table2_ex0"):
         run = runs[name]
         for i, axis in ((1, "x"), (2, "y")):
             sig = f"{run.plant}.eta[{i}]"
@@ -355,25 +173,42 @@ def _table_position(runs: dict[str, Run]) -> dict:
             "rows": rows}
 
 
+def _table_lag(runs: dict[str, Run]) -> dict:
+    """IAE against the set-point split into the reference model's lag (set-point − η_d) and
+    the tracking error (η_d − η), each integrated from the full-rate signals."""
+    rows = []
+    for name in ("rov_position_blf", "rov_position_blf@table2_ex0", "rov_xy_sequence_blf"):
+        run = runs[name]
+        for i, axis in ((1, "x"), (2, "y")):
+            rows.append({"scenario": name, "axis": axis,
+                         "IAE set-point − plant": run.value(f"{run.plant}.eta[{i}]", "iae"),
+                         "IAE set-point − reference model (lag)":
+                             run.extra[f"report lag[{i}]"]["iae"],
+                         "IAE reference model − plant (tracking)":
+                             run.extra[f"report e_x[{i}]"]["iae"]})
+    return {"title": "Where the position IAE comes from (BLF): reference-model lag and tracking "
+                     "error, measured from the signals",
+            "columns": ["scenario", "axis", "IAE set-point − plant",
+                        "IAE set-point − reference model (lag)",
+                        "IAE reference model − plant (tracking)"], "rows": rows}
+
+
 def _table_xy(runs: dict[str, Run]) -> dict:
     run = runs["rov_xy_sequence_blf"]
     rows = []
     for i, a in ((1, "x"), (2, "y")):
-        _, r = run.signal(f"{run.component('reference_6')}.r[{i}]", full=True)
-        steps = float(np.sum(np.abs(np.diff(r)))) + abs(float(r[0]))
         rows.append({"axis": a, **{m: run.value(f"{run.plant}.eta[{i}]", m)
                                    for m in ("ietr", "iae", "rmse")},
-                     "reference-model lag 2 × Σ step sizes": 2.0 * steps,
                      "IAE of e_x (vs reference model)": run.extra[f"report e_x[{i}]"]["iae"]})
     return {"title": "ROV x/y step sequence (Fig. 12-13), BLF: error against the set-point steps",
-            "columns": ["axis", "ietr", "iae", "rmse", "reference-model lag 2 × Σ step sizes",
-                        "IAE of e_x (vs reference model)"], "rows": rows}
+            "columns": ["axis", "ietr", "iae", "rmse", "IAE of e_x (vs reference model)"],
+            "rows": rows}
 
 
 def _table_constraints(runs: dict[str, Run]) -> dict:
     rows = []
     for name, run in runs.items():
-        if not run.is_blf or "@" in name:
+        if not run.is_blf or "@gamma" in name:
             continue
         n = 6 if run.scenario.components[run.ctrl].type == "blf_6dof" else 1
         ux = [run.extra.get(f"report barrier e_x[{i}]", {}).get("barrier_usage") for i in range(1, n + 1)]
@@ -409,7 +244,7 @@ def _effort(run: Run) -> dict:
 def _table_effort(runs: dict[str, Run]) -> dict:
     rows = []
     for name, run in runs.items():
-        if "@" in name:
+        if "@gamma" in name or "@step" in name:
             continue
         rows.append({"scenario": name, "controller": "BLF" if run.is_blf else "L1", **_effort(run)})
     return {"title": "Control effort: peak |τ| and energy ∫τ² dt (forces X, Y, Z summed; "
@@ -421,22 +256,61 @@ def _table_effort(runs: dict[str, Run]) -> dict:
 
 def _table_energy_pairs(runs: dict[str, Run]) -> dict:
     rows = []
-    for blf, l1 in (("single_link_blf", "single_link_l1"), ("rov_position_blf", "rov_position_l1"),
-                    ("rov_position_blf_disturbed", "rov_position_l1_disturbed"),
-                    ("rov_velocity_blf", "rov_velocity_l1"),
-                    ("rov_velocity_blf_disturbed", "rov_velocity_l1_disturbed")):
+    for label, blf, l1, matched in COMPARISONS:
         eb, el = _effort(runs[blf]), _effort(runs[l1])
-        tb = float(sum(eb["energy"])) if len(eb["energy"]) == 1 else eb["energy force"]
-        tl = float(sum(el["energy"])) if len(el["energy"]) == 1 else el["energy force"]
-        mb, ml = (eb["energy moment"], el["energy moment"])
-        rows.append({"task": blf.replace("_blf", ""),
-                     "energy BLF / L1 (forces)": None if len(eb["energy"]) == 1 else tb / tl,
-                     "energy BLF / L1 (moments)": mb / ml,
+        one = len(eb["energy"]) == 1
+        rows.append({"comparison": label, "start": "matched" if matched else "asymmetric",
+                     "BLF run": blf, "L1 run": l1,
+                     "energy BLF / L1 (forces)": None if one else eb["energy force"] / el["energy force"],
+                     "energy BLF / L1 (moments)": eb["energy moment"] / el["energy moment"],
                      "peak BLF / L1": max(eb["peak"]) / max(el["peak"]),
                      "BLF uses less energy": bool(sum(eb["energy"]) < sum(el["energy"]))})
     return {"title": "Energy claim: BLF against standard L1, same task",
-            "columns": ["task", "energy BLF / L1 (forces)", "energy BLF / L1 (moments)",
-                        "peak BLF / L1", "BLF uses less energy"],
+            "columns": ["comparison", "start", "energy BLF / L1 (forces)",
+                        "energy BLF / L1 (moments)", "peak BLF / L1", "BLF uses less energy"],
+            "rows": rows}
+
+
+def _table_comparisons(runs: dict[str, Run]) -> dict:
+    """Every compared pair with what it shares (for the fairness test and the reader)."""
+    rows = []
+    for label, blf, l1, matched in COMPARISONS:
+        cb, cl = runs[blf].conditions(), runs[l1].conditions()
+        ctrl = effective_parameters(runs[blf].scenario, runs[blf].ctrl)
+        rows.append({"comparison": label, "BLF run": blf, "L1 run": l1,
+                     "start": "matched" if matched else "asymmetric (Table 2 e_x(0), BLF only)",
+                     "same plant": cb["plant"] == cl["plant"],
+                     "same reference": cb["reference"] == cl["reference"],
+                     "same disturbance": cb["disturbance"] == cl["disturbance"],
+                     "BLF e_x(0)": ctrl["e_x0"], "BLF dv0": ctrl["dv0"]})
+    return {"title": "Compared pairs: matched conditions (headline) and Table 2's asymmetric start",
+            "columns": ["comparison", "BLF run", "L1 run", "start", "same plant",
+                        "same reference", "same disturbance"], "rows": rows}
+
+
+def _table_l1_rows(runs: dict[str, Run]) -> dict:
+    rows = []
+    for name, what in L1_ROWS.items():
+        run = runs[name]
+        p = effective_parameters(run.scenario, run.ctrl)
+        m_nom = np.asarray(p["m_nom"])
+        q = np.asarray(p["q"])
+        q_label = ("I" if np.allclose(q * m_nom ** 2, 1.0) else
+                   "diag(M_nom²)" if np.allclose(q, 1.0) else "diag(q ⊙ M_nom²)")
+        over = {a: run.value(f"{run.plant}.nu[{i}]", "overshoot") for i, a in enumerate(AXES6, 1)}
+        settle = {a: run.value(f"{run.plant}.nu[{i}]", "settling_time")
+                  for i, a in enumerate(AXES6, 1)}
+        row = {"configuration": what, "run": name,
+               "Q": q_label,
+               "Γ_θ": p["gamma_theta"][0], "Γ_σ": p["gamma_sigma"][0], "Γ_ω": p["gamma_omega"][0],
+               "Σ IAE": _sum(run.value(f"{run.plant}.nu[{i}]", "iae") for i in range(1, 7)),
+               "not settled": ", ".join(a for a, v in settle.items() if v is None) or "none"}
+        row.update({f"overshoot {a} %": over[a] for a in AXES6})
+        row["max overshoot %"] = max(v or 0.0 for v in over.values())
+        rows.append(row)
+    return {"title": "Standard L1, ROV velocity task: the paper's configuration and the tuned one",
+            "columns": ["configuration", "Q", "Γ_θ", "Γ_σ", "Γ_ω", "Σ IAE", "overshoot u %",
+                        "overshoot p %", "overshoot q %", "max overshoot %", "not settled"],
             "rows": rows}
 
 
@@ -444,7 +318,7 @@ def _table_l1_condition(runs: dict[str, Run]) -> dict:
     rows = []
     for name in ("single_link_l1", "rov_position_l1", "rov_velocity_l1"):
         run = runs[name]
-        ctrl = _ctrl_instance(run.scenario, run.ctrl)
+        ctrl = controller_instance(run.scenario, run.ctrl)
         lo, hi = float(ctrl.v("omega_min")[0]), float(ctrl.v("omega_max")[0])
         value = float(ctrl.l1_condition())
         rows.append({"configuration": name, "type": run.scenario.components[run.ctrl].type,
@@ -456,41 +330,81 @@ def _table_l1_condition(runs: dict[str, Run]) -> dict:
             "rows": rows}
 
 
-def _ringing(run: Run) -> dict:
-    """Ringing of the control: RMS of dτ/dt and the share of ∫τ² dt above the cutoff, for the
-    force channels, on the full-rate τ."""
-    from scipy.signal import butter, sosfiltfilt
-
-    out = {"rms_tau_dot": [], "hp_energy": [], "hp_fraction": []}
-    for i in (1, 2, 3):
+def _channel_ringing(run: Run, window, cutoff=CUTOFF_HZ) -> list:
+    out = []
+    for i in range(1, 7):
         t, tau = run.signal(f"{run.ctrl}.tau[{i}]", full=True)
-        h = float(np.median(np.diff(t)))
-        rate = np.gradient(tau, t)
-        out["rms_tau_dot"].append(float(compute("rmse", t, rate)))
-        if len(t) > 30 and RINGING_CUTOFF_HZ < 0.45 / h:
-            sos = butter(4, RINGING_CUTOFF_HZ, "highpass", fs=1.0 / h, output="sos")
-            hp = sosfiltfilt(sos, tau)
-        else:
-            hp = tau - np.mean(tau)
-        e_hp = float(compute("energy", t, hp))
-        e = float(compute("energy", t, tau))
-        out["hp_energy"].append(e_hp)
-        out["hp_fraction"].append(e_hp / e if e > 0 else 0.0)
+        w = (window[0], min(window[1], float(t[-1])))
+        out.append(ringing(t, tau, w, cutoff))
     return out
+
+
+def _band(rings, share=0.05) -> tuple:
+    """(lowest, highest) ringing frequency over the channels that ring with at least ``share``
+    of the group's largest amplitude, and that amplitude."""
+    top = max(r.amplitude for r in rings)
+    f = [r.frequency for r in rings if r.amplitude >= share * top and math.isfinite(r.frequency)]
+    return (min(f), max(f), top) if f and top > 0 else (None, None, top)
+
+
+def _table_ringing(runs: dict[str, Run]) -> dict:
+    """Ringing band of τ from its spectrum (``spectrum.ringing``) in the first seconds."""
+    rows = []
+    names = ["rov_position_blf", "rov_position_blf@table2_ex0", "rov_velocity_blf",
+             "rov_velocity_blf@table2_ex0", "rov_position_l1", "rov_velocity_l1",
+             "rov_velocity_l1@paper", "rov_velocity_l1@paper_one_gamma"]
+    names += [gamma_name(g) for g in GAMMAS if g != GAMMA_TABLE2]
+    for name in names:
+        rings = _channel_ringing(runs[name], RING_WINDOW)
+        row = {"run": name}
+        for part, sl, unit in (("force", slice(0, 3), "N"), ("moment", slice(3, 6), "N m")):
+            lo, hi, amp = _band(rings[sl])
+            row[f"{part} band low Hz"] = lo
+            row[f"{part} band high Hz"] = hi
+            row[f"{part} ringing peak {unit}"] = amp
+        row.update({f"τ_{TAU6[i]} Hz": r.frequency for i, r in enumerate(rings)})
+        rows.append(row)
+    return {"title": f"Ringing of τ (above {CUTOFF_HZ:g} Hz, {RING_WINDOW[0]:g}-{RING_WINDOW[1]:g} s): "
+                     "spectral peak per channel, band over the channels that ring",
+            "columns": ["run", "force band low Hz", "force band high Hz", "force ringing peak N",
+                        "moment band low Hz", "moment band high Hz", "moment ringing peak N m"],
+            "rows": rows}
+
+
+def _table_chatter(runs: dict[str, Run]) -> dict:
+    """L1 velocity task: τ content above ``CHATTER_HZ`` against the communication step."""
+    rows = []
+    for h in STEPS:
+        run = runs[step_name(h)]
+        rings = _channel_ringing(run, CHATTER_WINDOW, CHATTER_HZ)
+        k = int(np.argmax([r.amplitude for r in rings]))
+        rows.append({"step ms": 1e3 * h, "channel": f"τ_{TAU6[k]}",
+                     "frequency Hz": rings[k].frequency, "peak above 50 Hz": rings[k].amplitude,
+                     "stop s": run.scenario.stop})
+    return {"title": f"Chatter of the standard L1 (velocity task): τ above {CHATTER_HZ:g} Hz, "
+                     f"{CHATTER_WINDOW[0]:g} s to the end, against the communication step",
+            "columns": ["step ms", "channel", "frequency Hz", "peak above 50 Hz", "stop s"],
+            "rows": rows}
 
 
 def _table_gamma(gamma_runs: dict[float, Run]) -> dict:
     rows = []
     for g, run in sorted(gamma_runs.items()):
-        eff, ring = _effort(run), _ringing(run)
+        eff = _effort(run)
+        rates, shares = [], []
+        for i in (1, 2, 3):
+            t, tau = run.signal(f"{run.ctrl}.tau[{i}]", full=True)
+            rates.append(float(compute("rmse", t, np.gradient(tau, t))))
+            e = float(compute("energy", t, tau))
+            shares.append(float(compute("energy", t, highpass(t, tau))) / e if e > 0 else 0.0)
         rows.append({"Γ": g, "IAE x": run.value(f"{run.plant}.eta[1]", "iae"),
                      "IAE y": run.value(f"{run.plant}.eta[2]", "iae"),
                      "IAE e_x[1]": run.extra["report e_x[1]"]["iae"],
                      "settling x": run.value(f"{run.plant}.eta[1]", "settling_time"),
                      "peak force": eff["peak force"], "peak moment": eff["peak moment"],
                      "energy force": eff["energy force"],
-                     "RMS dτ/dt (max XYZ)": max(ring["rms_tau_dot"]),
-                     "τ_X energy > 2 Hz %": 100.0 * ring["hp_fraction"][0],
+                     "RMS dτ/dt (max XYZ)": max(rates),
+                     "τ_X energy > 2 Hz %": 100.0 * shares[0],
                      "max e_x usage": max(run.extra[f"report barrier e_x[{i}]"]["barrier_usage"]
                                           for i in range(1, 7)),
                      "max e_v usage": max(run.extra[f"report barrier e_v[{i}]"]["barrier_usage"]
@@ -498,133 +412,6 @@ def _table_gamma(gamma_runs: dict[float, Run]) -> dict:
     cols = list(rows[0]) if rows else []
     return {"title": "Γ sensitivity (beyond the paper): ROV position task, BLF, Γ_θ = Γ_σ = Γ_μ = Γ",
             "columns": cols, "rows": rows}
-
-
-# ---- claims -----------------------------------------------------------------------------------
-def _pct(a, b):
-    return f"{100.0 * (a - b) / b:+.1f} %"
-
-
-def _claims(runs: dict[str, Run], tables: dict) -> list[dict]:
-    """The paper's claims with a verdict under our reading, the evidence (numbers of this
-    report) and the reason."""
-    t1 = {r["key"]: r for r in tables["table1"]["rows"]}
-    claims = []
-
-    def add(claim, verdict, evidence, why=""):
-        claims.append({"claim": claim, "verdict": verdict, "evidence": evidence, "why": why})
-
-    def ours(key, c):
-        return t1[key][f"{c} (ours)"]
-
-    sb, sl = ours("settling_time", "BLF"), ours("settling_time", "L1")
-    similar = sb is not None and sl is not None and abs(sb - sl) <= 0.15 * max(sb, sl)
-    add("Case I: both controllers settle in similar times (paper 7.16 s vs 7.25 s).",
-        "holds" if similar else "does not hold",
-        f"BLF {_num(sb, column='settling')} s, L1 {_num(sl, column='settling')} s (2 % band).",
-        "Both track the same ζ = 0.7 reference model A_m." if similar else
-        "A settling time needs the 2 % band to hold to the end of the run.")
-    ob = ours("overshoot", "BLF")
-    add("Case I: the BLF controller shows no overshoot (paper 0 % vs 5.4 % for L1).",
-        "holds" if ob is not None and ob < 0.5 else "does not hold",
-        f"BLF {_num(ob)} %, L1 {_num(ours('overshoot', 'L1'))} %.",
-        "Under our reading the BLF 'predictor' is the reference model x̂̈ = −x̂ − 1.4x̂̇ + r (the "
-        "paper's A_m, ζ = 0.7), whose own unit-step response overshoots 4.6 %; the BLF "
-        "controller follows it closely and overshoots as much. 0 % would need an over-damped "
-        "reference model, which the paper does not give.")
-    keys = ("ietr", "iae", "rmse")
-    better = [k for k in keys if ours(k, "BLF") is not None and ours(k, "L1") is not None
-              and ours(k, "BLF") < ours(k, "L1")]
-    add("Case I (Table 1): BLF has lower TR, IAE and RMSE than standard L1.",
-        "holds in direction, not in size" if len(better) == 3 else
-        ("partly" if better else "does not hold"),
-        "BLF vs L1: TR {}, IAE {}, RMSE {} (paper: −32 %, −20 %, −21 %).".format(
-            *(_pct(ours(k, "BLF"), ours(k, "L1")) for k in keys)),
-        "Both controllers reproduce the same reference model; what differs is the residual "
-        "tracking error, small for both. The paper's magnitudes (IAE 33 and 41) are 20-25× what "
-        "a unit step gives; they fit a persistent error of amplitude ≈ 2 over ≈ 32 s, so the "
-        "paper's reference signal is unknown. Its IAE ≈ 2 × TR is a factor-2 slip: on a sample "
-        "grid IAE and the trapezoid of |e| agree up to zero crossings.")
-    cons = tables["constraints"]["rows"]
-    worst_x = max(r["max e_x"] for r in cons)
-    worst_v = max(r["max e_v"] for r in cons)
-    viol = sum(r["violations"] or 0 for r in cons)
-    ok = viol == 0 and worst_x < 1 and worst_v < 1
-    add("The position and velocity error constraints are never violated (Theorem 1).",
-        "holds" if ok else "does not hold",
-        f"Largest barrier usage over every BLF run: e_x {_num(worst_x)}, e_v {_num(worst_v)} "
-        f"of Δ; {viol} violating communication points.",
-        "The largest usage is Table 2's initial error itself (|e_x(0)| = 0.5 of Δe_x = 1.1, "
-        "|e_v(0)| = 0.25 of Δe_v = 0.9): with k_v = 850 and Γ = 5e5 the errors only shrink, so "
-        "these experiments never press the barriers." if ok else "")
-    t3 = {r["axis"]: r for r in tables["table3"]["rows"]}
-    tot = t3["total (Σ, as the paper)"]
-    axes_better = [a for a in AXES6 if t3[f"e_v {a}"]["BLF IAE"] < t3[f"e_v {a}"]["L1 IAE"]]
-    add("Velocity task (Table 3): BLF beats standard L1 on every axis (Σ IAE 11.31 vs 19.10).",
-        "holds" if len(axes_better) == 6 else "does not hold",
-        f"Σ IAE BLF {_num(tot['BLF IAE'])} vs L1 {_num(tot['L1 IAE'])}; BLF lower on "
-        f"{len(axes_better)} of 6 axes ({', '.join(axes_better) or 'none'}).",
-        "With the force-scaled Q = diag(M_nom²), the nominal velocity feedback and fast "
-        "adaptation (Γ = 5e5) the standard L1 recovers its first-order reference system almost "
-        "exactly (ideal Σ IAE 1.90), so there is little to beat; the paper's L1 (52 % overshoot "
-        "in u) was evidently tuned worse, so the claim depends on the L1 tuning. The BLF error "
-        "also carries its correction of Table 2's initial position offset e_x(0) "
-        "(ν_d = ν_ref + k_x J⁻¹e_x), which the L1 run does not have.")
-    over_bad = [f"{a} {_num(t3[f'e_v {a}']['BLF overshoot %'], 3)} %" for a in AXES6
-                if (t3[f"e_v {a}"]["BLF overshoot %"] or 0.0) > 0.5]
-    add("Velocity task: the BLF controller has 0 % overshoot on every axis.",
-        "holds" if not over_bad else "does not hold",
-        "BLF overshoot above 0.5 %: " + (", ".join(over_bad) or "none") + ".",
-        "The overshoot comes from the same e_x(0) correction: the 0.36 rad initial pitch error "
-        "becomes an extra pitch-rate demand on top of the 0.1 rad/s step." if over_bad else "")
-    pairs = tables["energy"]["rows"]
-    less = [r["task"] for r in pairs if r["BLF uses less energy"]]
-    g_low = min(tables["gamma"]["rows"], key=lambda r: r["Γ"])
-    l1_pos = next(r for r in tables["effort"]["rows"] if r["scenario"] == "rov_position_l1")
-    ratio = lambda r: r["energy BLF / L1 (forces)"] if r["energy BLF / L1 (forces)"] is not None \
-        else r["energy BLF / L1 (moments)"]
-    add("The BLF controller consumes less control energy than standard L1 (Fig. 8 vs 16).",
-        "holds" if len(less) == len(pairs) else ("partly" if less else "does not hold"),
-        "Energy ratio BLF/L1 (∫τ² dt, force axes): " + ", ".join(
-            f"{r['task']} {_num(ratio(r), 3)}" for r in pairs) + "; peak |τ| ratio up to " +
-        _num(max(r["peak BLF / L1"] for r in pairs), 3) + f". With Γ = {_sci(g_low['Γ'])} the "
-        f"position-task ratio drops to {_num(g_low['energy force'] / l1_pos['energy force'], 3)}.",
-        "Table 2's Γ = 5e5 makes the BLF control ring at 10-25 Hz for the first seconds with "
-        "peaks of several kN, and Table 2 starts it with e_x(0) ≠ 0 while the L1 starts at "
-        "rest on its reference; that transient dominates ∫τ². In steady state both need the "
-        "same force to hold the same motion against the same damping.")
-    eff = {r["scenario"]: r for r in tables["effort"]["rows"]}
-    pk = max(eff[n]["peak force"] for n in ("rov_position_blf", "rov_velocity_blf"))
-    g_rows = {r["Γ"]: r for r in tables["gamma"]["rows"]}
-    add("The BLF control signals are smooth and well-behaved, without drastic changes (Fig. 8, 11).",
-        "does not hold with Table 2's Γ",
-        f"Peak |τ| {_num(pk)} N on the force axes; {_num(g_rows[GAMMA_TABLE2]['τ_X energy > 2 Hz %'], 3)} % "
-        f"of τ_X's energy is above 2 Hz at Γ = 5e5, {_num(g_low['τ_X energy > 2 Hz %'], 2)} % at "
-        f"Γ = {_sci(g_low['Γ'])}, with peak force {_num(g_low['peak force'])} N and the same "
-        f"set-point IAE ({_num(g_low['IAE x'])} vs {_num(g_rows[GAMMA_TABLE2]['IAE x'])}).",
-        "With Γ = 5e5 the adaptation loops are lightly damped (ω_n ≈ 65-175 rad/s, "
-        "ζ ≈ 0.01-0.06, docs/paper-notes.md). The tracking is set by the reference model, not by Γ.")
-    blf_v, blf_vd = runs["rov_velocity_blf"], runs["rov_velocity_blf_disturbed"]
-    d_iae = [abs(blf_vd.value(f"{blf_vd.plant}.nu[{i}]", "iae") - blf_v.value(f"{blf_v.plant}.nu[{i}]", "iae"))
-             for i in range(1, 7)]
-    add("Tracking is kept under the time-varying disturbance (Fig. 9-11).", "holds",
-        f"Largest change of a velocity-task IAE with the disturbance: {_num(max(d_iae), 3)}.",
-        "The disturbance is a stand-in (Fig. 5 is not given numerically), ≤ 100 N: small against "
-        "k_v = 850 and Γ = 5e5, so this is a weak test.")
-    xy = {r["axis"]: r for r in tables["xy_sequence"]["rows"]}
-    add("Step-sequence tracking (Fig. 12-13) with 'the least possible error'.",
-        "holds under our reading",
-        "IAE against the set-point steps x {}, y {} m s; the reference model's own lag is {} and "
-        "{}; IAE of the tracking error against the reference model {} and {}.".format(
-            _num(xy["x"]["iae"]), _num(xy["y"]["iae"]),
-            _num(xy["x"]["reference-model lag 2 × Σ step sizes"]), _num(xy["y"]["reference-model lag 2 × Σ step sizes"]),
-            _num(xy["x"]["IAE of e_x (vs reference model)"], 3),
-            _num(xy["y"]["IAE of e_x (vs reference model)"], 3)),
-        "Almost all of the error against the steps is the critically damped reference model's "
-        "lag (2 m s per metre of step); the IAE against the reference model is Table 2's initial "
-        "offset decaying at k_x (0.5 m / 0.5 1/s = 1 m s), so the vehicle follows the reference "
-        "model closely.")
-    return claims
 
 
 # ---- report -----------------------------------------------------------------------------------
@@ -645,11 +432,45 @@ ASSUMPTIONS = {
         "1] at t = 0, 10 s (sustained p, q turn the vehicle towards θ = ±90°), 0.5 ms steps.",
         "Error e = ν − r_v against the step (not the BLF's internal e_v = ν_d − ν). Overshoot "
         "relative to each step size; settling to the 2 % band of each step.",
-        "BLF starts with Table 2's e_x(0) (a position offset of the reference model); the L1 "
-        "starts with x̃(0) = 0 from rest. L1: eq. 58 filters, Q = diag(M_nom²), Γ_θ = Γ_σ = 5e5, "
-        "Γ_ω = 0.5, regressor ‖ν‖∞ (docs/paper-notes.md).",
+        "Matched starts: both controllers from rest at the origin, the BLF with e_x(0) = 0, so "
+        "its initial errors come from the plant's state and the reference (the L1: x̃(0) = 0). "
+        "L1: eq. 58 filters, Q = diag(M_nom²), Γ_θ = Γ_σ = 5e5, Γ_ω = 0.5, regressor ‖ν‖∞ "
+        "(docs/paper-notes.md).",
         "The total row sums every column as the paper does (a sum of settling times or "
         "overshoots is not a meaningful quantity).",
+    ],
+    "table3_disturbed": [
+        "As the undisturbed table, with the sum-of-sines stand-in for Fig. 5 on both plants.",
+    ],
+    "table3_asymmetric": [
+        "The BLF starts with Table 2's e_x(0) = [0.5, 0.5, 0.4, 0, 0.36, 0.4] (a reference-model "
+        "offset, corrected through ν_d = ν_ref + k_x J⁻¹e_x), the L1 from rest: the set-up of "
+        "the paper's Table 2, shown for comparison with the matched headline.",
+    ],
+    "comparisons": [
+        "Plant, reference and disturbance compared on every parameter value the components run "
+        "with (defaults included; the plant's integration step left out).",
+    ],
+    "l1_rows": [
+        "Velocity task, matched start. Q = I is the paper's literal Lyapunov weight "
+        "(q = 1/M_nom² in Q = diag(q ⊙ M_nom²)); the tuned Q = diag(M_nom²) makes every "
+        "channel's adaptation loop equally fast (docs/paper-notes.md). Estimates are projected "
+        "and clamped, so no configuration diverges.",
+    ],
+    "lag": [
+        "From the recorded signals: set-point r, the BLF reference model η_d (`x_ref`) and the "
+        "plant η, integrated as IAE on the full-rate grid.",
+    ],
+    "ringing": [
+        "Per channel: τ through a 4th-order zero-phase Butterworth high-pass, then the largest "
+        "peak of its amplitude spectrum (rectangular window, zero-padded FFT, parabolic "
+        "refinement; `l1fmu.analysis.spectrum`). The band spans the channels whose ringing "
+        "amplitude is at least 5 % of the largest in the group (forces X, Y, Z; moments K, M, N).",
+    ],
+    "chatter": [
+        "The L1 velocity scenario over its first seconds at each communication step (the plant "
+        "and controller sub-steps follow it); the channel with the largest content above the "
+        "corner is shown.",
     ],
     "position": [
         "Position set-point r_p = [1, 1, 0, 0, 0, 0], 20 s, 1 ms. BLF reference model "
@@ -658,9 +479,8 @@ ASSUMPTIONS = {
     ],
     "xy": [
         "Set-point steps x: 2, 5, 7, −2, 0 m and y: −1, 4, 6, 2, 0 m on 0-20, ..., 80-100 s, other "
-        "set-points zero; 100 s at 1 ms, Table 2 gains and initial errors. The error is taken "
-        "against the steps, so most of it is the reference model's own lag (≈ 2 m s per metre "
-        "of step).",
+        "set-points zero; 100 s at 1 ms, Table 2 gains and initial errors (a BLF-only run: no "
+        "comparison). The error is taken against the steps; the lag table splits it.",
     ],
     "constraints": [
         "Bounds Δ from each controller's parameters (Table 2: Δe_x = 1.1, Δe_v = 0.9; case I: "
@@ -679,7 +499,7 @@ ASSUMPTIONS = {
     "gamma": [
         "Same scenario as rov_position_blf with Γ_θ = Γ_σ = Γ_μ = Γ; Γ = 5e5 is Table 2. Ringing: "
         "RMS of dτ/dt (np.gradient of the full-rate τ) and the share of ∫τ_X² dt above "
-        f"{RINGING_CUTOFF_HZ:g} Hz (4th-order Butterworth, zero phase).",
+        f"{CUTOFF_HZ:g} Hz (4th-order Butterworth, zero phase).",
     ],
 }
 
@@ -689,7 +509,7 @@ def _section(md: list[str], key: str, table: dict, columns: list[str] | None = N
     shown = dict(table)
     if columns:
         shown["columns"] = columns
-    md.append(_markdown(shown) + "\n")
+    md.append(markdown(shown) + "\n")
     for note in ASSUMPTIONS.get(key, []):
         md.append(f"* {note}")
     md.append("")
@@ -733,59 +553,37 @@ def build_report(out: Path, engine: str = "fmi", fmu_dir: Path | None = None,
     return path
 
 
-def run_all(engine: str = "fmi", fmu_dir: Path | None = None, horizon_scale: float = 1.0,
-            progress: Progress | None = None, scenario_dir: Path = Path("scenarios")) -> dict[str, Run]:
-    """Simulate every experiment of the report (``EXPERIMENTS`` and the Γ sweep); progress is
-    reported in proportion to the steps simulated."""
-    scenario_dir = Path(scenario_dir)
-    jobs: list[tuple[str, Path, dict | None]] = [(n, scenario_dir / f"{n}.toml", None)
-                                                 for n in EXPERIMENTS]
-    for g in GAMMAS:
-        if g != GAMMA_TABLE2:
-            jobs.append((gamma_name(g), scenario_dir / f"{GAMMA_SCENARIO}.toml",
-                         {"ctrl": {"gamma_theta": g, "gamma_sigma": g, "gamma_mu": g}}))
-    weights = []
-    for _, path, _ in jobs:
-        exp = tomllib.loads(path.read_text())["experiment"]
-        start = float(exp.get("start", 0.0))
-        weights.append((scaled_stop(start, exp["stop"], exp["step"], horizon_scale) - start)
-                       / exp["step"])
-    total, done = sum(weights), 0.0
-    runs: dict[str, Run] = {}
-    def part(done, w):
-        return None if progress is None else (lambda f: progress(min(1.0, (done + f * w) / total)))
-
-    for (name, path, params), w in zip(jobs, weights):
-        runs[name] = run_experiment(path, engine, fmu_dir, horizon_scale, params, name,
-                                    part(done, w))
-        done += w
-    return runs
-
-
-def gamma_name(g: float) -> str:
-    """Run name of a Γ-sweep point (Table 2's Γ is the plain position scenario)."""
-    return GAMMA_SCENARIO if g == GAMMA_TABLE2 else f"{GAMMA_SCENARIO}@gamma={g:g}"
-
-
 def write_report(runs: dict[str, Run], out: Path, engine: str, horizon_scale: float,
                  sim_time: float, t_start: float | None = None,
                  progress: Progress | None = None) -> Path:
     """Tables, figures, ``report.md`` and ``report.json`` from simulated runs (``progress``:
     fraction of the figures drawn)."""
-    from . import figures
-
     t_start = time.perf_counter() if t_start is None else t_start
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     gamma_runs = {g: runs[gamma_name(g)] for g in GAMMAS}
     tables = {
-        "table1": _table1(runs), "table3": _table3(runs, False),
-        "table3_disturbed": _table3(runs, True), "position": _table_position(runs),
+        "table1": _table1(runs),
+        "table3": _table3(runs, "rov_velocity_blf", "rov_velocity_l1",
+                          "Table 3 analog: ROV velocity task, no disturbance, matched starts "
+                          "(both controllers from rest, no private offset)", True),
+        "table3_disturbed": _table3(runs, "rov_velocity_blf_disturbed",
+                                    "rov_velocity_l1_disturbed",
+                                    "Table 3 analog: ROV velocity task, with the disturbance "
+                                    "stand-in, matched starts (the paper gives no disturbed "
+                                    "table)", False),
+        "table3_asymmetric": _table3(runs, "rov_velocity_blf@table2_ex0", "rov_velocity_l1",
+                                     "Table 3 analog, asymmetric start as in Table 2: the BLF "
+                                     "starts with e_x(0), the L1 from rest (not a fair "
+                                     "comparison; beside the matched one)", False),
+        "l1_rows": _table_l1_rows(runs), "comparisons": _table_comparisons(runs),
+        "position": _table_position(runs), "lag": _table_lag(runs),
         "xy_sequence": _table_xy(runs), "constraints": _table_constraints(runs),
         "effort": _table_effort(runs), "energy": _table_energy_pairs(runs),
+        "ringing": _table_ringing(runs), "chatter": _table_chatter(runs),
         "l1_condition": _table_l1_condition(runs), "gamma": _table_gamma(gamma_runs),
     }
-    claims = _claims(runs, tables)
+    claims = claims_mod.claims(tables)
     figs = figures.draw_all(runs, gamma_runs, tables["gamma"]["rows"], out, progress)
     wall = time.perf_counter() - t_start
     md = _render(runs, tables, claims, figs, engine, horizon_scale, wall, sim_time)
@@ -794,6 +592,9 @@ def write_report(runs: dict[str, Run], out: Path, engine: str, horizon_scale: fl
         "meta": {"engine": engine, "horizon_scale": horizon_scale, "wall_time_s": wall,
                  "simulation_time_s": sim_time, "gammas": list(GAMMAS)},
         "runs": {n: {"scenario": r.scenario.source, "stop": r.scenario.stop, "step": r.scenario.step,
+                     "overrides": r.overrides, "conditions": r.conditions(),
+                     "controller": {"type": r.scenario.components[r.ctrl].type,
+                                    "parameters": effective_parameters(r.scenario, r.ctrl)},
                      "wall_time_s": r.wall_time, "metrics": r.metrics, "extra": r.extra}
                  for n, r in runs.items()},
         "tables": tables, "claims": claims,
@@ -843,22 +644,27 @@ def _render(runs, tables, claims, figs, engine, horizon_scale, wall, sim_time) -
         md.append(f"* **{c['verdict']}**: {c['claim']} {c['evidence']} {c['why']}".rstrip())
     md += ["", "## Tables", ""]
     _section(md, "table1", tables["table1"])
-    for key in ("table3", "table3_disturbed"):
+    _section(md, "comparisons", tables["comparisons"])
+    for key in ("table3", "table3_disturbed", "table3_asymmetric"):
         t = tables[key]
         md.append(f"### {t['title']}\n")
         for cols in t["column_groups"]:
-            md.append(_markdown({"columns": cols, "rows": t["rows"]}) + "\n")
-        md += [f"* {note}" for note in ASSUMPTIONS["table3"]] + [""]
+            md.append(markdown({"columns": cols, "rows": t["rows"]}) + "\n")
+        md += [f"* {note}" for note in ASSUMPTIONS[key]] + [""]
+    _section(md, "l1_rows", tables["l1_rows"])
     _section(md, "position", tables["position"])
+    _section(md, "lag", tables["lag"])
     _section(md, "xy", tables["xy_sequence"])
     cons = tables["constraints"]
     _section(md, "constraints", cons)
     per_axis = {"title": "Barrier usage per axis", "columns": ["scenario"] + [
         c for c in cons["axis_columns"] if any(c in r for r in cons["rows"])], "rows": cons["rows"]}
     md.append("Per axis:\n")
-    md.append(_markdown(per_axis) + "\n")
+    md.append(markdown(per_axis) + "\n")
     _section(md, "effort", tables["effort"])
     _section(md, "effort", tables["energy"])
+    _section(md, "ringing", tables["ringing"])
+    _section(md, "chatter", tables["chatter"])
     _section(md, "l1_condition", tables["l1_condition"])
     _section(md, "gamma", tables["gamma"])
     md += ["## Figures", ""]
