@@ -12,8 +12,9 @@ controller every target of the scenario is its; with several, a target belongs t
 controller whose variable it measures and the others are listed under "closed loop".
 
 ``plots/distributions.png`` (histograms of the per-run total IAE, maximum barrier usage and
-maximum peak |τ|) and ``plots/parameters.png`` (each of them against each numeric varied
-parameter).
+maximum peak |τ|, one panel per unit so that forces and moments are never mixed) and
+``plots/parameters.png`` (each of them against each numeric varied parameter, on a log axis when
+the parameter is log-distributed); every axis carries its unit and every figure a title.
 """
 
 from __future__ import annotations
@@ -128,9 +129,11 @@ def _kind_targets(group: dict, kind: str) -> list[tuple[str, str]]:
     return pairs
 
 
-def per_run(records: list[dict], group: dict, kind: str) -> list[tuple[float, dict]]:
-    """Per ok run, the kind's aggregate: IAE summed over targets, the others' maximum."""
-    pairs = _kind_targets(group, kind)
+def per_run(records: list[dict], group: dict, kind: str,
+            pairs: list[tuple[str, str]] | None = None) -> list[tuple[float, dict]]:
+    """Per ok run, the kind's aggregate over ``pairs`` (default: every target of the kind):
+    IAE summed over targets, the others' maximum."""
+    pairs = _kind_targets(group, kind) if pairs is None else pairs
     out = []
     if not pairs:
         return out
@@ -225,22 +228,81 @@ def _first_cause(text: str, width: int = 240) -> str:
 
 
 # ---- plots ----------------------------------------------------------------------------
-def write_plots(folder: Path, plan, records: list[dict], groups: dict) -> list[Path]:
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from matplotlib.figure import Figure
+def _unit(scenario, signal: str) -> str:
+    """Unit of a recorded signal ``component.variable[i]`` ("" when unknown)."""
+    comp, _, var = signal.partition(".")
+    spec = scenario.components.get(comp) if scenario is not None else None
+    if spec is None:
+        return ""
+    port = spec.ports.get(var) or spec.ports.get(var.split("[")[0])
+    return (getattr(port, "unit", "") or "") if port is not None else ""
 
+
+def _axis_label(what: str, kind: str, unit: str) -> str:
+    """A metric axis label with its unit: IAE in signal unit × s, barrier usage in Δ."""
+    unit = unit.replace(".", "·")
+    if kind == "iae":
+        return f"{what} [{unit + '·s' if unit else 's × signal unit'}]"
+    if kind == "barrier_usage":
+        return f"{what} [fraction of Δ]"
+    return f"{what} [{unit or 'signal unit'}]"
+
+
+def plot_series(plan, groups: dict, records: list[dict]) -> list[tuple[str, list]]:
+    """``[(axis label, [(value, record)])]``: per controller group and metric kind, one series
+    per unit (so that N and N·m, or m and rad, are never summed or maxed together)."""
     series = []
     for group in groups.values():
         for kind, label in KINDS:
-            agg = per_run(records, group, kind)
-            if agg:
-                what = "total IAE" if kind == "iae" else f"max {label}"
-                prefix = f"{group['component']}: " if len(groups) > 1 and group["component"] else ""
-                series.append((prefix + what, agg))
+            by_unit: dict[str, list] = {}
+            for target, metric in _kind_targets(group, kind):
+                unit = "" if kind == "barrier_usage" else _unit(plan.scenario,
+                                                                 group["targets"][target].signal)
+                by_unit.setdefault(unit, []).append((target, metric))
+            for unit, pairs in by_unit.items():
+                agg = per_run(records, group, kind, pairs)
+                if agg:
+                    what = "total IAE" if kind == "iae" else f"max {label}"
+                    prefix = (f"{group['component']}: " if len(groups) > 1 and group["component"]
+                              else "")
+                    series.append((_axis_label(prefix + what, kind, unit), agg))
+    return series
+
+
+def _log_distributed(vary, x: np.ndarray) -> bool:
+    """A parameter drawn log-uniformly or on a geometric grid (or spanning two decades)."""
+    if vary.kind == "loguniform" or "geomspace" in vary.text:
+        return True
+    u = np.unique(x)
+    if len(u) < 2 or u.min() <= 0:
+        return False
+    ratios = u[1:] / u[:-1]
+    return bool(u.max() > 100 * u.min() or (len(u) >= 3 and np.ptp(np.log(ratios)) < 1e-6
+                                             and ratios[0] > 1.5))
+
+
+def _plain(axis) -> None:
+    """Plain tick labels (no offset or scientific notation) on a linear axis."""
+    from matplotlib.ticker import ScalarFormatter
+
+    if axis.get_scale() == "linear":
+        fmt = ScalarFormatter(useOffset=False)
+        fmt.set_scientific(False)
+        axis.set_major_formatter(fmt)
+
+
+def write_plots(folder: Path, plan, records: list[dict], groups: dict) -> list[Path]:
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+    from matplotlib.ticker import MaxNLocator
+
+    series = plot_series(plan, groups, records)
     if not series:
         return []
     folder.mkdir(parents=True, exist_ok=True)
     files = []
+    n_bad = sum(1 for r in records if r["status"] != "ok")
+    stem = Path(plan.source).stem
     fig = Figure(figsize=(4.2 * len(series), 3.4), layout="constrained")
     FigureCanvasAgg(fig)
     for i, (label, agg) in enumerate(series):
@@ -248,9 +310,10 @@ def write_plots(folder: Path, plan, records: list[dict], groups: dict) -> list[P
         ax.hist([v for v, _ in agg], bins=min(30, max(5, int(math.sqrt(len(agg))) + 1)),
                 color="tab:blue", alpha=0.8)
         ax.set_xlabel(label)
-        ax.set_ylabel("runs")
-    n_bad = sum(1 for r in records if r["status"] != "ok")
-    fig.suptitle(f"{Path(plan.source).stem}: {len(records) - n_bad} ok runs"
+        ax.set_ylabel("runs [count]")
+        ax.yaxis.set_major_locator(MaxNLocator(integer=True))
+        _plain(ax.xaxis)
+    fig.suptitle(f"{stem}: distributions over {len(records) - n_bad} ok runs"
                  + (f", {n_bad} failed (not shown)" if n_bad else ""))
     files.append(folder / "distributions.png")
     fig.savefig(files[-1], dpi=110)
@@ -258,7 +321,7 @@ def write_plots(folder: Path, plan, records: list[dict], groups: dict) -> list[P
                if all(isinstance(r["parameters"].get(v.name), (int, float))
                       and not isinstance(r["parameters"].get(v.name), bool) for r in records)]
     if numeric:
-        fig = Figure(figsize=(3.6 * len(numeric), 3.0 * len(series)), layout="constrained")
+        fig = Figure(figsize=(3.8 * len(numeric), 3.0 * len(series)), layout="constrained")
         FigureCanvasAgg(fig)
         for i, (label, agg) in enumerate(series):
             for j, v in enumerate(numeric):
@@ -266,10 +329,15 @@ def write_plots(folder: Path, plan, records: list[dict], groups: dict) -> list[P
                 x = np.array([rec["parameters"][v.name] for _, rec in agg], dtype=float)
                 y = np.array([val for val, _ in agg])
                 ax.scatter(x, y, s=14, alpha=0.8)
-                if v.kind == "loguniform" or (len(x) and x.min() > 0 and x.max() > 100 * x.min()):
+                if _log_distributed(v, x):
                     ax.set_xscale("log")
-                ax.set_xlabel(v.name)
+                unit = _unit(plan.scenario, v.name)
+                ax.set_xlabel(f"{v.name} [{unit.replace('.', '·') or '–'}]")
                 ax.set_ylabel(label)
+                _plain(ax.xaxis)
+                _plain(ax.yaxis)
+        fig.suptitle(f"{stem}: metrics against the varied parameters ({len(records) - n_bad} "
+                     "ok runs)")
         files.append(folder / "parameters.png")
         fig.savefig(files[-1], dpi=110)
     return files
