@@ -231,3 +231,11 @@ def test_every_number_in_what_we_found_is_in_report_json(short_report):
     assert len(NUMBER.findall(section)) > 50
     assert unmatched_numbers(section, doc) == []
     assert unmatched_numbers(section + " rings at 1234.5678 Hz", doc) == ["1234.5678"]
+
+
+def test_committed_report_numbers_are_in_its_json():
+    folder = Path(__file__).resolve().parents[1] / "docs" / "report"
+    doc = json.loads((folder / "report.json").read_text())
+    section = what_we_found((folder / "report.md").read_text())
+    assert unmatched_numbers(section, doc) == []
+    assert doc["meta"]["horizon_scale"] == 1.0

@@ -1,11 +1,12 @@
 """The reproduction report: run the paper's experiments, tabulate them beside the paper's values,
 draw the paper's figures and say which claims hold.
 
-``build_report(out)`` runs every job of ``experiments.jobs`` (the paper's scenarios, ``scenarios/*.toml``: case study I with
-both controllers, the ROV position and velocity tasks with both controllers, without and with
-the disturbance stand-in, the x/y step sequence; Table 2's asymmetric BLF start beside the matched
-one; the paper's literal L1 configurations; a sweep of the adaptation gain Γ; a step-size study
-of the L1 controller), and writes into ``out``:
+``build_report(out)`` runs every job of ``experiments.jobs`` (the paper's scenarios,
+``scenarios/*.toml``: case study I with both controllers, the ROV position and velocity tasks
+with both controllers from matched starts, without and with the disturbance stand-in, the x/y
+step sequence; Table 2's asymmetric BLF start beside the matched one; the paper's literal L1
+configurations; a sweep of the adaptation gain Γ; a step-size study of the L1 controller), and
+writes into ``out``:
 
 * ``report.md``: the tables (paper values beside ours, the assumptions under each), the figures
   and a "What we found" section (``l1fmu.analysis.claims``, from the tables only);
@@ -49,7 +50,6 @@ CHATTER_HZ = 50.0
 CHATTER_WINDOW = (0.1, 2.0)
 
 AXES6 = ("u", "v", "w", "p", "q", "r")
-POS6 = ("x", "y", "z", "roll", "pitch", "yaw")
 TAU6 = ("X", "Y", "Z", "K", "M", "N")
 
 # Paper, Table 1 ("Comparing the performance of the proposed and traditional adaptive
