@@ -38,3 +38,9 @@ def test_a_constant_has_no_ringing():
     t = np.arange(0.0, 1.0, 1e-3)
     r = ringing(t, np.full_like(t, 7.0))
     assert np.isnan(r.frequency) and r.amplitude == pytest.approx(0.0, abs=1e-9)
+
+
+def test_a_slow_step_response_has_no_ringing_peak_above_the_corner():
+    t = np.arange(0.0, 3.0, 1e-3)
+    u = 800.0 * (1.0 - np.exp(-2.0 * t))          # first order, 0.3 Hz corner: no ringing
+    assert np.isnan(ringing(t, u).frequency)

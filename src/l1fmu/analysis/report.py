@@ -465,7 +465,10 @@ ASSUMPTIONS = {
         "Per channel: τ through a 4th-order zero-phase Butterworth high-pass, then the largest "
         "peak of its amplitude spectrum (rectangular window, zero-padded FFT, parabolic "
         "refinement; `l1fmu.analysis.spectrum`). The band spans the channels whose ringing "
-        "amplitude is at least 5 % of the largest in the group (forces X, Y, Z; moments K, M, N).",
+        "amplitude is at least 5 % of the largest in the group (forces X, Y, Z; moments K, M, N); "
+        "a channel whose spectrum has no peak above the corner does not ring (–). The peak is "
+        "the largest |high-passed τ| in the window, the start transient included (an upper bound "
+        "of the ringing amplitude).",
     ],
     "chatter": [
         "The L1 velocity scenario over its first seconds at each communication step (the plant "

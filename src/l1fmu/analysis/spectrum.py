@@ -34,8 +34,8 @@ class Ringing:
 
 
 def peak_frequency(t, x, f_min: float = 0.0, f_max: float | None = None, pad: int = 16) -> float:
-    """Frequency (Hz) of the largest peak of the amplitude spectrum of ``x`` in
-    ``[f_min, f_max]``.
+    """Frequency (Hz) of the largest peak (a local maximum, not a band edge) of the amplitude
+    spectrum of ``x`` in ``[f_min, f_max]``.
 
     Parameters
     ----------
@@ -51,7 +51,8 @@ def peak_frequency(t, x, f_min: float = 0.0, f_max: float | None = None, pad: in
     Returns
     -------
     float
-        Hz; NaN when ``x`` is constant or the band holds no bin.
+        Hz; NaN when ``x`` is constant or the spectrum has no peak inside the band that rises
+        above its value at ``f_min`` (a falling background and its side lobes do not ring).
     """
     t = np.asarray(t, dtype=float)
     x = np.asarray(x, dtype=float)
@@ -62,15 +63,19 @@ def peak_frequency(t, x, f_min: float = 0.0, f_max: float | None = None, pad: in
     spec = np.abs(np.fft.rfft(x - x.mean(), n))
     freq = np.fft.rfftfreq(n, h)
     band = (freq >= f_min) & (freq <= (f_max if f_max is not None else freq[-1]))
-    if not band.any():
+    peak = np.zeros(len(spec), bool)
+    peak[1:-1] = (spec[1:-1] > spec[:-2]) & (spec[1:-1] >= spec[2:])
+    inside = np.flatnonzero(band)
+    if not len(inside):
         return float("nan")
-    k = int(np.flatnonzero(band)[np.argmax(spec[band])])
-    if 0 < k < len(spec) - 1:
-        a, b, c = np.log(spec[k - 1:k + 2] + 1e-300)
-        denom = a - 2.0 * b + c
-        shift = 0.5 * (a - c) / denom if denom < 0 else 0.0
-        return float(freq[k] + shift * (freq[1] - freq[0]))
-    return float(freq[k])
+    candidates = np.flatnonzero(band & peak & (spec > spec[inside[0]]))
+    if not len(candidates):
+        return float("nan")
+    k = int(candidates[np.argmax(spec[candidates])])
+    a, b, c = np.log(spec[k - 1:k + 2] + 1e-300)
+    denom = a - 2.0 * b + c
+    shift = 0.5 * (a - c) / denom if denom < 0 else 0.0
+    return float(freq[k] + shift * (freq[1] - freq[0]))
 
 
 def highpass(t, u, cutoff: float = CUTOFF_HZ) -> np.ndarray:
@@ -101,7 +106,8 @@ def ringing(t, u, window: tuple[float, float] | None = None, cutoff: float = CUT
     cutoff : float
         High-pass corner, Hz.
     f_min : float, optional
-        Lowest frequency searched, Hz (default ``cutoff``).
+        Lowest frequency searched, Hz (default ``1.5 cutoff``: the high-pass's own response to
+        a step rings near its corner).
 
     Returns
     -------
@@ -116,5 +122,5 @@ def ringing(t, u, window: tuple[float, float] | None = None, cutoff: float = CUT
     scale = max(1.0, float(np.max(np.abs(u))))
     if np.ptp(hp[m]) <= 1e-9 * scale:
         return Ringing(float("nan"), float(np.max(np.abs(hp[m]))))
-    f = peak_frequency(t[m], hp[m], cutoff if f_min is None else f_min)
+    f = peak_frequency(t[m], hp[m], 1.5 * cutoff if f_min is None else f_min)
     return Ringing(f, float(np.max(np.abs(hp[m]))))
