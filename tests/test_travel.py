@@ -17,6 +17,7 @@ import shutil
 import subprocess
 import sys
 import zipfile
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import numpy as np
@@ -357,6 +358,21 @@ def test_an_unusable_code_cache_runs_the_fmu_from_its_folder_with_a_warning(
                    {amplitude: 1.0}, outputs)
     assert _values(proc) == _values(normal)
     assert "the FMU code cache" not in normal.stderr
+
+
+def test_two_processes_filling_an_empty_code_cache_at_once_share_one_copy(native_host, fmu_file,
+                                                                         tmp_path):
+    cache = tmp_path / "cache"
+    cls = components.get("reference_1")
+    sets, outputs = {cls.resolve("amplitude")[0].value_reference: 1.0}, output_vrs(cls)
+    with ThreadPoolExecutor(2) as pool:
+        procs = list(pool.map(lambda k: _host(native_host, fmu_file("reference_1"),
+                                              tmp_path / f"x{k}",
+                                              native_env(XDG_CACHE_HOME=str(cache)), sets,
+                                              outputs), range(2)))
+    assert _values(procs[0]) == _values(procs[1])
+    package = read_build_info(fmu_file("reference_1"))["package"]
+    assert [p.name for p in (cache / "l1fmu" / "fmu-code").iterdir()] == [package]
 
 
 def test_a_wheel_of_the_repository_exports_fmus_that_a_native_host_runs(native_host, fmu_file,

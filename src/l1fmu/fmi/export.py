@@ -123,12 +123,20 @@ def folder_lock(out: Path):
         os.close(fd)
 
 
+def _statements(nodes):
+    """Every statement of ``nodes``, nested ones included (imports are statements)."""
+    for node in nodes:
+        yield node
+        for field in ("body", "orelse", "finalbody", "handlers", "cases"):
+            yield from _statements(getattr(node, field, ()))
+
+
 def _imports(rel: str, source: bytes) -> tuple[set[str], set[str]]:
     """Modules of the package that the module ``rel`` imports relatively (as relative paths of
     their files, where they exist), and the top-level names it imports absolutely."""
     package = rel.split("/")[:-1]
     relative, absolute = set(), set()
-    for node in ast.walk(ast.parse(source)):
+    for node in _statements(ast.parse(source).body):
         if isinstance(node, ast.Import):
             absolute.update(alias.name.split(".")[0] for alias in node.names)
         elif isinstance(node, ast.ImportFrom) and node.level == 0:
