@@ -50,7 +50,6 @@ from ..notice import announce_if_slow
 from ..paths import temporary_sibling
 from . import boot
 from .model_description import interface_guid, model_description_xml
-from .native import SOURCE as LAYER_SOURCE
 from .native import WRAPPED_LIBRARY, BuildError, build_layer
 
 PREFIX = "l1fmu_"

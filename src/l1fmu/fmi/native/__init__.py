@@ -33,8 +33,7 @@ DATA_PLANE_VARIABLE = "L1FMU_DATA_PLANE"
 CTL_TIME, CTL_STOP_LIMIT, CTL_FAST, CTL_ERROR, CTL_KERNEL_STATUS, CTL_SIZE = range(6)
 """Slots of the control block shared with the layer (see ``layer.c``)."""
 
-SOURCE = Path(__file__).with_name("layer.c")
-"""The layer's source (part of every FMU's build digest)."""
+_SOURCE = Path(__file__).with_name("layer.c")
 _P_DOUBLE = ctypes.POINTER(ctypes.c_double)
 _P_INT64 = ctypes.POINTER(ctypes.c_int64)
 
@@ -225,7 +224,7 @@ def build_layer(target: Path, fmi_headers: Path) -> Path:
     cmd = [cc, "-shared", "-fPIC", "-O2", "-std=gnu11", "-Wall", "-Wextra", "-Werror",
            "-fvisibility=hidden", "-Wl,-Bsymbolic", "-Wl,-z,defs", f"-I{include}",
            f"-I{fmi_headers}", f'-DL1FMU_PYTHON="{sys.executable}"',
-           f'-DL1FMU_WRAPPED="{WRAPPED_LIBRARY}"', str(SOURCE), "-o", str(target), "-ldl",
+           f'-DL1FMU_WRAPPED="{WRAPPED_LIBRARY}"', str(_SOURCE), "-o", str(target), "-ldl",
            "-lpthread", "-lm"]
     # the compiler's own temporary files go beside the target: a signal that ends the compiler
     # leaves them in the caller's folder, not in the system's temporary directory
