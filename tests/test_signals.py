@@ -407,8 +407,8 @@ def test_export_interrupted(trigger, tmp_path):
 @pytest.mark.parametrize("signum", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
 def test_sweep_interrupted_while_the_workers_run(signum, long_run, tmp_path):
     """Two local worker processes run 1000 s runs when the client gets the signal: the runs
-    stop, the workers close their FMU instances and exit, nothing is left in TMPDIR (but
-    Dask's own scratch folder)."""
+    stop, the workers close their FMU instances and exit, nothing is left in TMPDIR (Dask's
+    scratch folder is an l1fmu temporary folder, removed with the cluster)."""
     rng = random.Random(f"{SEED}-sweep-{signum}")
     tmp, out = tmp_path / "tmp", tmp_path / "out"
     tmp.mkdir()
@@ -420,9 +420,10 @@ def test_sweep_interrupted_while_the_workers_run(signum, long_run, tmp_path):
     time.sleep(rng.uniform(0.0, 0.5))
     code, err = _deliver(proc, signum)
     assert code == 128 + signum, f"exit code {code}:\n{err}"
-    assert _interrupt_line(err, signum) == f"interrupted by {SIGNAL_NAMES[signum]}"
+    assert _interrupt_line(err, signum) == (f"interrupted by {SIGNAL_NAMES[signum]} after 0 of 3 "
+                                            f"runs; their records are in {out / 'runs.jsonl'}")
     assert "still alive" not in err  # no worker had to be killed
-    assert [n for n in _leftovers(tmp) if n != "dask-scratch-space"] == []
+    assert _leftovers(tmp) == []  # Dask's scratch folder too
     runs = out / "runs.jsonl"  # written at the first finished run: none finished here
     assert not runs.exists() or runs.read_text() == ""
     assert json.loads((out / "sweep.json").read_text())["runs"] == 3
