@@ -133,17 +133,23 @@ def native_env(**extra: str) -> dict[str, str]:
     return env
 
 
-def run_native(host: Path, fmu: Path, tmp: Path, steps: int, sets: dict[int, float],
-                outputs: list[int]) -> np.ndarray:
-    folder = tmp / fmu.stem
-    with zipfile.ZipFile(fmu) as zf:
-        zf.extractall(folder)
+def host_process(host: Path, fmu: Path, folder: Path, steps: int, sets: dict[int, float],
+                 outputs: list[int], env: dict[str, str]) -> subprocess.CompletedProcess:
+    """The C host on ``fmu`` (extracted into ``folder`` unless it is there) for ``steps``
+    steps of H, setting ``sets`` (value reference -> value) and printing ``outputs``."""
+    if not folder.exists():
+        with zipfile.ZipFile(fmu) as zf:
+            zf.extractall(folder)
     md = read_model_description(str(fmu))
     args = [str(host), str(folder), md.coSimulation.modelIdentifier, md.guid, repr(H), str(steps)]
     for vr, value in sets.items():
         args += [str(vr), repr(float(value))]
-    args += ["--", *map(str, outputs)]
-    env = native_env()
-    proc = subprocess.run(args, capture_output=True, text=True, env=env, timeout=120)
+    return subprocess.run([*args, "--", *map(str, outputs)], capture_output=True, text=True,
+                          env=env, timeout=300)
+
+
+def run_native(host: Path, fmu: Path, tmp: Path, steps: int, sets: dict[int, float],
+                outputs: list[int]) -> np.ndarray:
+    proc = host_process(host, fmu, tmp / fmu.stem, steps, sets, outputs, native_env())
     assert proc.returncode == 0, proc.stderr
     return np.array([float(line) for line in proc.stdout.split()])

@@ -32,7 +32,8 @@ from l1fmu.fmi import boot
 from l1fmu.fmi.export import (DEFAULT_FOLDER, RUNTIME_REQUIREMENTS, build_digest,
                               carried_files, export, fmu_path, read_build_info, readme_text)
 
-from fmu_helpers import H, close_fmu, native_env, open_fmu, output_vrs, run_fmu, run_in_process
+from fmu_helpers import (H, close_fmu, host_process, native_env, open_fmu, output_vrs, run_fmu,
+                         run_in_process)
 
 ROOT = Path(__file__).resolve().parents[1]
 SITE = Path(np.__file__).resolve().parents[1]
@@ -84,15 +85,7 @@ def python_without_numba(tmp_path_factory) -> Path:
 def _host(host: Path, fmu: Path, folder: Path, env: dict, sets: dict[int, float],
           outputs: list[int]) -> subprocess.CompletedProcess:
     """The C host on ``fmu`` (extracted into ``folder``) for STEPS steps."""
-    if not folder.exists():
-        with zipfile.ZipFile(fmu) as zf:
-            zf.extractall(folder)
-    md = read_model_description(str(fmu))
-    args = [str(host), str(folder), md.coSimulation.modelIdentifier, md.guid, repr(H), str(STEPS)]
-    for vr, value in sets.items():
-        args += [str(vr), repr(float(value))]
-    return subprocess.run([*args, "--", *map(str, outputs)], capture_output=True, text=True,
-                          env=env, timeout=300)
+    return host_process(host, fmu, folder, STEPS, sets, outputs, env)
 
 
 _FMPY_SCRIPT = r'''
