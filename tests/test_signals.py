@@ -41,7 +41,8 @@ import l1fmu.cosim.fmu as fmu_module
 from l1fmu.cli import main
 from l1fmu.cosim.fmu import EXTRACT_PREFIX, FmuSlave
 from l1fmu.cosim.master import SIGNALS, Interrupted, Master, Recording, handle_signal
-from l1fmu.cosim.scenario import to_toml
+from l1fmu import components
+from l1fmu.cosim.scenario import load_scenario, to_toml
 from l1fmu.cosim.slave import Port, Slave
 from l1fmu.runfolder import ResultsStream
 from l1fmu.runner import run_to_folder
@@ -479,6 +480,29 @@ def test_signal_inside_a_step_stops_the_master_at_the_next_step_boundary(handler
     assert np.array_equal(exc.result.data[:, 0], exc.result.data[:, 1])  # both at every row
     assert np.array_equal(exc.result.data[:, 0], np.arange(rows) * decimation)
     assert SIGNALS.pending is None
+
+
+def test_signal_during_validation_is_raised_once_validation_is_done(handlers, monkeypatch,
+                                                                    tmp_path):
+    """Validation builds components, which can make numba compile; llvmlite then calls back
+    into Python through ctypes, where an exception raised by the handler is printed and lost
+    (seen in a clean-clone CI run: a traceback, then the run went on). The signal is noted and
+    raised after every component was validated."""
+    real, seen = components.get, []
+
+    def get(name):
+        if not seen:
+            _send_to_self(signal.SIGTERM)  # the handler runs here, inside validation
+        seen.append(name)
+        return real(name)
+    monkeypatch.setattr(components, "get", get)
+    data = _scenario(1.0)
+    path = tmp_path / "s.toml"
+    path.write_text(to_toml(data))
+    with pytest.raises(Interrupted) as info:
+        load_scenario(path)
+    assert info.value.signum == signal.SIGTERM
+    assert set(seen) == {c["type"] for c in data["components"].values()}
 
 
 def test_signal_while_closing_closes_every_slave_then_interrupts(handlers):

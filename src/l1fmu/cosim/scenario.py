@@ -54,7 +54,7 @@ import numpy as np
 
 from .. import components
 from ..errors import L1fmuError, Problem, ScenarioError
-from .master import Connection, Event, Master, Recording, event_step
+from .master import Connection, Event, Master, Recording, deferred_signals, event_step
 from .slave import DirectSlave, Port, Slave, ports_of, resolve_ports
 from .tomlpos import KeyPath, positions
 
@@ -193,7 +193,11 @@ def parse_scenario(data: dict[str, Any], source: str = "<scenario>", text: str =
         Folder that relative FMU paths are resolved against.
     """
     v = _Validator(source, text, Path(base_dir))
-    return v.run(data)
+    # validation builds components, which can make numba compile (llvmlite calls back into
+    # Python through ctypes): a signal handler raising there would be printed and swallowed,
+    # so a signal is only noted here and raised after validation, as Interrupted
+    with deferred_signals():
+        return v.run(data)
 
 
 class _Validator:
