@@ -18,10 +18,11 @@ import shutil
 import subprocess
 import sys
 import sysconfig
-import tempfile
 from pathlib import Path
 
 import numpy as np
+
+from ..paths import temporary_sibling
 
 LOOP_VARIABLE = "L1FMU_MASTER_LOOP"
 """Environment variable: ``python`` keeps the Master's Python loop."""
@@ -113,8 +114,7 @@ def _build() -> Path:
     if cc is None:
         raise OSError("no C compiler (cc or gcc) on PATH")
     cache.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix="steploop-", suffix=".so.tmp", dir=cache)
-    os.close(fd)
+    tmp = str(temporary_sibling(target, ".so.tmp"))  # the compiler creates it, inside the try
     try:
         subprocess.run([cc, "-shared", "-fPIC", "-O2", "-std=c99", "-Wall", "-Wextra", "-Werror",
                         "-fvisibility=hidden", str(_SOURCE), "-o", tmp], check=True,
