@@ -1,4 +1,5 @@
-"""Output-path and input-file mistakes: exit 2, one clear line, no traceback, nothing run."""
+"""Output-path and input-file mistakes: exit 2, one clear line, no traceback, nothing run; and
+files written whole (``write_atomically``)."""
 
 from __future__ import annotations
 
@@ -7,6 +8,8 @@ import sys
 from pathlib import Path
 
 import pytest
+
+from l1fmu.paths import write_atomically
 
 ROOT = Path(__file__).resolve().parents[1]
 SCENARIO = ROOT / "scenarios" / "rov_free_decay.toml"
@@ -73,3 +76,18 @@ def test_a_scenario_that_is_not_utf8_is_an_input_error_with_its_line(tmp_path):
     assert proc.returncode == 2, proc.stderr
     assert "file (line 1): not UTF-8 text: byte 0xe9 cannot be decoded" in proc.stderr
     assert "Traceback" not in proc.stderr and not (tmp_path / "out" / "results.csv").exists()
+
+
+def test_a_failed_write_leaves_the_old_file_and_no_partial_one(tmp_path):
+    target = tmp_path / "data.json"
+    target.write_text("old")
+
+    def write(tmp):
+        tmp.write_text("half")
+        raise KeyboardInterrupt  # as a signal handler raises
+    with pytest.raises(KeyboardInterrupt):
+        write_atomically(target, write)
+    assert [p.name for p in tmp_path.iterdir()] == ["data.json"] and target.read_text() == "old"
+    assert write_atomically(target, lambda tmp: tmp.write_text("new"), mode=0o600) == target
+    assert target.read_text() == "new" and target.stat().st_mode & 0o777 == 0o600
+

@@ -1,5 +1,6 @@
-"""Output paths checked before any work starts: a mistake in one is an input error (exit 2)
-with one clear line, not a traceback after the simulation has run."""
+"""Output paths checked before any work starts (a mistake in one is an input error, exit 2,
+with one clear line, not a traceback after the simulation has run), and files written whole:
+under a name of the writing process, then renamed into place."""
 
 from __future__ import annotations
 
@@ -7,6 +8,7 @@ import os
 import secrets
 import tempfile
 from pathlib import Path
+from typing import Callable
 
 from .errors import L1fmuError
 
@@ -80,3 +82,21 @@ def temporary_sibling(path: str | Path, suffix: str = ".tmp") -> Path:
     own it)."""
     path = Path(path)
     return path.with_name(f"{path.stem}.{os.getpid()}.{secrets.token_hex(4)}{suffix}")
+
+
+def write_atomically(path: str | Path, write: Callable[[Path], None], suffix: str = ".tmp",
+                     mode: int = 0o644) -> Path:
+    """``write(tmp)`` under a ``temporary_sibling`` name, then give it ``mode`` and rename it to
+    ``path``: ``path`` is never half-written, whoever else writes it at the same time, and a
+    failure or an interrupt leaves no partial file. Returns ``path``."""
+    path = Path(path)
+    tmp = temporary_sibling(path, suffix)
+    try:
+        write(tmp)
+        os.chmod(tmp, mode)
+        tmp.replace(path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+    return path
+

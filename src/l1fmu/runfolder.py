@@ -34,10 +34,10 @@ import subprocess
 import sys
 import time
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
 
 from . import tempdirs
-from .paths import PathError, temporary_sibling
+from .paths import PathError, write_atomically
 
 LOCK_NAME = ".l1fmu-run.lock"
 RUN_JSON = "run.json"
@@ -51,19 +51,6 @@ _VERSIONED = ("l1fmu", "numpy", "scipy", "numba", "fmpy", "pythonfmu")
 
 class FolderInUse(PathError):
     """Another live run holds the output folder."""
-
-
-def write_atomically(path: Path, write: Callable[[Path], None]) -> None:
-    """``write(tmp)`` beside ``path`` (a name of this process's own), then rename: ``path`` is
-    never half-written, whoever else writes it at the same time."""
-    tmp = temporary_sibling(path)
-    try:
-        write(tmp)
-        os.chmod(tmp, 0o644)
-        tmp.replace(path)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
 
 
 def write_json(path: Path, data: Any) -> None:
@@ -251,12 +238,18 @@ def _start_watchdog(folder: Path, lock_fd: int) -> subprocess.Popen | None:
         return None
 
 
+def _running_record(folder: Path) -> dict | None:
+    """``run.json`` of ``folder`` if it says "running", else None."""
+    try:
+        record = json.loads((folder / RUN_JSON).read_text())
+    except (OSError, ValueError):
+        return None
+    return record if isinstance(record, dict) and record.get("status") == "running" else None
+
+
 def unfinished(folder: str | Path) -> bool:
     """Whether ``run.json`` in ``folder`` says "running"."""
-    try:
-        return json.loads((Path(folder) / RUN_JSON).read_text()).get("status") == "running"
-    except (OSError, ValueError, AttributeError):
-        return False
+    return _running_record(Path(folder)) is not None
 
 
 def recover(folder: str | Path) -> bool:
@@ -265,9 +258,9 @@ def recover(folder: str | Path) -> bool:
     results as ``results.csv``, write an empty ``metrics.json`` and mark the run interrupted
     (last, so that a reader who sees it finds the rest done). Returns whether it did."""
     folder = Path(folder)
-    if not unfinished(folder):
+    record = _running_record(folder)
+    if record is None:
         return False
-    record = json.loads((folder / RUN_JSON).read_text())
     tempdirs.remove_leftovers()
     rows, last = _keep_complete_rows(folder / PARTIAL, folder / RESULTS)
     write_json(folder / METRICS, {})

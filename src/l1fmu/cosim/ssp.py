@@ -65,6 +65,7 @@ from typing import Any
 import numpy as np
 
 from ..errors import L1fmuError
+from ..paths import write_atomically
 from .scenario import ComponentSpec, Scenario
 from .slave import Port
 
@@ -196,17 +197,18 @@ def write_ssp(scenario: Scenario, path: str | Path, fmu_dir: Path | None = None)
             resources[fmu] = entry
 
     ssd = ssd_xml(scenario, {n: f"resources/{resources[f]}" for n, f in sources.items()})
-    tmp = path.with_name(path.name + ".tmp")
-    with zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as zout:
-        info = zipfile.ZipInfo(SSD_NAME, date_time=_ZIP_DATE)
-        info.compress_type = zipfile.ZIP_DEFLATED
-        zout.writestr(info, ssd)
-        for fmu, entry in sorted(resources.items(), key=lambda item: item[1]):
-            info = zipfile.ZipInfo(f"resources/{entry}", date_time=_ZIP_DATE)
-            info.compress_type = zipfile.ZIP_STORED   # an FMU is a zip already
-            zout.writestr(info, fmu.read_bytes())
-    tmp.replace(path)
-    return path
+
+    def write(tmp: Path) -> None:
+        with zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as zout:
+            info = zipfile.ZipInfo(SSD_NAME, date_time=_ZIP_DATE)
+            info.compress_type = zipfile.ZIP_DEFLATED
+            zout.writestr(info, ssd)
+            for fmu, entry in sorted(resources.items(), key=lambda item: item[1]):
+                info = zipfile.ZipInfo(f"resources/{entry}", date_time=_ZIP_DATE)
+                info.compress_type = zipfile.ZIP_STORED   # an FMU is a zip already
+                zout.writestr(info, fmu.read_bytes())
+
+    return write_atomically(path, write, ".ssp.tmp")
 
 
 def _problems(scenario: Scenario) -> list[str]:

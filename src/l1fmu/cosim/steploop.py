@@ -22,7 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..paths import temporary_sibling
+from ..paths import write_atomically
 
 LOOP_VARIABLE = "L1FMU_MASTER_LOOP"
 """Environment variable: ``python`` keeps the Master's Python loop."""
@@ -114,16 +114,10 @@ def _build() -> Path:
     if cc is None:
         raise OSError("no C compiler (cc or gcc) on PATH")
     cache.mkdir(parents=True, exist_ok=True)
-    tmp = str(temporary_sibling(target, ".so.tmp"))  # the compiler creates it, inside the try
-    try:
-        subprocess.run([cc, "-shared", "-fPIC", "-O2", "-std=c99", "-Wall", "-Wextra", "-Werror",
-                        "-fvisibility=hidden", str(_SOURCE), "-o", tmp], check=True,
-                       capture_output=True)
-        os.replace(tmp, target)
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-    return target
+    return write_atomically(target, lambda tmp: subprocess.run(
+        [cc, "-shared", "-fPIC", "-O2", "-std=c99", "-Wall", "-Wextra", "-Werror",
+         "-fvisibility=hidden", str(_SOURCE), "-o", str(tmp)], check=True, capture_output=True),
+        ".so.tmp", 0o755)
 
 
 def _ptr(a: np.ndarray, kind):

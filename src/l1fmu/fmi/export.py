@@ -47,7 +47,7 @@ from pathlib import Path
 from .. import __version__, components, tempdirs
 from ..errors import L1fmuError
 from ..notice import announce_if_slow
-from ..paths import temporary_sibling
+from ..paths import write_atomically
 from . import boot
 from .model_description import interface_guid, model_description_xml
 from .native import WRAPPED_LIBRARY, BuildError, build_layer
@@ -86,8 +86,8 @@ def fmu_path(component_type: str, folder: Path) -> Path:
 
 
 EXPORT_LOCK = ".l1fmu-export.lock"
-_held: dict[str, list[int]] = {}
-"""Folder -> [descriptor of its locked export lock, depth], for the locks this process holds."""
+_held: set[str] = set()
+"""The folders (resolved) whose export lock this process holds."""
 
 
 @contextlib.contextmanager
@@ -97,12 +97,8 @@ def folder_lock(out: Path):
     a process. Readers need no lock: an FMU file appears in one rename, complete."""
     out = Path(out)
     key = str(out.resolve())
-    if key in _held:
-        _held[key][1] += 1
-        try:
-            yield
-        finally:
-            _held[key][1] -= 1
+    if key in _held:  # an outer call of this process holds it
+        yield
         return
     out.mkdir(parents=True, exist_ok=True)
     fd = os.open(out / EXPORT_LOCK, os.O_RDWR | os.O_CREAT | os.O_CLOEXEC, 0o644)
@@ -113,11 +109,11 @@ def folder_lock(out: Path):
             with announce_if_slow(f"waiting for another l1fmu process to finish exporting into "
                                   f"{out} ..."):
                 fcntl.flock(fd, fcntl.LOCK_EX)
-        _held[key] = [fd, 1]
+        _held.add(key)
         try:
             yield
         finally:
-            del _held[key]
+            _held.discard(key)
     finally:
         os.close(fd)
 
@@ -256,7 +252,9 @@ def export(names: list[str] | None = None, out: Path = DEFAULT_FOLDER) -> list[E
         try:
             carried = _build_into(names, out, tmp, results)
             if out.resolve() == DEFAULT_FOLDER.resolve():
-                _write(out / "README.md", readme_text(carried).encode())
+                text = readme_text(carried)
+                write_atomically(out / "README.md",
+                                 lambda p: p.write_text(text, encoding="utf-8"), ".md.tmp")
         finally:
             tempdirs.remove(tmp)
     return results
@@ -485,18 +483,6 @@ def readme_text(package=components) -> str:
     return "\n".join(lines) + "\n"
 
 
-def _write(target: Path, data: bytes) -> None:
-    """Write ``target`` under a name of this process and rename it into place."""
-    tmp = temporary_sibling(target, ".md.tmp")
-    try:
-        tmp.write_bytes(data)
-        os.chmod(tmp, 0o644)
-        tmp.replace(target)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
-
-
 def _post_process(built: Path, target: Path, cls, mid: str, layer: bytes,
                   resources: dict[str, bytes]) -> None:
     with zipfile.ZipFile(built) as zin:
@@ -508,18 +494,15 @@ def _post_process(built: Path, target: Path, cls, mid: str, layer: bytes,
     binary = f"binaries/linux64/{mid}.so"
     entries[f"binaries/linux64/{WRAPPED_LIBRARY}"] = entries.pop(binary)
     entries[binary] = layer
-    # a name of this process's own (several processes may export into one folder at once),
-    # renamed into place when complete: no reader ever sees a half-written FMU
-    tmp_target = temporary_sibling(target, ".fmu.tmp")
-    try:
-        with zipfile.ZipFile(tmp_target, "w", zipfile.ZIP_DEFLATED) as zout:
+
+    def write(tmp: Path) -> None:
+        with zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as zout:
             for name in sorted(entries):
                 info = zipfile.ZipInfo(name, date_time=_ZIP_DATE)
                 info.compress_type = zipfile.ZIP_DEFLATED
-                info.external_attr = (0o755 if name.endswith((".so", ".dll", ".dylib")) else 0o644) << 16
+                executable = name.endswith((".so", ".dll", ".dylib"))
+                info.external_attr = (0o755 if executable else 0o644) << 16
                 zout.writestr(info, entries[name])
-        os.chmod(tmp_target, 0o644)
-        tmp_target.replace(target)
-    except BaseException:
-        tmp_target.unlink(missing_ok=True)
-        raise
+
+    # several processes may export into one folder at once: no reader sees a half-written FMU
+    write_atomically(target, write, ".fmu.tmp")
