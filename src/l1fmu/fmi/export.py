@@ -496,13 +496,18 @@ def _post_process(built: Path, target: Path, cls, mid: str, layer: bytes,
     entries[binary] = layer
 
     def write(tmp: Path) -> None:
-        with zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as zout:
-            for name in sorted(entries):
-                info = zipfile.ZipInfo(name, date_time=_ZIP_DATE)
-                info.compress_type = zipfile.ZIP_DEFLATED
-                executable = name.endswith((".so", ".dll", ".dylib"))
-                info.external_attr = (0o755 if executable else 0o644) << 16
-                zout.writestr(info, entries[name])
+        try:
+            with zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as zout:
+                for name in sorted(entries):
+                    info = zipfile.ZipInfo(name, date_time=_ZIP_DATE)
+                    info.compress_type = zipfile.ZIP_DEFLATED
+                    executable = name.endswith((".so", ".dll", ".dylib"))
+                    info.external_attr = (0o755 if executable else 0o644) << 16
+                    zout.writestr(info, entries[name])
+        except ValueError as exc:  # zipfile's close replaces an interrupt inside writestr
+            if isinstance(exc.__context__, KeyboardInterrupt):
+                raise exc.__context__ from None
+            raise
 
     # several processes may export into one folder at once: no reader sees a half-written FMU
     write_atomically(target, write, ".fmu.tmp")
