@@ -11,7 +11,8 @@ from l1fmu.cosim.master import Connection, Event, Master, Recording, dependency_
 from l1fmu.cosim.scenario import build_master, parse_scenario
 from l1fmu.cosim.slave import Port, Slave
 from l1fmu.errors import SlaveError
-from l1fmu.cosim.master import Interrupted, SimulationFailed
+from l1fmu.cosim.master import SimulationFailed
+from l1fmu.interrupts import Interrupted
 
 
 class Mock(Slave):

@@ -21,7 +21,7 @@ import time
 from pathlib import Path
 
 from . import tempdirs
-from .cosim.master import SIGNALS, Interrupted, deferred_signals, handle_signal
+from .interrupts import SIGNALS, Interrupted, deferred_signals, handle_signal
 from .errors import L1fmuError
 from .sweep.cli import add_parser as add_sweep_parser
 

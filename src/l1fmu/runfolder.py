@@ -37,6 +37,7 @@ from pathlib import Path
 from typing import Any
 
 from . import tempdirs
+from .interrupts import Interrupted
 from .paths import PathError, write_atomically
 
 LOCK_NAME = ".l1fmu-run.lock"
@@ -193,8 +194,6 @@ class RunFolder:
     def __exit__(self, exc_type, exc, tb) -> None:
         try:
             if self.record.get("status") == "running":  # ended by an exception
-                from .cosim.master import Interrupted
-
                 if isinstance(exc, Interrupted):
                     self.finish("interrupted", exc.exit_code, str(exc))
                 else:

@@ -8,7 +8,8 @@ from pathlib import Path
 from typing import Callable
 
 from .analysis.evaluate import evaluate
-from .cosim.master import SIGNALS, Interrupted, Result, SimulationFailed, deferred_signals
+from .cosim.master import Result, SimulationFailed
+from .interrupts import SIGNALS, Interrupted, deferred_signals
 from .cosim.scenario import Scenario, build_master, load_scenario
 from .paths import folder_place
 from .runfolder import METRICS, RunFolder, write_json
@@ -39,7 +40,7 @@ def simulate(scenario: Scenario, engine: str = "direct", fmu_dir: Path | None = 
     ------
     l1fmu.cosim.master.SimulationFailed
         With the results recorded up to the failure.
-    l1fmu.cosim.master.Interrupted
+    l1fmu.interrupts.Interrupted
         On SIGINT or SIGTERM (with l1fmu's handler installed): with the results recorded up
         to the step boundary where the run stopped, or none if it had not started.
     """
@@ -94,7 +95,7 @@ def run_to_folder(path: str | Path, out: Path, engine: str = "direct", fmu_dir: 
     ``results.csv`` as it goes (a kill keeps every row up to the last flush) and records how it
     ended in ``run.json``. A failing run still writes everything recorded up to the failure;
     the report carries it. An interrupted run (SIGINT or SIGTERM with l1fmu's handler
-    installed, see ``l1fmu.cosim.master.handle_signal``) writes ``results.csv`` up to the step
+    installed, see ``l1fmu.interrupts.handle_signal``) writes ``results.csv`` up to the step
     boundary where it stopped and an empty ``metrics.json`` (``{}``, as for a failed run:
     metrics of a cut horizon would mislead), then raises ``Interrupted`` with ``saved`` set to
     the csv. A run interrupted before its first communication point writes only ``run.json``.
@@ -106,7 +107,7 @@ def run_to_folder(path: str | Path, out: Path, engine: str = "direct", fmu_dir: 
         When the file has problems (nothing is simulated, ``out`` is not touched).
     l1fmu.runfolder.FolderInUse
         When another run holds ``out``.
-    l1fmu.cosim.master.Interrupted
+    l1fmu.interrupts.Interrupted
         After writing what was recorded, when the run was interrupted.
     """
     scenario = load_scenario(path)

@@ -22,7 +22,7 @@ from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFr
 
 from .. import tempdirs
 from ..errors import L1fmuError, SlaveError
-from .master import check_signals, deferred_signals
+from ..interrupts import check_signals, deferred_signals
 from .slave import Port, Slave
 
 _STATUS = ("OK", "Warning", "Discard", "Error", "Fatal", "Pending")

@@ -54,7 +54,8 @@ import numpy as np
 
 from .. import components
 from ..errors import L1fmuError, Problem, ScenarioError
-from .master import Connection, Event, Master, Recording, deferred_signals, event_step
+from ..interrupts import deferred_signals
+from .master import Connection, Event, Master, Recording, event_step
 from .slave import DirectSlave, Port, Slave, ports_of, resolve_ports
 from .tomlpos import KeyPath, positions
 

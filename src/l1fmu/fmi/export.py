@@ -46,6 +46,7 @@ from pathlib import Path
 
 from .. import __version__, components, tempdirs
 from ..errors import L1fmuError
+from ..interrupts import check_signals, deferred_signals
 from ..notice import announce_if_slow
 from ..paths import write_atomically
 from . import boot
@@ -312,7 +313,10 @@ def _build_into(names: list[str], out: Path, tmp: Path, results: list[ExportedFm
         (docs / "index.html").write_text(_index_html(cls, mid))
         (docs / "externalDependencies.txt").write_text(_external_dependencies(package))
         try:
-            built = FmuBuilder.build_FMU(script, dest=work / "build", documentation_folder=docs)
+            with deferred_signals():  # an interrupt inside zipfile's writing is garbled
+                built = FmuBuilder.build_FMU(script, dest=work / "build",
+                                             documentation_folder=docs)
+            check_signals()
         except Exception as exc:
             raise L1fmuError(f"pythonfmu could not build {mid}: {exc}") from exc
         finally:
@@ -496,7 +500,7 @@ def _post_process(built: Path, target: Path, cls, mid: str, layer: bytes,
     entries[binary] = layer
 
     def write(tmp: Path) -> None:
-        try:
+        with deferred_signals():
             with zipfile.ZipFile(tmp, "w", zipfile.ZIP_DEFLATED) as zout:
                 for name in sorted(entries):
                     info = zipfile.ZipInfo(name, date_time=_ZIP_DATE)
@@ -504,10 +508,7 @@ def _post_process(built: Path, target: Path, cls, mid: str, layer: bytes,
                     executable = name.endswith((".so", ".dll", ".dylib"))
                     info.external_attr = (0o755 if executable else 0o644) << 16
                     zout.writestr(info, entries[name])
-        except ValueError as exc:  # zipfile's close replaces an interrupt inside writestr
-            if isinstance(exc.__context__, KeyboardInterrupt):
-                raise exc.__context__ from None
-            raise
+        check_signals()  # before the rename: an interrupt removes the partial file
 
     # several processes may export into one folder at once: no reader sees a half-written FMU
     write_atomically(target, write, ".fmu.tmp")

@@ -33,7 +33,7 @@ from pathlib import Path
 from typing import Any, Callable, Sequence
 
 from .. import __version__, tempdirs
-from ..cosim.master import Interrupted, deferred_signals
+from ..interrupts import Interrupted, deferred_signals
 from ..errors import L1fmuError
 from ..notice import announce_if_slow
 from .spec import Plan, Run, Vary, make_plan
