@@ -110,7 +110,7 @@ def main() -> int:
     ap.add_argument("--no-reuse", action="store_true",
                     help="a fresh FMU instance for every run (no fmi2Reset reuse)")
     args = ap.parse_args()
-    from l1fmu.cosim.fmu import ensure_fmus
+    from l1fmu.fmi.folder import ensure_fmus
 
     with tempfile.TemporaryDirectory(prefix="bench_sweep_") as tmp:
         work = Path(tmp)

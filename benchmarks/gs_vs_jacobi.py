@@ -26,7 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
-from l1fmu.analysis.evaluate import evaluate
+from l1fmu.metrics.evaluate import evaluate
 from l1fmu.cosim.master import SimulationFailed
 from l1fmu.cosim.scenario import load_scenario
 from l1fmu.errors import L1fmuError

@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from l1fmu.analysis.metrics import (METRICS, OPTIONS, barrier_usage, compute, control_energy, iae,
+from l1fmu.metrics.measures import (METRICS, OPTIONS, barrier_usage, compute, control_energy, iae,
                                     ietr, overshoot_percent, peak_abs, problems, rmse,
                                     settling_time)
 

@@ -60,7 +60,7 @@ def records(out: Path) -> list[dict]:
 
 def direct_metrics(scenario: Path, parameters: dict) -> dict:
     """The same run done in this process with the in-process engine."""
-    from l1fmu.analysis.evaluate import evaluate
+    from l1fmu.metrics.evaluate import evaluate
     from l1fmu.cosim.scenario import parse_scenario
     from l1fmu.runner import simulate
 

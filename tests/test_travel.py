@@ -26,7 +26,7 @@ from fmpy import read_model_description
 
 import l1fmu
 from l1fmu import components
-from l1fmu.cosim.fmu import ensure_fmus, stale_fmus
+from l1fmu.fmi.folder import ensure_fmus, stale_fmus
 from l1fmu.errors import L1fmuError
 from l1fmu.fmi import boot
 from l1fmu.fmi.export import (DEFAULT_FOLDER, RUNTIME_REQUIREMENTS, build_digest,
@@ -245,7 +245,7 @@ import json, sys
 sys.path.insert(0, sys.argv[1])
 import l1fmu
 from l1fmu import components
-from l1fmu.cosim.fmu import stale_fmus
+from l1fmu.fmi.folder import stale_fmus
 from fmu_helpers import close_fmu, open_fmu, run_fmu, run_in_process
 
 path, folder = sys.argv[2], sys.argv[3]

@@ -79,7 +79,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
     out = output_folder(args.out, "--out")
     progress = Progress(Path(args.scenario).stem, enabled=not args.quiet)
     try:
-        from .analysis.evaluate import format_summary
+        from .metrics.evaluate import format_summary
         from .runner import run_to_folder
 
         report = run_to_folder(args.scenario, out, engine=args.engine, fmu_dir=Path(args.fmu_dir),

@@ -7,10 +7,11 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Callable
 
-from .analysis.evaluate import evaluate
 from .cosim.master import Result, SimulationFailed
-from .interrupts import SIGNALS, Interrupted, deferred_signals
 from .cosim.scenario import Scenario, build_master, load_scenario
+from .fmi.folder import ensure_fmus
+from .interrupts import SIGNALS, Interrupted, deferred_signals
+from .metrics.evaluate import evaluate
 from .paths import folder_place
 from .runfolder import METRICS, RunFolder, write_json
 
@@ -32,7 +33,7 @@ def simulate(scenario: Scenario, engine: str = "direct", fmu_dir: Path | None = 
         Called with the completed fraction in [0, 1].
     fmus : dict, optional
         ``fmi`` engine: the FMU file of each l1fmu component type, already checked by
-        ``l1fmu.cosim.fmu.ensure_fmus`` (else it runs here).
+        ``l1fmu.fmi.folder.ensure_fmus`` (else it runs here).
     on_rows : callable, optional
         Called now and then with everything recorded so far (``Master.run``).
 
@@ -45,8 +46,6 @@ def simulate(scenario: Scenario, engine: str = "direct", fmu_dir: Path | None = 
         to the step boundary where the run stopped, or none if it had not started.
     """
     if engine == "fmi" and fmus is None:  # exporting a missing FMU stops at once on a signal
-        from .cosim.fmu import ensure_fmus
-
         fmus = ensure_fmus([s.type for s in scenario.components.values() if s.type], fmu_dir)
     # building (extraction, instantiation, start values) and running only note a signal: the
     # run stops at a step boundary; no signal lands inside an FMU call or its log callback
@@ -117,8 +116,6 @@ def run_to_folder(path: str | Path, out: Path, engine: str = "direct", fmu_dir: 
     with RunFolder(out, path, title=scenario.title, engine=engine) as folder:
         fmus = None
         if engine == "fmi":  # a missing FMU is exported first; an interrupt stops that at once
-            from .cosim.fmu import ensure_fmus
-
             fmus = ensure_fmus([s.type for s in scenario.components.values() if s.type], fmu_dir)
         with deferred_signals():  # from here on a signal stops the run at a step boundary
             stream = folder.results()

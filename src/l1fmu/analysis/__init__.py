@@ -1,1 +1,1 @@
-"""Post-processing of simulation results: performance metrics on sampled signals."""
+"""The paper's experiments reproduced: runs, tables, claims and figures (``l1fmu report``)."""

@@ -21,8 +21,9 @@ import numpy as np
 
 from .. import components
 from ..cosim.master import Result
-from ..cosim.scenario import MetricSpec, Scenario, parse_scenario
-from .evaluate import evaluate
+from ..cosim.scenario import Scenario, parse_scenario
+from ..metrics.evaluate import MetricSpec, evaluate
+from ..runner import simulate
 
 if sys.version_info >= (3, 11):
     import tomllib
@@ -271,8 +272,6 @@ def run_experiment(path: Path, engine: str = "fmi", fmu_dir: Path | None = None,
                    name: str | None = None, progress: Progress | None = None,
                    step: float | None = None, stop: float | None = None) -> Run:
     """Simulate one scenario file as the report does and compute its metrics."""
-    from ..runner import simulate
-
     scenario, declared = load_experiment(path, horizon_scale, parameters, step, stop)
     t0 = time.perf_counter()
     result = simulate(scenario, engine, fmu_dir, progress)

@@ -38,7 +38,7 @@ from .experiments import (COMPARISONS, EXPERIMENTS, GAMMA_TABLE2, GAMMAS, L1_ROW
                           Progress, Run, controller_instance, effective_parameters, gamma_name,
                           run_all, step_name)
 from .formatting import markdown
-from .metrics import compute
+from ..metrics.measures import compute
 from .spectrum import CUTOFF_HZ, highpass, ringing
 
 __all__ = ["EXPERIMENTS", "GAMMAS", "build_report", "write_report"]

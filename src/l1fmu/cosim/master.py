@@ -41,7 +41,7 @@ from ..errors import SlaveError
 from ..interrupts import SIGNALS, Interrupted, deferred_signals
 from . import steploop
 
-if TYPE_CHECKING:  # the CLI imports this module first thing, before the components (numba)
+if TYPE_CHECKING:  # typing only: the algorithm does not depend on the components (numba)
     from .slave import Slave
 
 Algorithm = Literal["gauss-seidel", "jacobi"]

@@ -54,7 +54,10 @@ import numpy as np
 
 from .. import components
 from ..errors import L1fmuError, Problem, ScenarioError
+from ..fmi.folder import ensure_fmus
 from ..interrupts import deferred_signals
+from ..metrics.evaluate import MetricSpec
+from ..metrics.measures import METRICS, OPTIONS, problems
 from .master import Connection, Event, Master, Recording, event_step
 from .slave import DirectSlave, Port, Slave, ports_of, resolve_ports
 from .tomlpos import KeyPath, positions
@@ -86,17 +89,6 @@ class ComponentSpec:
     def resolve(self, name: str) -> list[Port]:
         """Ports named by an element or base name; raises ``KeyError``."""
         return resolve_ports(self.ports, self.groups, name)
-
-
-@dataclass
-class MetricSpec:
-    """Metrics to compute on one recorded signal."""
-
-    name: str
-    signal: str
-    reference: str | float | None
-    metrics: list[str]
-    options: dict[str, Any]
 
 
 @dataclass
@@ -550,7 +542,6 @@ class _Validator:
             return out
         if not metrics:
             return out
-        from ..analysis.metrics import METRICS, OPTIONS, problems
 
         known_options = sorted({o for used in OPTIONS.values() for o in used})
         for i, m in enumerate(metrics):
@@ -708,8 +699,6 @@ def build_master(scenario: Scenario, engine: str = "direct", fmu_dir: Path | Non
     if engine == "direct":
         fmus = {}
     elif fmus is None:
-        from .fmu import ensure_fmus
-
         fmus = ensure_fmus([s.type for s in scenario.components.values() if s.type], fmu_dir)
     factory = slave_factory or create_slave
     slaves: list[Slave] = []

@@ -65,6 +65,7 @@ from typing import Any
 import numpy as np
 
 from ..errors import L1fmuError
+from ..fmi.folder import ensure_fmus
 from ..paths import write_atomically
 from .scenario import ComponentSpec, Scenario
 from .slave import Port
@@ -181,8 +182,6 @@ def write_ssp(scenario: Scenario, path: str | Path, fmu_dir: Path | None = None)
 
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    from .fmu import ensure_fmus
-
     exported = ensure_fmus([s.type for s in scenario.components.values()
                                 if s.fmu is None and s.type], fmu_dir)
     sources: dict[str, Path] = {}       # component name -> FMU file

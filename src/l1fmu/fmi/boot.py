@@ -171,7 +171,7 @@ def _refuse(resources: Path, model_identifier: str, message: str):
     raise ImportError(message)
 
 
-def _import(package: str, folder: Path):
+def import_carried(package: str, folder: Path):
     """Import ``package`` from ``folder`` (under its own name, wherever sys.path points) and
     return its ``fmi.adapter``; on failure nothing of it stays in ``sys.modules``."""
     spec = importlib.util.spec_from_file_location(package, folder / "__init__.py",
@@ -214,7 +214,7 @@ def load(entry: str, model_identifier: str, package: str):
                          "runs from the FMU's extraction folder, where numba compiles its "
                          "kernels at every instantiation")
         try:
-            return _import(package, folder)
+            return import_carried(package, folder)
         except Exception as exc:
             _refuse(resources, model_identifier, f"l1fmu: importing the FMU's code with "
                     f"{sys.executable} failed: {type(exc).__name__}: {exc}")

@@ -25,7 +25,7 @@ post-processed:
 
 ``build_digest`` covers what an FMU runs (the carried code, the loader, the layer's source,
 this module, pythonfmu's version, Python's minor version); an FMU whose recorded digest differs
-from today's is stale (``l1fmu.cosim.fmu.stale_fmus``). Exporting into
+from today's is stale (``l1fmu.fmi.folder.stale_fmus``). Exporting into
 the default folder ``fmus`` also writes its ``README.md`` (``readme_text``).
 """
 
@@ -273,7 +273,7 @@ def _load_carried(resources: Path, package: str):
         print(f"warning: the FMU code cache {boot.cache_root()} cannot be used ({why}): the "
               "FMUs will compile their kernels at every instantiation", file=sys.stderr)
         return None
-    boot._import(package, folder)
+    boot.import_carried(package, folder)
     return sys.modules[package + ".components"]
 
 

@@ -45,7 +45,7 @@ def add_parser(sub) -> argparse.ArgumentParser:
 
 
 def _progress(stream=sys.stderr):
-    from .report import _first_cause
+    from .report import first_cause
 
     def show(done: int, total: int, rec: dict) -> None:
         values = " ".join(f"{k}={v:.6g}" if isinstance(v, float) else f"{k}={v}"
@@ -53,7 +53,7 @@ def _progress(stream=sys.stderr):
         wall = f"{rec['wall_time']:.2f} s" if rec.get("wall_time") is not None else "-"
         stream.write(f"[{done}/{total}] {rec['status']:7s} {rec['id']} {wall:>8s}  {values}\n")
         if rec["status"] != "ok" and rec.get("error"):
-            stream.write(f"          {_first_cause(rec['error'], 160)}\n")
+            stream.write(f"          {first_cause(rec['error'], 160)}\n")
         stream.flush()
     return show
 

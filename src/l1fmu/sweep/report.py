@@ -211,14 +211,14 @@ def write_summary(path: Path, report, records: list[dict], groups: dict) -> Path
         lines += ["## Failed runs", "", "| run | status | parameters | error |",
                   "|---|---|---|---|"]
         for rec in bad:
-            err = _md(_first_cause(rec.get("error") or ""))
+            err = _md(first_cause(rec.get("error") or ""))
             lines.append(f"| `{rec['id']}` | {rec['status']} | {_md(_params(rec))} | {err} |")
         lines.append("")
     path.write_text("\n".join(lines))
     return path
 
 
-def _first_cause(text: str, width: int = 240) -> str:
+def first_cause(text: str, width: int = 240) -> str:
     """The most telling line of an error: an FMU log error, else the first line."""
     lines = [ln.strip() for ln in text.splitlines() if ln.strip()]
     for ln in lines:

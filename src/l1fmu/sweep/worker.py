@@ -195,7 +195,7 @@ def execute(task: dict[str, Any]) -> dict[str, Any]:
     """Run one sweep run; returns its record (see ``l1fmu.sweep.runner`` for the fields)."""
     import sys
 
-    from ..analysis.evaluate import evaluate
+    from ..metrics.evaluate import evaluate
     from ..cosim.master import SimulationFailed
     from ..cosim.scenario import build_master, parse_scenario
     from ..errors import L1fmuError, ScenarioError

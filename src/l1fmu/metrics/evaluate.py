@@ -1,12 +1,41 @@
-"""Metrics of a scenario run: evaluate the scenario's ``[[metrics]]`` on its recorded result."""
+"""Metrics of a scenario run: a scenario's ``[[metrics]]`` requests, evaluated on its recorded
+result."""
 
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
+from typing import TYPE_CHECKING, Any
 
-from ..cosim.master import Result
-from ..cosim.scenario import MetricSpec
-from .metrics import compute
+from .measures import compute
+
+if TYPE_CHECKING:
+    from ..cosim.master import Result
+
+
+@dataclass
+class MetricSpec:
+    """Metrics to compute on one recorded signal (a ``[[metrics]]`` table of a scenario).
+
+    Attributes
+    ----------
+    name : str
+        The target's name in ``metrics.json``.
+    signal : str
+        The recorded column (``component.variable[i]``).
+    reference : str, float or None
+        A recorded column or a constant the signal is compared with.
+    metrics : list of str
+        Names from ``l1fmu.metrics.measures.METRICS``.
+    options : dict
+        Keyword options of the metrics (``OPTIONS``).
+    """
+
+    name: str
+    signal: str
+    reference: str | float | None
+    metrics: list[str]
+    options: dict[str, Any]
 
 
 def evaluate(specs: list[MetricSpec], result: Result) -> dict[str, dict[str, float | None]]:

@@ -1,0 +1,1 @@
+"""Performance metrics of recorded signals and their evaluation on a run (below ``cosim``)."""
