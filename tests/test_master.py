@@ -57,12 +57,6 @@ class Mock(Slave):
         else:
             self._out()
 
-    def get_state(self):
-        return self.vals.copy()
-
-    def set_state(self, state):
-        self.vals[:] = state
-
     def close(self):
         self.closed += 1
 

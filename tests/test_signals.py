@@ -446,8 +446,6 @@ class Counter(Slave):
     def enter_initialization(self, t0, stop): pass
     def exit_initialization(self): pass
     def set_real(self, vrs, values): pass
-    def get_state(self): return self.steps
-    def set_state(self, state): self.steps = state
 
     def get_real(self, vrs):
         return np.full(len(vrs), float(self.steps))

@@ -277,8 +277,6 @@ class Component:
         if name in layout.variables:
             var = layout.variables[name]
             return [layout.by_name[n] for n in var.element_names()]
-        if name in layout.by_name:
-            return [layout.by_name[name]]
         raise KeyError(_unknown(name, {**layout.variables, **layout.by_name}))
 
     def v(self, name: str) -> np.ndarray:

@@ -261,16 +261,6 @@ class FmuSlave(Slave):
             self.get_real(vrs)
         self._check(status, call)
 
-    def get_state(self) -> object:
-        state = ctypes.c_void_p()
-        self._check(self._fmu._functions["fmi2GetFMUstate"](self._component, ctypes.byref(state)),
-                    "fmi2GetFMUstate")
-        return state
-
-    def set_state(self, state: object) -> None:
-        self._check(self._fmu._functions["fmi2SetFMUstate"](self._component, state),
-                    "fmi2SetFMUstate")
-
     def terminate(self) -> bool:
         """``fmi2Terminate`` where the state allows it (initialised, no Error or Fatal before).
 

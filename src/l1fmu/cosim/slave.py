@@ -90,14 +90,6 @@ class Slave(ABC):
         """Advance from ``t`` by ``h`` seconds."""
 
     @abstractmethod
-    def get_state(self) -> object:
-        """Opaque snapshot of the whole slave state."""
-
-    @abstractmethod
-    def set_state(self, state: object) -> None:
-        """Restore a snapshot from ``get_state``."""
-
-    @abstractmethod
     def close(self) -> None:
         """Terminate and free; safe to call more than once and after a failure."""
 
@@ -182,12 +174,6 @@ class DirectSlave(Slave):
             self.component.step(t, h)
         except Exception as exc:
             raise self._fail("doStep", exc) from exc
-
-    def get_state(self) -> object:
-        return self.component.get_state()
-
-    def set_state(self, state: object) -> None:
-        self.component.set_state(state)
 
     def close(self) -> None:
         """Nothing to free in-process."""

@@ -128,17 +128,11 @@ class Run:
         Hash of the scenario file and the parameter values (16 hex digits).
     parameters : dict
         Value of every varied name, in ``--vary`` order.
-    grid_point : int
-        Index of the grid combination.
-    sample : int or None
-        Sample index of the random variables (None when there are none).
     """
 
     index: int
     id: str
     parameters: dict[str, Any] = field(hash=False)
-    grid_point: int = 0
-    sample: int | None = None
 
 
 def parse_vary(spec: str) -> Vary:
@@ -404,12 +398,12 @@ def make_plan(scenario: str | Path, varies: Sequence[Vary | str], samples: int |
         raise L1fmuError(f"the sweep has {n_grid * n_samples} runs (more than {_MAX_GRID})")
     runs: list[Run] = []
     draws = [{v.name: v.draw(seed, j) for v in rand} for j in range(n_samples)] if rand else [{}]
-    for g, combo in enumerate(itertools.product(*(v.values for v in grid))):
+    for combo in itertools.product(*(v.values for v in grid)):
         fixed = dict(zip((v.name for v in grid), combo))
-        for j, drawn in enumerate(draws):
+        for drawn in draws:
             params = {v.name: fixed[v.name] if v.name in fixed else drawn[v.name]
                       for v in checked}
-            runs.append(Run(len(runs), run_id(text, params), params, g, j if rand else None))
+            runs.append(Run(len(runs), run_id(text, params), params))
     return Plan(str(path), text, data, base_dir, checked, runs, samples, seed, base)
 
 

@@ -102,7 +102,6 @@ class SlavePool:
         self._active: list[_PooledFmuSlave] = []
         self._lock = threading.Lock()
         self.closed = False
-        self.created = 0
         self.reused = 0
 
     def create(self, spec, fmus: dict[str, Path]):
@@ -122,7 +121,6 @@ class SlavePool:
             slave = idle.pop() if idle else None
         if slave is None:
             slave = _PooledFmuSlave(name, path, key)
-            self.created += 1
         else:
             self.reused += 1
         slave.runs += 1
