@@ -1,15 +1,31 @@
-"""The CLI's own behaviour: progress lines when stderr is not a terminal, and a reader that
-goes away (``l1fmu components | head``)."""
+"""The CLI's own behaviour: progress lines when stderr is not a terminal, a reader that goes
+away (``l1fmu components | head``), and the success path of each command through ``cli.main``
+against a second, independent path (the API, the other engine, the files it wrote)."""
 
 from __future__ import annotations
 
 import io
+import json
 import subprocess
 import sys
+import xml.etree.ElementTree as ET
+import zipfile
 from pathlib import Path
 
+import numpy as np
+import pytest
+
 import l1fmu.cli as cli
+from l1fmu import components
 from l1fmu.cli import Progress
+from l1fmu.cosim.scenario import load_scenario, to_toml
+from l1fmu.metrics.evaluate import evaluate
+from l1fmu.runner import simulate
+
+try:
+    import tomllib
+except ModuleNotFoundError:  # Python 3.10
+    import tomli as tomllib
 
 L1FMU = Path(sys.executable).with_name("l1fmu")
 
@@ -57,3 +73,110 @@ def test_a_reader_that_goes_away_ends_the_command_quietly():
     err = proc.stderr.read().decode()
     assert proc.wait(timeout=60) == 141, err  # 128 + SIGPIPE, as the shell reports
     assert "Traceback" not in err and "BrokenPipe" not in err
+
+
+# ---- the success path of every command, through cli.main ------------------------------------
+SCENARIOS = Path(__file__).resolve().parents[1] / "scenarios"
+
+
+def _short(tmp_path: Path, name: str, stop: float) -> Path:
+    """A shipped scenario cut to ``stop`` seconds, written beside the test's files."""
+    data = tomllib.loads((SCENARIOS / f"{name}.toml").read_text(encoding="utf-8"))
+    data["experiment"]["stop"] = stop
+    path = tmp_path / f"{name}.toml"
+    path.write_text(to_toml(data), encoding="utf-8")
+    return path
+
+
+def _csv(path: Path) -> tuple[list[str], np.ndarray]:
+    with path.open() as fh:
+        header = fh.readline().strip().split(",")
+    return header, np.loadtxt(path, delimiter=",", skiprows=1, ndmin=2)
+
+
+def test_run_writes_what_the_in_process_simulation_gives_and_prints_its_metrics(tmp_path, capsys):
+    path = _short(tmp_path, "single_link_blf", 2.0)
+    out = tmp_path / "out"
+    assert cli.main(["run", str(path), "--engine", "direct", "--out", str(out)]) == 0
+    printed = capsys.readouterr().out
+    scenario = load_scenario(path)
+    result = simulate(scenario, "direct")  # the same run, by the API
+    header, data = _csv(out / "results.csv")
+    assert header == ["time", *result.columns]
+    np.testing.assert_array_equal(data[:, 0], result.time)
+    np.testing.assert_array_equal(data[:, 1:], result.data)
+    assert data[-1, 0] == pytest.approx(2.0)
+    metrics = json.loads((out / "metrics.json").read_text())
+    assert metrics == evaluate(scenario.metrics, result)
+    for target, values in metrics.items():  # the summary table prints each metric
+        row = next(line for line in printed.splitlines() if line.startswith(target + " "))
+        for value in values.values():
+            assert (f"{value:.5g}" if value is not None else "not settled") in row, row
+    record = json.loads((out / "run.json").read_text())
+    assert (record["status"], record["exit_code"], record["rows"]) == ("done", 0, len(data))
+    assert f"wrote {out / 'results.csv'}" in printed
+
+
+def test_run_through_fmus_gives_the_in_process_results(fmu_dir, tmp_path):
+    path = _short(tmp_path, "rov_position_blf", 1.0)
+    for engine in ("direct", "fmi"):
+        assert cli.main(["run", str(path), "--engine", engine, "--fmu-dir", str(fmu_dir),
+                         "--out", str(tmp_path / engine), "--quiet"]) == 0
+    direct, fmi = _csv(tmp_path / "direct" / "results.csv"), _csv(tmp_path / "fmi" / "results.csv")
+    assert direct[0] == fmi[0]
+    np.testing.assert_allclose(fmi[1], direct[1], rtol=0, atol=1e-12)
+    assert np.ptp(direct[1][:, 1:], axis=0).max() > 0  # the comparison sees signals that move
+
+
+def test_components_lists_every_type_and_every_variable_with_its_unit(capsys):
+    assert cli.main(["components"]) == 0
+    listed = capsys.readouterr().out.splitlines()
+    assert [line.split()[0] for line in listed] == components.names()
+    assert [line.split(None, 1)[1] for line in listed] == [
+        components.get(n).summary for n in components.names()]
+    assert cli.main(["components", "-v"]) == 0
+    blocks: dict[str, list[str]] = {}
+    for line in capsys.readouterr().out.splitlines():
+        if not line.startswith(" "):
+            blocks[line.split()[0]] = []
+        else:
+            blocks[list(blocks)[-1]].append(line.split(None, 2))
+    assert list(blocks) == components.names()
+    for name, rows in blocks.items():
+        variables = components.get(name).VARIABLES
+        assert [(r[0], r[1]) for r in rows] == [(v.causality, v.name) for v in variables]
+        for row, var in zip(rows, variables):
+            unit = var.unit if isinstance(var.unit, str) else ",".join(var.unit)
+            assert f"[{unit}]" in row[2], row
+
+
+def test_export_then_check_passes_and_check_fails_a_damaged_copy(tmp_path, capsys):
+    assert cli.main(["export", "reference_1", "--out", str(tmp_path)]) == 0
+    fmu = tmp_path / "l1fmu_reference_1.fmu"
+    guid = ET.fromstring(zipfile.ZipFile(fmu).read("modelDescription.xml")).get("guid")
+    assert capsys.readouterr().out.split() == [str(fmu), guid]
+    assert cli.main(["check", str(fmu)]) == 0
+    assert capsys.readouterr().out.strip() == f"{fmu}: ok"
+    damaged = tmp_path / "damaged.fmu"
+    damaged.write_bytes(fmu.read_bytes()[: fmu.stat().st_size // 2])
+    assert cli.main(["check", str(fmu), str(damaged)]) == 1
+    printed = capsys.readouterr().out
+    assert f"{fmu}: ok" in printed and f"{damaged}: " in printed
+    assert f"{damaged}: ok" not in printed
+
+
+def test_ssp_writes_the_scenario_components_and_connections(fmu_dir, tmp_path):
+    path = _short(tmp_path, "rov_position_blf", 1.0)
+    package = tmp_path / "task.ssp"
+    assert cli.main(["ssp", str(path), "-o", str(package), "--fmu-dir", str(fmu_dir)]) == 0
+    scenario = load_scenario(path)
+    with zipfile.ZipFile(package) as zf:
+        ssd = ET.fromstring(zf.read("SystemStructure.ssd"))
+        names = set(zf.namelist())
+    ns = {"ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription"}
+    elements = {c.get("name"): c.get("source") for c in ssd.iterfind(".//ssd:Component", ns)}
+    assert set(elements) == set(scenario.components)
+    assert all(source in names for source in elements.values())
+    wired = {(c.get("startElement"), c.get("endElement"))
+             for c in ssd.iterfind(".//ssd:Connection", ns)}
+    assert wired == {(a, b) for a, _, b, _ in scenario.connections}

@@ -47,3 +47,13 @@ def _split_commands(words: list[str]) -> list[list[str]]:
         else:
             commands[-1].append(word)
     return commands
+
+
+def test_every_referenced_doc_exists():
+    """Each ``docs/*.md`` named in the README, the docs, the scenarios or the source is there."""
+    named = re.compile(r"\bdocs/[\w.-]+\.md\b")
+    sources = [*DOCS, *(ROOT / "scenarios").glob("*.toml"), *(ROOT / "src").rglob("*.py")]
+    missing = sorted({f"{path.relative_to(ROOT)}: {ref}" for path in sources
+                      for ref in named.findall(path.read_text(encoding="utf-8"))
+                      if not (ROOT / ref).is_file()})
+    assert missing == []

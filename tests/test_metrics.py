@@ -5,7 +5,7 @@ import math
 import numpy as np
 import pytest
 
-from l1fmu.metrics.measures import (METRICS, OPTIONS, barrier_usage, compute, control_energy, iae,
+from l1fmu.metrics.measures import (METRICS, barrier_usage, compute, control_energy, iae,
                                     ietr, overshoot_percent, peak_abs, problems, rmse,
                                     settling_time)
 
@@ -108,18 +108,24 @@ def test_grid_mismatch_is_rejected():
         ietr([0.0, 2.0, 1.0], [1.0, 2.0, 3.0])
 
 
-def test_compute_dispatches_every_metric():
+def test_compute_dispatches_every_metric_to_its_function():
     r = np.ones(T.size)
     y = _second_order_step(T, 0.5, 2.0)
-    for name in METRICS:
-        assert compute(name, T, y, r, bound=2.0, band=0.05) is not None
-    assert compute("iae", T, y, r) == pytest.approx(iae(T, y - r))
-    assert compute("ietr_signed", T, y, r) == pytest.approx(ietr(T, y - r, signed=True))
-    assert compute("overshoot", T, y, r) == pytest.approx(overshoot_percent(T, y, 0.0, 1.0))
-    assert compute("settling_time", T, y, 1.0, band=0.05) == settling_time(T, y, 1.0, band=0.05)
-    assert compute("energy", T, y) == pytest.approx(control_energy(T, y))
-    assert compute("peak_abs", T, y, r) == pytest.approx(peak_abs(y - r))
-    assert compute("barrier_usage", T, y, r, bound=2.0) == pytest.approx(barrier_usage(y - r, 2.0))
+    expected = {
+        "iae": (compute("iae", T, y, r), iae(T, y - r)),
+        "ietr": (compute("ietr", T, y, r), ietr(T, y - r)),
+        "ietr_signed": (compute("ietr_signed", T, y, r), ietr(T, y - r, signed=True)),
+        "rmse": (compute("rmse", T, y, r), rmse(y - r)),
+        "overshoot": (compute("overshoot", T, y, r), overshoot_percent(T, y, 0.0, 1.0)),
+        "settling_time": (compute("settling_time", T, y, 1.0, band=0.05),
+                          settling_time(T, y, 1.0, band=0.05)),
+        "peak_abs": (compute("peak_abs", T, y, r), peak_abs(y - r)),
+        "energy": (compute("energy", T, y), control_energy(T, y)),
+        "barrier_usage": (compute("barrier_usage", T, y, r, bound=2.0), barrier_usage(y - r, 2.0)),
+    }
+    assert set(expected) == set(METRICS)  # a new metric needs its line here
+    for name, (got, direct) in expected.items():
+        assert got == pytest.approx(direct), name
 
 
 def test_compute_rejects_unknown_names_options_and_missing_inputs():
@@ -133,4 +139,3 @@ def test_compute_rejects_unknown_names_options_and_missing_inputs():
         compute("overshoot", T, np.exp(-T))
     assert problems("settling_time", True, ["band"]) == []
     assert len(problems("barrier_usage", False, ["bnd"])) == 2
-    assert METRICS == tuple(OPTIONS)

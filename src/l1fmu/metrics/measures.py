@@ -13,8 +13,17 @@ from __future__ import annotations
 
 import numpy as np
 
-METRICS = ("iae", "ietr", "ietr_signed", "rmse", "overshoot", "settling_time", "peak_abs",
-           "energy", "barrier_usage")
+OPTIONS = {
+    "iae": (), "ietr": (), "ietr_signed": (), "rmse": (),
+    "overshoot": ("step_time", "y0"),
+    "settling_time": ("band", "step_size", "step_time"),
+    "peak_abs": (), "energy": (),
+    "barrier_usage": ("bound",),
+}
+"""Options each metric uses in ``compute``."""
+
+METRICS = tuple(OPTIONS)
+"""The metric names ``compute`` knows."""
 
 
 def iae(t, e):
@@ -233,15 +242,6 @@ def barrier_usage(e, bound):
         raise ValueError(f"barrier bound must be positive, got {bound.tolist()}")
     return _scalar(np.max(np.abs(_samples(e)), axis=0) / bound)
 
-
-OPTIONS = {
-    "iae": (), "ietr": (), "ietr_signed": (), "rmse": (),
-    "overshoot": ("step_time", "y0"),
-    "settling_time": ("band", "step_size", "step_time"),
-    "peak_abs": (), "energy": (),
-    "barrier_usage": ("bound",),
-}
-"""Options each metric uses in ``compute``."""
 
 _STEP_METRICS = ("overshoot", "settling_time")
 
