@@ -11,6 +11,8 @@ the layer table in docs/architecture.md is the one this file generates.
 from __future__ import annotations
 
 import ast
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
@@ -241,3 +243,13 @@ def test_the_checker_catches_a_cycle_inside_one_layer(toy):
     (pkg / "other.py").write_text("from . import low\n")
     layers = [("bottom", ["toy"]), ("top", ["toy.high"])]
     assert "import cycle: toy.low -> toy.other -> toy.low" in breaches(src, "toy", layers)
+
+
+def test_the_command_starts_without_numba_fmpy_or_the_components():
+    """``l1fmu --help``, ``l1fmu components | head`` and every command's argument errors answer
+    at once: the CLI module imports none of the heavy packages (numba's import alone takes
+    longer than the CLI's whole start-up)."""
+    code = ("import sys, l1fmu.cli; print(sorted(m for m in ('numba', 'fmpy', 'l1fmu.components',"
+            " 'distributed', 'matplotlib') if m in sys.modules))")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert out.stdout.strip() == "[]"

@@ -11,7 +11,6 @@ compares.
 from __future__ import annotations
 
 import dataclasses
-import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -22,13 +21,9 @@ import numpy as np
 from .. import components
 from ..cosim.master import Result
 from ..cosim.scenario import Scenario, parse_scenario
+from ..cosim.tomlpos import tomllib
 from ..metrics.evaluate import MetricSpec, evaluate
 from ..runner import simulate
-
-if sys.version_info >= (3, 11):
-    import tomllib
-else:  # pragma: no cover
-    import tomli as tomllib
 
 Progress = Callable[[float], None]
 

@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import ctypes
 import itertools
-import re
 import sys
 from pathlib import Path
 
@@ -23,6 +22,7 @@ from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFr
 from .. import tempdirs
 from ..errors import L1fmuError, SlaveError
 from ..interrupts import check_signals, deferred_signals
+from ..names import split_element
 from .slave import Port, Slave
 
 _STATUS = ("OK", "Warning", "Discard", "Error", "Fatal", "Pending")
@@ -50,7 +50,6 @@ def _install_logger_proxy(callbacks: fmi2CallbackFunctions) -> None:
     from fmpy.logging import addLoggerProxy
 
     addLoggerProxy(ctypes.byref(callbacks))
-_ELEMENT = re.compile(r"^(.*)\[(\d+)(?:,(\d+))?\]$")
 _MAX_LOG_LINES = 200
 EXTRACT_PREFIX = f"{tempdirs.PREFIX}fmu-"
 """Prefix of the temporary folders FMUs are extracted to (``l1fmu.tempdirs.make``)."""
@@ -86,10 +85,9 @@ def _ports(md) -> tuple[dict[str, Port], dict[str, list[str]]]:
         unit = v.unit or (v.declaredType.unit if v.declaredType is not None else None) or ""
         ports[v.name] = Port(v.name, v.valueReference, v.type, v.causality,
                              v.variability or "continuous", unit, v.start)
-        match = _ELEMENT.match(v.name)
-        if match:
-            key = (int(match.group(2)), int(match.group(3) or 0))
-            members.setdefault(match.group(1), []).append((key, v.name))
+        element = split_element(v.name)
+        if element is not None:
+            members.setdefault(element[0], []).append((element[1], v.name))
     groups = {base: [name for _, name in sorted(items)] for base, items in members.items()}
     return ports, groups
 

@@ -44,7 +44,6 @@ import functools
 import json
 import math
 import re
-import sys
 from collections import Counter
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -57,15 +56,11 @@ from ..errors import L1fmuError, Problem, ScenarioError
 from ..fmi.folder import ensure_fmus
 from ..interrupts import deferred_signals
 from ..metrics.evaluate import MetricSpec
+from ..names import split_element
 from ..metrics.measures import METRICS, OPTIONS, problems
 from .master import Connection, Event, Master, Recording, event_step
 from .slave import DirectSlave, Port, Slave, ports_of, resolve_ports
-from .tomlpos import KeyPath, positions
-
-if sys.version_info >= (3, 11):
-    import tomllib
-else:  # pragma: no cover
-    import tomli as tomllib
+from .tomlpos import KeyPath, positions, tomllib
 
 TOP_KEYS = {"title", "description", "connections", "experiment", "algorithm", "components",
             "events", "record", "metrics"}
@@ -670,9 +665,6 @@ def _whole_steps(start: float, stop: float, step: float) -> int:
     return n if abs(start + n * step - stop) <= 1e-9 * max(1.0, abs(stop)) else 0
 
 
-_ELEMENT = re.compile(r"^(.*)\[(\d+(?:,\d+)?)\]$")
-
-
 def build_master(scenario: Scenario, engine: str = "direct", fmu_dir: Path | None = None, *,
                  fmus: dict[str, Path] | None = None,
                  slave_factory: Callable[[ComponentSpec, dict[str, Path]], Slave] | None = None
@@ -749,10 +741,10 @@ def _start_value(spec: ComponentSpec, port: Port) -> float:
     """A parameter's value at the start of a run: the scenario's, else the declared start."""
     if port.name in spec.parameters:
         return float(spec.parameters[port.name])
-    match = _ELEMENT.match(port.name)
-    if match and match.group(1) in spec.parameters:
-        base = np.asarray(spec.parameters[match.group(1)], dtype=float).ravel()
-        members = spec.groups[match.group(1)]
+    element = split_element(port.name)
+    if element is not None and element[0] in spec.parameters:
+        base = np.asarray(spec.parameters[element[0]], dtype=float).ravel()
+        members = spec.groups[element[0]]
         return float(np.broadcast_to(base, (len(members),))[members.index(port.name)])
     return float(port.start)
 

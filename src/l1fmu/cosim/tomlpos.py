@@ -20,7 +20,7 @@ import re
 import sys
 from typing import NamedTuple, Union
 
-if sys.version_info >= (3, 11):
+if sys.version_info >= (3, 11):  # the one place that chooses the TOML parser
     import tomllib
 else:  # pragma: no cover
     import tomli as tomllib

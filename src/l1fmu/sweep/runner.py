@@ -35,7 +35,6 @@ from typing import Any, Callable, Sequence
 from .. import __version__, tempdirs
 from ..errors import L1fmuError
 from ..interrupts import Interrupted, deferred_signals
-from ..fmi.folder import ensure_fmus
 from ..notice import announce_if_slow
 from .spec import Plan, Run, Vary, make_plan
 
@@ -353,6 +352,9 @@ def _execute(plan, todo, store, latest, engine, fmu_dir, timeout, workers, sched
 
     fmus: dict[str, str] = {}
     if engine == "fmi":
+        # imported here: it imports the components (numba), which the CLI's start-up avoids
+        from ..fmi.folder import ensure_fmus
+
         types = [c["type"] for c in plan.data.get("components", {}).values() if "type" in c]
         fmus = {t: str(p.resolve()) for t, p in ensure_fmus(types, fmu_dir).items()}
     client = cluster = scratch = None

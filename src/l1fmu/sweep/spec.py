@@ -30,7 +30,6 @@ import itertools
 import json
 import math
 import re
-import sys
 import zlib
 from copy import deepcopy
 from dataclasses import dataclass, field
@@ -39,19 +38,22 @@ from typing import Any, Sequence
 
 import numpy as np
 
+from ..cosim.tomlpos import tomllib
 from ..errors import L1fmuError, Problem, ScenarioError
-
-if sys.version_info >= (3, 11):
-    import tomllib
-else:  # pragma: no cover
-    import tomli as tomllib
+from ..names import split_element
 
 DISTRIBUTIONS = ("uniform", "loguniform", "normal")
 GRID_FUNCTIONS = ("linspace", "geomspace")
-_NAME = re.compile(r"^([A-Za-z_]\w*)\.([A-Za-z_]\w*)(\[(\d+)(?:,(\d+))?\])?$")
 _CALL = re.compile(r"^([A-Za-z_]\w*)\((.*)\)$")
 _WORD = re.compile(r"^[A-Za-z_][\w.\-]*$")
 _MAX_GRID = 100_000
+
+
+def _is_parameter_name(name: str) -> bool:
+    """Whether ``name`` is ``component.parameter``, ``...[i]`` or ``...[i,j]``."""
+    component, _, variable = name.partition(".")
+    element = split_element(variable)
+    return component.isidentifier() and (element[0] if element else variable).isidentifier()
 
 
 class VaryError(L1fmuError):
@@ -149,7 +151,7 @@ def parse_vary(spec: str) -> Vary:
     if not eq or not name or not body:
         raise VaryError(text, "expected NAME=SPEC, e.g. ctrl.gamma_theta=5e3,5e4 or "
                         "rov.added_mass_scale=uniform(0.8,1.2)")
-    if not _NAME.match(name):
+    if not _is_parameter_name(name):
         raise VaryError(text, f"'{name}' is not component.parameter (an element is "
                         "component.parameter[i] or [i,j], e.g. ctrl.k_v[1])")
     call = _CALL.match(body)

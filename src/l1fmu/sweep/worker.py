@@ -191,17 +191,11 @@ atexit.register(close_pools, True)
 # ---- one run --------------------------------------------------------------------------
 def execute(task: dict[str, Any]) -> dict[str, Any]:
     """Run one sweep run; returns its record (see ``l1fmu.sweep.runner`` for the fields)."""
-    import sys
-
-    from ..metrics.evaluate import evaluate
     from ..cosim.master import SimulationFailed
     from ..cosim.scenario import build_master, parse_scenario
+    from ..cosim.tomlpos import tomllib
     from ..errors import L1fmuError, ScenarioError
-
-    if sys.version_info >= (3, 11):
-        import tomllib
-    else:  # pragma: no cover
-        import tomli as tomllib
+    from ..metrics.evaluate import evaluate
     from .spec import apply_parameters
 
     t0, c0 = time.perf_counter(), time.thread_time()
