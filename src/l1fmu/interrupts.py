@@ -37,7 +37,7 @@ class Interrupted(KeyboardInterrupt):
         Said after "interrupted by SIGxxx" when nothing was saved.
     """
 
-    def __init__(self, signum: int, result: "Result | None" = None, t: float | None = None):
+    def __init__(self, signum: int, result: Result | None = None, t: float | None = None):
         super().__init__(signum)
         self.signum = int(signum)
         self.result = result
@@ -107,7 +107,7 @@ class deferred_signals:
     for the next check, and ``SIGNALS.received`` still tells what arrived). Regions nest; in
     other threads they do nothing."""
 
-    def __enter__(self) -> "deferred_signals":
+    def __enter__(self) -> deferred_signals:
         self._counted = threading.current_thread() is threading.main_thread()
         if self._counted:
             SIGNALS.depth += 1

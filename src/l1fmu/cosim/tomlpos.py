@@ -18,14 +18,14 @@ from __future__ import annotations
 import bisect
 import re
 import sys
-from typing import NamedTuple, Union
+from typing import NamedTuple
 
 if sys.version_info >= (3, 11):  # the one place that chooses the TOML parser
     import tomllib
 else:  # pragma: no cover
     import tomli as tomllib
 
-KeyPath = tuple[Union[str, int], ...]
+KeyPath = tuple[str | int, ...]
 
 _BARE_KEY = re.compile(r"[A-Za-z0-9_-]+")
 _BASIC_STRING = re.compile(r'"(?:[^"\\\n]|\\.)*"')     # one line; an escape skips any character
