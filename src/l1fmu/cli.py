@@ -184,7 +184,8 @@ def build_parser() -> argparse.ArgumentParser:
     sub = parser.add_subparsers(dest="command", required=True)
 
     run = sub.add_parser("run", help="simulate a scenario file; write results.csv and metrics.json")
-    run.add_argument("scenario", help="path to a scenarios/*.toml file")
+    run.add_argument("scenario", help="a scenario file (scenarios/*.toml) or an SSP 1.0 package "
+                                      "(.ssp, as `l1fmu ssp` writes)")
     run.add_argument("--out", default="out", help="output folder (default: out)")
     run.add_argument("--engine", choices=("direct", "fmi"), default="fmi",
                      help="fmi (default): every component as an FMU through fmpy, exporting "

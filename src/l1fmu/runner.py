@@ -9,6 +9,7 @@ from typing import Callable
 
 from .cosim.master import Result, SimulationFailed
 from .cosim.scenario import Scenario, build_master, load_scenario
+from .cosim.ssp_read import read_ssp
 from .fmi.folder import ensure_fmus
 from .interrupts import SIGNALS, Interrupted, deferred_signals
 from .metrics.evaluate import evaluate
@@ -85,9 +86,21 @@ class RunReport:
         return (self.scenario.stop - self.scenario.start) / max(self.wall_time, 1e-12)
 
 
+def load(path: str | Path) -> Scenario:
+    """A scenario file (TOML) or an SSP 1.0 package (``.ssp``, ``l1fmu.cosim.ssp_read``), as a
+    validated scenario.
+
+    Raises
+    ------
+    l1fmu.errors.ScenarioError
+        Listing every problem with its place.
+    """
+    return read_ssp(path) if Path(path).suffix.lower() == ".ssp" else load_scenario(path)
+
+
 def run_to_folder(path: str | Path, out: Path, engine: str = "direct", fmu_dir: Path | None = None,
                   progress: Callable[[float], None] | None = None) -> RunReport:
-    """Load a scenario, simulate it and write ``results.csv``, ``metrics.json`` and
+    """Load a scenario (or an SSP package, ``load``), simulate it and write ``results.csv``, ``metrics.json`` and
     ``run.json`` into ``out`` (see ``l1fmu.runfolder``).
 
     The run holds ``out`` for its whole life (a second run into it is refused), streams
@@ -109,7 +122,7 @@ def run_to_folder(path: str | Path, out: Path, engine: str = "direct", fmu_dir: 
     l1fmu.interrupts.Interrupted
         After writing what was recorded, when the run was interrupted.
     """
-    scenario = load_scenario(path)
+    scenario = load(path)
     if engine == "fmi":
         folder_place(fmu_dir or "fmus", "the FMU folder (--fmu-dir)")
     out.mkdir(parents=True, exist_ok=True)

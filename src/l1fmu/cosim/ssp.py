@@ -9,8 +9,11 @@
 * ``resources/*.fmu``: the FMUs (l1fmu component types exported when missing or stale,
   FMU-file components copied byte for byte);
 * the scenario's parameter values as one inline ``ssd:ParameterBinding`` per component
-  (``ssd:ParameterValues`` holding an ``ssv:ParameterSet``), vector parameters expanded to
-  their elements (``eta0`` → ``eta0[1]`` … ``eta0[6]``).
+  (``ssd:ParameterValues`` holding an ``ssv:ParameterSet`` named ``PARAMETER_SET``), vector
+  parameters expanded to their elements (``eta0`` → ``eta0[1]`` … ``eta0[6]``);
+* what SSP cannot say but l1fmu's master needs to run the package as the scenario ran
+  (``l1fmu run FILE.ssp``): the algorithm, the Gauss-Seidel order and the recorded variables,
+  in an ``ssc:Annotation`` of type ``L1FMU_ANNOTATION`` that other tools ignore.
 
 What libcosim (libcosimpy 0.0.6, ``CosimExecution.from_ssp_file``) does with it, measured:
 
@@ -29,7 +32,11 @@ What libcosim (libcosimpy 0.0.6, ``CosimExecution.from_ssp_file``) does with it,
   both applied (Real, Integer, Boolean and String values); libcosim uses the *first* parameter
   binding of a component only, and a value it cannot apply (unknown name, wrong type) is only
   logged as a warning, not an error. Hence one binding per component, with every value,
-  written after checking each name and type against the FMU.
+  written after checking each name and type against the FMU. Ecos (ecospy 0.7.2,
+  ``EcosSimulation(step_size, ssp_path).init(parameter_set=NAME)``) applies exactly the sets
+  named ``NAME``, and ``init`` succeeds whatever it found: with one set name per component only
+  one component got its values. Every set is therefore named ``PARAMETER_SET``, and both
+  engines apply every component's values (tests/test_ssp_engines.py).
 * **Algorithm.** libcosim's fixed-step algorithm is Jacobi: every component reads the outputs
   of ``t_k`` and all step (one step of delay on every connection). SSP carries no ordering, so
   a Gauss-Seidel scenario is written anyway (the system is the same) with a ``UserWarning``
@@ -55,6 +62,7 @@ Rejected with ``L1fmuError`` (SSP cannot express them, or libcosim would run som
 
 from __future__ import annotations
 
+import json
 import math
 import warnings
 import xml.etree.ElementTree as ET
@@ -75,9 +83,18 @@ NS = {
     "ssc": "http://ssp-standard.org/SSP1/SystemStructureCommon",
     "ssv": "http://ssp-standard.org/SSP1/SystemStructureParameterValues",
     "osp": "http://opensimulationplatform.com/SSP/OSPAnnotations",
+    "l1fmu": "urn:l1fmu:ssp:1",
 }
 OSP_ANNOTATION = "com.opensimulationplatform"
+L1FMU_ANNOTATION = "org.l1fmu.scenario"
+"""The type of l1fmu's annotation: ``l1fmu:Settings`` holding, as JSON, the scenario's
+``algorithm``, ``record`` and ``metrics`` (``Scenario.to_dict``), read back by
+``l1fmu.cosim.ssp_read``."""
 SSD_NAME = "SystemStructure.ssd"
+PARAMETER_SET = "parameters"
+"""The name of every component's parameter set: Ecos applies the one named set given to its
+``init`` to every component that has a set of that name; libcosim applies the first binding of
+each component, whatever its name."""
 _ZIP_DATE = (1980, 1, 1, 0, 0, 0)
 _NS_PER_S = 1_000_000_000
 
@@ -319,7 +336,7 @@ def ssd_xml(scenario: Scenario, sources: dict[str, str]) -> bytes:
             bindings = _el(comp, "ssd:ParameterBindings")
             binding = _el(bindings, "ssd:ParameterBinding", type="application/x-ssp-parameter-set")
             values = _el(binding, "ssd:ParameterValues")
-            pset = _el(values, "ssv:ParameterSet", version="1.0", name=f"{cname}_parameters")
+            pset = _el(values, "ssv:ParameterSet", version="1.0", name=PARAMETER_SET)
             plist = _el(pset, "ssv:Parameters")
             for _, ports, flat in params:
                 for port, value in zip(ports, flat):
@@ -339,8 +356,13 @@ def ssd_xml(scenario: Scenario, sources: dict[str, str]) -> bytes:
     annotation = _el(annotations, "ssc:Annotation", type=OSP_ANNOTATION)
     algorithm = _el(annotation, "osp:Algorithm")
     _el(algorithm, "osp:FixedStepAlgorithm", baseStepSize=repr(libcosim_seconds(step_ns)))
+    settings = {k: v for k, v in scenario.to_dict().items() if k in ("algorithm", "record",
+                                                                      "metrics")}
+    ours = _el(annotations, "ssc:Annotation", type=L1FMU_ANNOTATION)
+    _el(ours, "l1fmu:Settings").text = json.dumps(settings, sort_keys=True)
     ET.indent(root)
     return ET.tostring(root, encoding="UTF-8", xml_declaration=True)
 
 
-__all__ = ["write_ssp", "ssd_xml", "step_nanoseconds", "libcosim_seconds", "NS", "SSD_NAME"]
+__all__ = ["write_ssp", "ssd_xml", "step_nanoseconds", "libcosim_seconds", "NS", "SSD_NAME",
+           "OSP_ANNOTATION", "L1FMU_ANNOTATION", "PARAMETER_SET"]
