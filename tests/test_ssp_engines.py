@@ -32,18 +32,24 @@ except OSError as exc:  # pragma: no cover - a machine without libtbb12
                       ) from exc
 
 ROOT = Path(__file__).resolve().parents[1]
-CASES = {  # paper scenario -> (horizon s, signals compared)
-    "rov_position_blf": (2.0, [f"rov.eta[{i}]" for i in range(1, 7)]
-                         + [f"ctrl.tau[{i}]" for i in range(1, 7)]),
-    "single_link_blf": (3.0, ["link.eta[1]", "link.nu[1]", "ctrl.tau[1]"]),
+ROV6 = [f"rov.eta[{i}]" for i in range(1, 7)] + [f"ctrl.tau[{i}]" for i in range(1, 7)]
+CASES = {  # paper scenario -> horizon s, signals compared, libcosim's tolerance
+    "rov_position_blf": (2.0, ROV6, 1e-12),
+    "rov_position_l1": (2.0, ROV6, 1e-10),
+    "single_link_blf": (3.0, ["link.eta[1]", "link.nu[1]", "ctrl.tau[1]"], 1e-12),
+    "single_link_l1": (3.0, ["plant.eta[1]", "plant.nu[1]", "ctrl.tau[1]"], 1e-12),
 }
-SSP_TOL = 1e-12  # of each signal's peak: libcosim's nanosecond grid (tests/test_ssp.py)
+"""libcosim's tolerance, of each signal's peak: its nanosecond grid perturbs each step h_k by up
+to ulp(t)/h ≈ 1e-12 relative (tests/test_ssp.py); the L1 controller's fast adaptation carries
+that into τ, measured up to 2.8e-11 of a channel's peak (τ_M) over the 2 s of the ROV task."""
 ECOS_TOL = 1e-11  # of each signal's peak: Ecos's t += h is n·ulp(t) off t0 + k h after n steps
 #                  (< 1e-12 s here), which the time-varying θ(t), σ(t) of case I feel
 CHANGES = {  # parameters that the paper scenarios leave on their defaults, given values of their
     #          own, so that an engine ignoring a component's parameters would show
     "rov_position_blf": [("rov", "linear_damping_scale", 1.3)],
+    "rov_position_l1": [("rov", "linear_damping_scale", 1.3)],
     "single_link_blf": [("link", "omega", 1.2), ("ctrl", "k_x", 1.5)],
+    "single_link_l1": [("plant", "omega", 1.2), ("ctrl", "k", 45.0)],
 }
 
 
@@ -60,7 +66,7 @@ def _data(name: str, stop: float, algorithm: str | None = None) -> dict:
 
 
 def _package(tmp_path, fmu_dir, name: str, algorithm: str | None = None):
-    stop, _ = CASES[name]
+    stop = CASES[name][0]
     scenario = parse_scenario(_data(name, stop, algorithm), source=name,
                               base_dir=ROOT / "scenarios")
     with warnings.catch_warnings():
@@ -90,7 +96,7 @@ def _after_each_step(result, signals) -> np.ndarray:
 @pytest.mark.parametrize("name", list(CASES))
 def test_run_of_the_package_gives_the_results_of_its_scenario(name, fmu_dir, tmp_path):
     """Gauss-Seidel, order, records and metrics come back through l1fmu's annotation."""
-    stop, _ = CASES[name]
+    stop = CASES[name][0]
     toml = tmp_path / f"{name}.toml"
     data = _data(name, stop)
     toml.write_text(to_toml(data))
@@ -113,16 +119,16 @@ def test_run_of_the_package_gives_the_results_of_its_scenario(name, fmu_dir, tmp
 def test_libcosim_and_ecos_agree_with_the_jacobi_master_with_every_parameter_applied(
         name, fmu_dir, tmp_path):
     scenario, ssp = _package(tmp_path, fmu_dir, name, "jacobi")
-    _, signals = CASES[name]
+    _, signals, libcosim_tol = CASES[name]
     ours = _after_each_step(simulate(scenario, "fmi", fmu_dir), signals)
     ecos = run_ecos(ssp, scenario, signals)
     _, _, lib = run_libcosim(ssp, scenario, signals)
     peak = np.abs(ours).max(axis=0)
     assert ecos.shape == lib.shape == ours.shape
-    if name == "rov_position_blf":  # time-invariant: Ecos's t += h changes nothing
+    if name.startswith("rov"):  # time-invariant: Ecos's t += h changes nothing
         np.testing.assert_array_equal(ecos, ours)
     assert np.all(np.abs(ecos - ours).max(axis=0) <= ECOS_TOL * peak)
-    assert np.all(np.abs(lib - ours).max(axis=0) <= SSP_TOL * peak)
+    assert np.all(np.abs(lib - ours).max(axis=0) <= libcosim_tol * peak)
     # an engine that left one component on its defaults would be far off: each component's
     # parameters change these signals
     assert all(spec.parameters for spec in scenario.components.values())
