@@ -121,6 +121,14 @@ def step_nanoseconds(scenario: Scenario) -> tuple[int, int, int]:
         If the start, step or stop is not a whole number of nanoseconds, or the step does not
         divide ``stop - start``.
     """
+    values, problems = _nanoseconds(scenario)
+    if problems:
+        raise L1fmuError("cannot write this scenario as SSP for libcosim: " + "; ".join(problems))
+    return values["start"], values["step"], values["stop"]
+
+
+def _nanoseconds(scenario: Scenario) -> tuple[dict[str, int], list[str]]:
+    """``step_nanoseconds``'s values by name, and what prevents them."""
     problems = []
     values = {}
     for key in ("start", "step", "stop"):
@@ -134,9 +142,7 @@ def step_nanoseconds(scenario: Scenario) -> tuple[int, int, int]:
     if not problems and (values["stop"] - values["start"]) % values["step"]:
         problems.append(f"the step of {values['step']} ns does not divide stop - start = "
                         f"{values['stop'] - values['start']} ns")
-    if problems:
-        raise L1fmuError("cannot write this scenario as SSP for libcosim: " + "; ".join(problems))
-    return values["start"], values["step"], values["stop"]
+    return values, problems
 
 
 def libcosim_seconds(ns: int) -> float:
@@ -184,11 +190,7 @@ def write_ssp(scenario: Scenario, path: str | Path, fmu_dir: Path | None = None)
     UserWarning
         For a Gauss-Seidel scenario: SSP has no ordering and libcosim runs Jacobi.
     """
-    problems = _problems(scenario)
-    try:
-        step_nanoseconds(scenario)
-    except L1fmuError as exc:
-        problems.append(str(exc).split(": ", 1)[1])
+    problems = _problems(scenario) + _nanoseconds(scenario)[1]
     if problems:
         raise L1fmuError(f"cannot write {scenario.source} as SSP: " + "; ".join(problems))
     if scenario.algorithm != "jacobi":
