@@ -46,27 +46,35 @@ def _compiler() -> str:
 
 
 def build_c_plant(dest_dir: str | Path) -> Path:
-    """Compile ``plant.c`` and zip ``dest_dir/rotary_stage.fmu``; return its path.
+    """Compile ``plant.c`` and zip ``dest_dir/rotary_stage.fmu``; return its path."""
+    return build_c_fmu(dest_dir, MODEL_IDENTIFIER, SOURCE_DIR / "plant.c",
+                       (SOURCE_DIR / "modelDescription.xml").read_bytes())
 
-    The archive holds ``modelDescription.xml`` and ``binaries/linux64/rotary_stage.so``, with
-    fixed timestamps (the zip is reproducible for one compiler output).
+
+def build_c_fmu(dest_dir: str | Path, model_identifier: str, source: Path,
+                model_description: bytes) -> Path:
+    """Compile one C file (warnings as errors) and zip ``dest_dir/<model_identifier>.fmu``.
+
+    The archive holds ``modelDescription.xml`` and ``binaries/linux64/<model_identifier>.so``,
+    with fixed timestamps (the zip is reproducible for one compiler output). Headers next to
+    ``source`` and fmpy's FMI 2.0 headers are on the include path.
     """
     dest_dir = Path(dest_dir)
     dest_dir.mkdir(parents=True, exist_ok=True)
     headers = Path(fmpy.__file__).parent / "c-code"
     with tempfile.TemporaryDirectory() as tmp:
-        lib = Path(tmp) / f"{MODEL_IDENTIFIER}.so"
+        lib = Path(tmp) / f"{model_identifier}.so"
         subprocess.run([_compiler(), "-shared", "-fPIC", "-O2", "-std=c99", "-Wall", "-Wextra",
-                        "-Werror", f"-I{headers}", "-o", str(lib), str(SOURCE_DIR / "plant.c"),
-                        "-lm"], check=True, capture_output=True, text=True)
-        fmu = dest_dir / f"{MODEL_IDENTIFIER}.fmu"
+                        "-Werror", f"-I{headers}", f"-I{source.parent}", "-o", str(lib),
+                        str(source), "-lm"], check=True, capture_output=True, text=True)
+        fmu = dest_dir / f"{model_identifier}.fmu"
         with zipfile.ZipFile(fmu, "w", zipfile.ZIP_DEFLATED) as zf:
-            for arcname, path in (("modelDescription.xml", SOURCE_DIR / "modelDescription.xml"),
-                                  (f"binaries/linux64/{MODEL_IDENTIFIER}.so", lib)):
+            for arcname, data in (("modelDescription.xml", model_description),
+                                  (f"binaries/linux64/{model_identifier}.so", lib.read_bytes())):
                 info = zipfile.ZipInfo(arcname, _ZIP_TIME)
                 info.compress_type = zipfile.ZIP_DEFLATED
                 info.external_attr = 0o644 << 16
-                zf.writestr(info, path.read_bytes())
+                zf.writestr(info, data)
     return fmu
 
 

@@ -7,7 +7,8 @@ import signal
 import numpy as np
 import pytest
 
-from l1fmu.cosim.master import Connection, Event, Master, Recording, dependency_order, event_step
+from l1fmu.cosim.master import (Connection, Dependencies, Event, Master, Recording,
+                                dependency_order, event_step)
 from l1fmu.cosim.scenario import build_master, parse_scenario
 from l1fmu.cosim.slave import Port, Slave
 from l1fmu.errors import SlaveError
@@ -25,6 +26,10 @@ class Mock(Slave):
         self.vals = np.zeros(2)
         self.steps: list[tuple[float, float]] = []
         self.closed = 0
+
+    def dependencies(self):
+        """y is a state or held over the step; the gain's y at the start follows u."""
+        return Dependencies({1: frozenset()}, {1: frozenset({0} if self.mode == "gain" else ())})
 
     def set_start(self, values):
         pass

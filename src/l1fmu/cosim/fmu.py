@@ -23,7 +23,7 @@ from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFr
 from .. import tempdirs
 from ..errors import L1fmuError, SlaveError
 from .master import check_signals, deferred_signals
-from .slave import Port, Slave
+from .slave import Port, Slave, description_dependencies
 
 _STATUS = ("OK", "Warning", "Discard", "Error", "Fatal", "Pending")
 _KEYS = itertools.count(1)
@@ -173,6 +173,10 @@ class FmuSlave(Slave):
                 self._broken = True
             label = _STATUS[status] if status < len(_STATUS) else str(status)
             raise SlaveError(self.name, call, self._time, f"fmi2{label}", self._log_text())
+
+    def dependencies(self):
+        """What the model description declares (``l1fmu.cosim.slave.description_dependencies``)."""
+        return description_dependencies(self.md)
 
     # ---- calls ----------------------------------------------------------------------------
     def set_start(self, values: dict[str, object]) -> None:

@@ -54,8 +54,10 @@ import numpy as np
 
 from .. import components
 from ..errors import L1fmuError, Problem, ScenarioError
-from .master import Connection, Event, Master, Recording, deferred_signals, event_step
-from .slave import DirectSlave, Port, Slave, ports_of, resolve_ports
+from .master import (Connection, Event, Master, Recording, deferred_signals, event_step,
+                     feedthrough_loop, loop_message, variable_namer)
+from .slave import (DirectSlave, Port, Slave, component_dependencies, description_dependencies,
+                    ports_of, resolve_ports)
 from .tomlpos import KeyPath, positions
 
 if sys.version_info >= (3, 11):
@@ -245,6 +247,8 @@ class _Validator:
         algorithm, order = self._algorithm(data.get("algorithm", {}))
         connections = self._connections(data.get("connections", []), comps)
         self._unconnected_inputs(comps, connections)
+        if algorithm == "gauss-seidel" and not self.problems:
+            self._feedthrough_loop(comps, connections)
         span = (start, stop) if start is not None and stop is not None else None
         events = self._events(data.get("events", []), comps, span)
         record, decimation = self._record(data.get("record", {}), comps)
@@ -456,6 +460,20 @@ class _Validator:
                     out.append((sc, sp.name, dc, dp.name))
         return out
 
+    def _feedthrough_loop(self, comps: dict[str, ComponentSpec], connections) -> None:
+        """An algebraic loop (``l1fmu.cosim.master.feedthrough_loop``), from the dependencies
+        each component declares, as a problem of the connections."""
+        names = list(comps)
+        index = {n: i for i, n in enumerate(names)}
+        deps = [_spec_dependencies(comps[n]) for n in names]
+        conns = [Connection(index[s], comps[s].ports[sv].value_reference,
+                            index[d], comps[d].ports[dv].value_reference)
+                 for s, sv, d, dv in connections]
+        loop = feedthrough_loop(conns, deps)
+        if loop:
+            self.problem(("connections",), loop_message(
+                loop, deps, variable_namer([comps[n] for n in names])))
+
     def _unconnected_inputs(self, comps, connections) -> None:
         """Required inputs that no connection names (one that failed still counts as named,
         and a component an unreadable connection may lead into is not checked)."""
@@ -643,6 +661,15 @@ def _toml_value(value: Any) -> str:
 def _class_ports(cls) -> tuple[dict[str, Port], dict[str, list[str]]]:
     """``ports_of`` a component class, computed once (callers copy the dicts they keep)."""
     return ports_of(cls)
+
+
+def _spec_dependencies(spec: ComponentSpec):
+    """The output dependencies of a validated component: its class's, or its FMU's."""
+    if spec.fmu is None:
+        return component_dependencies(components.get(spec.type))
+    from fmpy import read_model_description
+
+    return description_dependencies(read_model_description(str(spec.fmu)))
 
 
 def _place(path: KeyPath) -> str:

@@ -14,6 +14,7 @@ import numpy as np
 
 from ..components import Component
 from ..errors import L1fmuError, SlaveError
+from .master import REAL_TYPES, Dependencies
 
 
 @dataclass(frozen=True)
@@ -51,6 +52,57 @@ class Port:
     optional: bool = True
 
 
+
+
+def description_dependencies(md) -> Dependencies:
+    """The dependencies an FMU declares in its model description (fmpy's ``ModelDescription``,
+    FMI 2.0 or 3.0).
+
+    An output missing from ``Outputs``, or listed without a ``dependencies`` attribute, depends
+    on every input. An output missing from ``InitialUnknowns`` depends on no input if its
+    ``initial`` is ``exact`` and on every input otherwise (an FMU without InitialUnknowns
+    declares nothing).
+    """
+    inputs = frozenset(v.valueReference for v in md.modelVariables
+                       if v.causality == "input" and v.type in REAL_TYPES)
+    outputs = [v for v in md.modelVariables if v.causality == "output" and v.type in REAL_TYPES]
+
+    def declared(unknowns) -> dict[int, frozenset[int] | None]:
+        return {id(u.variable): None if u.dependencies is None else
+                frozenset(d.valueReference for d in u.dependencies
+                          if d.causality == "input" and d.type in REAL_TYPES)
+                for u in unknowns if u.variable is not None}
+
+    step_of, initial_of = declared(md.outputs), declared(md.initialUnknowns)
+    step, initial, assumed, assumed_initial = {}, {}, set(), set()
+    for v in outputs:
+        deps = step_of.get(id(v))
+        if deps is None:
+            deps = inputs
+            assumed.add(v.valueReference)
+        step[v.valueReference] = deps
+        deps = initial_of.get(id(v))
+        if deps is None:
+            deps = frozenset() if id(v) not in initial_of and v.initial == "exact" else inputs
+            if deps:
+                assumed_initial.add(v.valueReference)
+        initial[v.valueReference] = deps
+    return Dependencies(step, initial, frozenset(assumed), frozenset(assumed_initial))
+
+
+def component_dependencies(component: type[Component]) -> Dependencies:
+    """The dependencies of an l1fmu component class (those its FMU declares): no output
+    depends on an input while stepping; at the start time every output depends on every input
+    if the class has ``initial_feedthrough`` (a controller's first command), else on none."""
+    ports, _ = ports_of(component)
+    inputs = frozenset(p.value_reference for p in ports.values()
+                       if p.causality == "input" and p.type == "Real")
+    outputs = [p.value_reference for p in ports.values()
+               if p.causality == "output" and p.type == "Real"]
+    at_start = inputs if component.initial_feedthrough else frozenset()
+    return Dependencies({vr: frozenset() for vr in outputs}, {vr: at_start for vr in outputs})
+
+
 class Slave(ABC):
     """What the master needs from a block: named scalar ports and the FMI co-simulation calls.
 
@@ -64,6 +116,16 @@ class Slave(ABC):
     def resolve(self, name: str) -> list[Port]:
         """Ports named by an element name (``eta[2]``) or a base name (``eta``: all elements)."""
         return resolve_ports(self.ports, self.groups, name)
+
+    def dependencies(self) -> Dependencies:
+        """Direct dependencies of the Real outputs on the Real inputs. This default says what
+        FMI says of an FMU that declares none: every output depends on every input."""
+        inputs = frozenset(p.value_reference for p in self.ports.values()
+                           if p.causality == "input" and p.type == "Real")
+        outputs = frozenset(p.value_reference for p in self.ports.values()
+                            if p.causality == "output" and p.type == "Real")
+        return Dependencies({vr: inputs for vr in outputs}, {vr: inputs for vr in outputs},
+                            outputs if inputs else frozenset(), outputs if inputs else frozenset())
 
     @abstractmethod
     def set_start(self, values: dict[str, object]) -> None:
@@ -150,6 +212,9 @@ class DirectSlave(Slave):
 
     def _fail(self, call: str, exc: Exception) -> SlaveError:
         return SlaveError(self.name, call, self._time, type(exc).__name__, str(exc))
+
+    def dependencies(self) -> Dependencies:
+        return component_dependencies(type(self.component))
 
     def set_start(self, values: dict[str, object]) -> None:
         try:
