@@ -9,15 +9,18 @@ rad, past the barrier ``delta_ex = 0.5``, and the stage never reaches the set-po
 
 from __future__ import annotations
 
+import warnings
+
 import numpy as np
 import pytest
 from fmpy import extract, read_model_description
 from fmpy.fmi2 import FMU2Slave
 
 from c_fixtures import build_feedthrough, build_late_init_plant
-from c_plant import DELTA_EV, DELTA_EX, E_X0, STEP, stage_scenario
+from c_plant import DELTA_EV, DELTA_EX, E_X0, STEP, build_c_plant, stage_scenario
 from l1fmu.cosim.scenario import build_master, parse_scenario
 from l1fmu.cosim.slave import component_dependencies, description_dependencies
+from l1fmu.cosim.ssp import write_ssp
 from l1fmu.components import get
 from l1fmu.runner import simulate
 
@@ -115,3 +118,42 @@ def test_our_components_declare_what_their_fmus_declare(fmu_file):
         from_class = component_dependencies(get(ctype))
         assert from_class.step == from_fmu.step
         assert from_class.initial == from_fmu.initial
+
+
+# ---- the SSP export, run by libcosim -------------------------------------------------------
+def _first_errors(scenario, fmu_dir, tmp_path):
+    """e_x[1] after the first step in libcosim's run of the package and in our Jacobi master's,
+    and the warnings ``write_ssp`` gave."""
+    from test_ssp import run_libcosim
+
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        ssp = write_ssp(scenario, tmp_path / "task.ssp", fmu_dir)
+    _, _, lib = run_libcosim(ssp, scenario, ["ctrl.e_x[1]"])
+    ours = simulate(scenario, "fmi", fmu_dir)["ctrl.e_x[1]"]
+    return lib[0, 0], ours[1], [str(w.message) for w in caught]
+
+
+def test_the_ssp_export_names_outputs_that_libcosim_reads_too_early(late_plant, fmu_dir, tmp_path):
+    """libcosim makes every FMU leave initialisation mode at once: its controller starts from
+    the plant at the origin (e_x = e_x0 - angle0 after the first step, past the barrier), ours
+    from angle0 (e_x = e_x0); write_ssp says so, naming both plant outputs and their values."""
+    scenario = late_scenario(late_plant, stop=0.01, kind="jacobi")
+    lib, ours, said = _first_errors(scenario, fmu_dir, tmp_path)
+    assert lib == pytest.approx(E_X0 - ANGLE0, abs=1e-3) and abs(lib) > DELTA_EX
+    assert ours == pytest.approx(E_X0, abs=1e-3)
+    late = [m for m in said if "leaves initialisation mode" in m]
+    assert len(late) == 1
+    assert "plant.angle (0 -> -0.3)" in late[0] and "plant.rate" not in late[0]   # rate0 = 0
+
+
+def test_a_plant_that_publishes_in_initialisation_mode_starts_libcosim_right(fmu_dir, tmp_path):
+    """The rotary stage of tests/c_plant.py shows angle0 in initialisation mode: no warning,
+    and libcosim's controller starts where ours does."""
+    plant = build_c_plant(tmp_path / "stage")
+    data = stage_scenario(plant, 0.01, {"angle0": ANGLE0})
+    data["algorithm"] = {"kind": "jacobi"}
+    lib, ours, said = _first_errors(parse_scenario(data), fmu_dir, tmp_path)
+    assert ours == pytest.approx(E_X0, abs=1e-3)
+    assert lib == pytest.approx(ours, abs=1e-9)
+    assert not [m for m in said if "leaves initialisation mode" in m]

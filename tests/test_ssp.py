@@ -161,7 +161,9 @@ def test_ssd_validates_and_lists_every_component_and_connection(rov_run, fmu_dir
     root = ET.fromstring(ssd_bytes)
     q = lambda tag: "{%s}%s" % (NS[tag.split(":")[0]], tag.split(":")[1])  # noqa: E731
     comps = {c.get("name"): c for c in root.iter(q("ssd:Component"))}
-    assert list(comps) == list(scenario.components)
+    assert set(comps) == set(scenario.components)
+    order = list(comps)   # initialisation order: the controller after what it measures
+    assert order.index("rov") < order.index("ctrl") and order.index("ref") < order.index("ctrl")
     for name, spec in scenario.components.items():
         source = comps[name].get("source")
         assert payload[source] == fmu_path(spec.type, fmu_dir).read_bytes()

@@ -10,13 +10,19 @@ Orderings (both documented in docs/architecture.md and tested):
 * **Gauss-Seidel** (default): components step one after another in a fixed order; each reads
   its inputs right before its own step, so it sees the outputs at ``t_{k+1}`` of every component
   earlier in the order and those at ``t_k`` of the later ones. The order is the scenario's
-  ``order`` if given, else a topological order of the connection graph with cycles broken by
-  the order in which the scenario lists the components. Plant and controller outputs are
+  ``order`` if given, else a topological order of the connection graph in which a connection
+  into an input that some output of its target depends on directly (``Slave.dependencies``,
+  from ModelStructure) must go forward and the others should; cycles are broken at the
+  first-listed component. A cycle of outputs that each depend directly on the input before it
+  (an algebraic loop) cannot be ordered: ``AlgebraicLoop``. Plant and controller outputs are
   states or held values (no direct feedthrough), so a plant → controller → plant loop needs no
   iteration: the plant integrates over ``[t_k, t_{k+1}]`` with the control computed from
   ``x(t_k)``, then the controller reads ``x(t_{k+1})``.
 * **Jacobi**: every component reads its inputs from the outputs at ``t_k``, then all step.
   This is libcosim's ordering (one step of delay on every connection).
+
+Initialisation follows ``init_order`` (each component after those its initial outputs depend
+on, from ``InitialUnknowns``): see ``Master._initialize``.
 
 Timed events are applied at the start of the macro step ``k`` whose time ``t_k`` is the first
 grid point at or after the event time (within 1e-9 of a step).

@@ -54,8 +54,9 @@ import numpy as np
 
 from .. import components
 from ..errors import L1fmuError, Problem, ScenarioError
-from .master import (Connection, Event, Master, Recording, deferred_signals, event_step,
-                     feedthrough_loop, loop_message, variable_namer)
+from .master import (Connection, Event, Master, Recording, deferred_signals, dependency_order,
+                     event_step, feedthrough_loop, initial_strength, loop_message,
+                     variable_namer)
 from .slave import (DirectSlave, Port, Slave, component_dependencies, description_dependencies,
                     ports_of, resolve_ports)
 from .tomlpos import KeyPath, positions
@@ -464,11 +465,7 @@ class _Validator:
         """An algebraic loop (``l1fmu.cosim.master.feedthrough_loop``), from the dependencies
         each component declares, as a problem of the connections."""
         names = list(comps)
-        index = {n: i for i, n in enumerate(names)}
-        deps = [_spec_dependencies(comps[n]) for n in names]
-        conns = [Connection(index[s], comps[s].ports[sv].value_reference,
-                            index[d], comps[d].ports[dv].value_reference)
-                 for s, sv, d, dv in connections]
+        deps, conns = _dependency_graph(comps, connections)
         loop = feedthrough_loop(conns, deps)
         if loop:
             self.problem(("connections",), loop_message(
@@ -661,6 +658,25 @@ def _toml_value(value: Any) -> str:
 def _class_ports(cls) -> tuple[dict[str, Port], dict[str, list[str]]]:
     """``ports_of`` a component class, computed once (callers copy the dicts they keep)."""
     return ports_of(cls)
+
+
+def _dependency_graph(comps: dict[str, ComponentSpec], connections):
+    """The master's view of validated components: their dependencies, in listing order, and
+    the scalar connections by index and value reference."""
+    index = {n: i for i, n in enumerate(comps)}
+    deps = [_spec_dependencies(spec) for spec in comps.values()]
+    conns = [Connection(index[s], comps[s].ports[sv].value_reference,
+                        index[d], comps[d].ports[dv].value_reference)
+             for s, sv, d, dv in connections]
+    return deps, conns
+
+
+def initialization_order(scenario: Scenario) -> list[str]:
+    """Component names in the order the master initialises them (``Master.init_order``): each
+    after the components its initial outputs depend on (``InitialUnknowns``)."""
+    names = list(scenario.components)
+    deps, conns = _dependency_graph(scenario.components, scenario.connections)
+    return [names[i] for i in dependency_order(len(names), conns, initial_strength(deps))]
 
 
 def _spec_dependencies(spec: ComponentSpec):

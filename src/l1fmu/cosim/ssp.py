@@ -36,6 +36,17 @@ What libcosim (libcosimpy 0.0.6, ``CosimExecution.from_ssp_file``) does with it,
   that an SSP host like libcosim will run it as Jacobi; compare against l1fmu's master with
   ``algorithm = "jacobi"``.
 
+* **Initialisation.** libcosim propagates initial values while every FMU is in initialisation
+  mode (as many passes as there are FMUs), then makes all of them leave it at once
+  (``fixed_step_algorithm::initialize``); SSP 1.0 has no way to ask for another order. So a
+  component starts from the values its sources show *in* initialisation mode, where l1fmu's
+  master gives it those read after its sources left it (docs/ports.md, "Initialisation"). The
+  package lists its components in l1fmu's initialisation order (the only order an SSD has), and
+  ``write_ssp`` initialises each FMU-file component once with the scenario's parameters: a
+  connected output whose value changes when it leaves initialisation mode (a plant that
+  publishes its initial state only then) is named in a ``UserWarning``, because an SSP host
+  like libcosim will start the components it feeds from the other value.
+
 * **Names.** libcosim's parser (boost property_tree) matches the literal prefixed names
   ``ssd:``, ``ssc:``, ``ssv:``, ``osp:``, not namespaces, so exactly these prefixes are written.
   Its slave indices do not follow the order of the elements: look them up by instance name.
@@ -66,7 +77,7 @@ import numpy as np
 
 from ..errors import L1fmuError
 from ..paths import write_atomically
-from .scenario import ComponentSpec, Scenario
+from .scenario import ComponentSpec, Scenario, initialization_order
 from .slave import Port
 
 NS = {
@@ -164,7 +175,10 @@ def write_ssp(scenario: Scenario, path: str | Path, fmu_dir: Path | None = None)
     Warns
     -----
     UserWarning
-        For a Gauss-Seidel scenario: SSP has no ordering and libcosim runs Jacobi.
+        For a Gauss-Seidel scenario: SSP has no ordering and libcosim runs Jacobi. For
+        connected outputs of FMU-file components that change when their FMU leaves
+        initialisation mode (``late_outputs``): libcosim starts their targets from the value of
+        initialisation mode.
     """
     problems = _problems(scenario)
     try:
@@ -178,6 +192,14 @@ def write_ssp(scenario: Scenario, path: str | Path, fmu_dir: Path | None = None)
                       "carries no ordering and libcosim runs every component Jacobi-style (one "
                       "step of delay on every connection); compare with algorithm = \"jacobi\"",
                       UserWarning, stacklevel=2)
+
+    late = late_outputs(scenario)
+    if late:
+        warnings.warn(f"{scenario.source}: {', '.join(late)} change when their FMU leaves "
+                      "initialisation mode; SSP carries no initialisation order, and an SSP "
+                      "host that makes every FMU leave it at once (libcosim) starts the "
+                      "components they feed from the first value (l1fmu's master gives them "
+                      "the second)", UserWarning, stacklevel=2)
 
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -209,6 +231,39 @@ def write_ssp(scenario: Scenario, path: str | Path, fmu_dir: Path | None = None)
                 zout.writestr(info, fmu.read_bytes())
 
     return write_atomically(path, write, ".ssp.tmp")
+
+
+def late_outputs(scenario: Scenario) -> list[str]:
+    """Connected outputs of FMU-file components whose value changes when their FMU leaves
+    initialisation mode, as ``"name.variable (before -> after)"``.
+
+    Each such component is instantiated once, given the scenario's parameters, and read in and
+    after initialisation mode (inputs at their start values). l1fmu's own components publish
+    their initial outputs in initialisation mode, and are not run.
+    """
+    from .fmu import FmuSlave
+
+    used: dict[str, list[str]] = {}
+    for src, src_var, _, _ in scenario.connections:
+        used.setdefault(src, []).append(src_var)
+    late = []
+    for name, spec in scenario.components.items():
+        if spec.fmu is None or name not in used:
+            continue
+        ports = [spec.ports[v] for v in dict.fromkeys(used[name])]
+        vrs = np.array([p.value_reference for p in ports], dtype=np.intp)
+        slave = FmuSlave(name, spec.fmu)
+        try:
+            slave.set_start(spec.parameters)
+            slave.enter_initialization(scenario.start, scenario.stop)
+            before = slave.get_real(vrs).copy()
+            slave.exit_initialization()
+            after = slave.get_real(vrs)
+        finally:
+            slave.close()
+        late += [f"{name}.{p.name} ({b:.6g} -> {a:.6g})"
+                 for p, b, a in zip(ports, before, after) if b != a]
+    return late
 
 
 def _problems(scenario: Scenario) -> list[str]:
@@ -296,7 +351,8 @@ def ssd_xml(scenario: Scenario, sources: dict[str, str]) -> bytes:
     elements = _el(system, "ssd:Elements")
     units = ET.Element(_q("ssd:Units"))
     defined: set[str] = set()
-    for cname, spec in scenario.components.items():
+    for cname in initialization_order(scenario):
+        spec = scenario.components[cname]
         comp = _el(elements, "ssd:Component", name=cname, source=sources[cname],
                    type="application/x-fmu-sharedlibrary")
         params = _parameter_values(spec)
@@ -344,4 +400,4 @@ def ssd_xml(scenario: Scenario, sources: dict[str, str]) -> bytes:
     return ET.tostring(root, encoding="UTF-8", xml_declaration=True)
 
 
-__all__ = ["write_ssp", "ssd_xml", "step_nanoseconds", "libcosim_seconds", "NS", "SSD_NAME"]
+__all__ = ["write_ssp", "ssd_xml", "late_outputs", "step_nanoseconds", "libcosim_seconds", "NS", "SSD_NAME"]
