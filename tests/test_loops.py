@@ -121,3 +121,23 @@ def test_the_master_refuses_a_loop_given_to_it_directly(feedthrough):
     finally:
         a.close()
         b.close()
+
+
+def test_gauss_seidel_steps_a_feedthrough_block_after_its_source(feedthrough, tmp_path):
+    """A proportional controller made of the feedthrough block, listed before the plant it
+    reads: the master steps the plant first, so the command at every communication point is
+    the block's function of the angle at that same point (listed order would make it one step
+    late)."""
+    from c_fixtures import build_late_init_plant
+
+    plant = build_late_init_plant(tmp_path)
+    data = {
+        "connections": ["plant.angle -> p.u", "p.y -> plant.torque"],
+        "experiment": {"start": 0.0, "stop": 1.0, "step": 0.01},
+        "components": {"p": {"fmu": str(feedthrough), "parameters": {"gain": -4.0, "offset": 1.0}},
+                       "plant": {"fmu": str(plant), "parameters": {"angle0": 0.3}}},
+    }
+    res = simulate(parse_scenario(data), "fmi")
+    angle, command = res["plant.angle"], res["p.y"]
+    np.testing.assert_allclose(command, -4.0 * angle + 1.0, rtol=0, atol=1e-15)
+    assert np.ptp(angle) > 0.03   # it moves: the invariant is not one of constants
