@@ -5,6 +5,9 @@ The issue's reproduction, on one axis: the plant starts at ``angle0 = -0.3`` rad
 reads the plant in initialisation mode gives the BLF controller η = 0, so its reference starts at
 ``0 + e_x0`` instead of ``angle0 + e_x0``, the tracking error jumps to ``e_x0 - angle0 = 0.7``
 rad, past the barrier ``delta_ex = 0.5``, and the stage never reaches the set-point.
+
+The SSP export of the same task, run by libcosim (which makes every FMU leave initialisation
+mode at once), still starts the controller that way; ``write_ssp`` names the outputs concerned.
 """
 
 from __future__ import annotations
