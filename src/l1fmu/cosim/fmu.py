@@ -11,7 +11,6 @@ from __future__ import annotations
 
 import ctypes
 import itertools
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -23,7 +22,7 @@ from .. import tempdirs
 from ..errors import L1fmuError, SlaveError
 from ..interrupts import check_signals, deferred_signals
 from ..names import split_element
-from .slave import Port, Slave
+from .slave import Port, Slave, description_dependencies
 
 _STATUS = ("OK", "Warning", "Discard", "Error", "Fatal", "Pending")
 _KEYS = itertools.count(1)
@@ -171,6 +170,10 @@ class FmuSlave(Slave):
                 self._broken = True
             label = _STATUS[status] if status < len(_STATUS) else str(status)
             raise SlaveError(self.name, call, self._time, f"fmi2{label}", self._log_text())
+
+    def dependencies(self):
+        """What the model description declares (``l1fmu.cosim.slave.description_dependencies``)."""
+        return description_dependencies(self.md)
 
     # ---- calls ----------------------------------------------------------------------------
     def set_start(self, values: dict[str, object]) -> None:

@@ -56,10 +56,12 @@ from ..errors import L1fmuError, Problem, ScenarioError
 from ..fmi.folder import ensure_fmus
 from ..interrupts import deferred_signals
 from ..metrics.evaluate import MetricSpec
-from ..names import split_element
 from ..metrics.measures import METRICS, OPTIONS, problems
-from .master import Connection, Event, Master, Recording, event_step
-from .slave import DirectSlave, Port, Slave, ports_of, resolve_ports
+from ..names import split_element
+from .master import (Connection, Event, Master, Recording, dependency_order, event_step,
+                     feedthrough_loop, initial_strength, loop_message, variable_namer)
+from .slave import (DirectSlave, Port, Slave, component_dependencies, description_dependencies,
+                    ports_of, resolve_ports)
 from .tomlpos import KeyPath, positions, tomllib
 
 TOP_KEYS = {"title", "description", "connections", "experiment", "algorithm", "components",
@@ -233,6 +235,8 @@ class _Validator:
         algorithm, order = self._algorithm(data.get("algorithm", {}))
         connections = self._connections(data.get("connections", []), comps)
         self._unconnected_inputs(comps, connections)
+        if algorithm == "gauss-seidel" and not self.problems:
+            self._feedthrough_loop(comps, connections)
         span = (start, stop) if start is not None and stop is not None else None
         events = self._events(data.get("events", []), comps, span)
         record, decimation = self._record(data.get("record", {}), comps)
@@ -444,6 +448,16 @@ class _Validator:
                     out.append((sc, sp.name, dc, dp.name))
         return out
 
+    def _feedthrough_loop(self, comps: dict[str, ComponentSpec], connections) -> None:
+        """An algebraic loop (``l1fmu.cosim.master.feedthrough_loop``), from the dependencies
+        each component declares, as a problem of the connections."""
+        names = list(comps)
+        deps, conns = _dependency_graph(comps, connections)
+        loop = feedthrough_loop(conns, deps)
+        if loop:
+            self.problem(("connections",), loop_message(
+                loop, deps, variable_namer([comps[n] for n in names])))
+
     def _unconnected_inputs(self, comps, connections) -> None:
         """Required inputs that no connection names (one that failed still counts as named,
         and a component an unreadable connection may lead into is not checked)."""
@@ -630,6 +644,34 @@ def _toml_value(value: Any) -> str:
 def _class_ports(cls) -> tuple[dict[str, Port], dict[str, list[str]]]:
     """``ports_of`` a component class, computed once (callers copy the dicts they keep)."""
     return ports_of(cls)
+
+
+def _dependency_graph(comps: dict[str, ComponentSpec], connections):
+    """The master's view of validated components: their dependencies, in listing order, and
+    the scalar connections by index and value reference."""
+    index = {n: i for i, n in enumerate(comps)}
+    deps = [_spec_dependencies(spec) for spec in comps.values()]
+    conns = [Connection(index[s], comps[s].ports[sv].value_reference,
+                        index[d], comps[d].ports[dv].value_reference)
+             for s, sv, d, dv in connections]
+    return deps, conns
+
+
+def initialization_order(scenario: Scenario) -> list[str]:
+    """Component names in the order the master initialises them (``Master.init_order``): each
+    after the components its initial outputs depend on (``InitialUnknowns``)."""
+    names = list(scenario.components)
+    deps, conns = _dependency_graph(scenario.components, scenario.connections)
+    return [names[i] for i in dependency_order(len(names), conns, initial_strength(deps))]
+
+
+def _spec_dependencies(spec: ComponentSpec):
+    """The output dependencies of a validated component: its class's, or its FMU's."""
+    if spec.fmu is None:
+        return component_dependencies(components.get(spec.type))
+    from fmpy import read_model_description
+
+    return description_dependencies(read_model_description(str(spec.fmu)))
 
 
 def _place(path: KeyPath) -> str:
