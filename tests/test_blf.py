@@ -254,22 +254,41 @@ def test_a_value_set_after_construction_is_checked_at_initialisation():
     assert "mu_bounds" in str(info.value) and "e_x0[1]" in str(info.value)
 
 
-def test_crossing_is_counted_and_can_stop_the_run():
-    ctrl = components.create("blf_1dof")
+def test_crossing_is_counted_logged_once_per_bound_and_stops_by_default():
+    """A jump of the measured angle to 0.7 rad puts |e_x| beyond Δe_x = 0.5 (e_x = x_ref − η
+    with x_ref ≈ 0): "continue" counts every violated point, logs the bound's first violation
+    once and keeps it in the outputs; the default "stop" refuses the next step."""
+    ctrl = components.create("blf_1dof", on_violation="continue")
+    logged = []
+    ctrl.log = logged.append
     ctrl.initialize(0.0)
     ctrl.exit_initialization()
     ctrl.step(0.0, 1e-3)
-    assert ctrl.v("violation")[0] == 0.0
-    ctrl.v("eta")[0] = 0.7                                      # e_x ≈ −0.7, beyond Δe_x = 0.5
+    assert ctrl.v("violation")[0] == 0.0 and ctrl.v("violation_bound")[0] == 0.0 and not logged
+    ctrl.v("eta")[0] = 0.7
     ctrl.step(1e-3, 1e-3)
-    assert ctrl.v("violation")[0] == 1.0 and ctrl.x[-1] == 1.0
-    assert np.all(np.isfinite(ctrl.v("tau")))                  # tan argument clamped
-    strict = components.create("blf_1dof", stop_on_violation=True)
+    e_x = ctrl.v("e_x")[0]
+    assert abs(e_x) > 0.5 and np.all(np.isfinite(ctrl.v("tau")))      # tan argument clamped
+    assert ctrl.v("violation")[0] == 1.0
+    assert ctrl.v("violation_time")[0] == pytest.approx(2e-3)
+    assert ctrl.v("violation_bound")[0] == 1.0                           # e_x[1]
+    assert ctrl.v("violation_error")[0] == pytest.approx(abs(e_x), rel=1e-12)
+    assert ctrl.v("violation_limit")[0] == 0.5
+    assert len(logged) == 1 and "t = 0.002 s" in logged[0] and "|e_x[1]|" in logged[0] \
+        and "delta_ex[1] = 0.5" in logged[0]
+    ctrl.step(2e-3, 1e-3)
+    assert ctrl.v("violation")[0] == 2.0 and len(logged) == 1          # the same bound again
+    assert ctrl.v("violation_time")[0] == pytest.approx(2e-3)          # the first one is kept
+    strict = components.create("blf_1dof")
     strict.initialize(0.0)
     strict.exit_initialization()
     strict.v("eta")[0] = 0.7
-    with pytest.raises(ConstraintViolation, match="violated"):
-        strict.step(0.0, 1e-3)
+    strict.step(0.0, 1e-3)                                             # the violated point
+    x, values = strict.x.copy(), strict.values.copy()
+    with pytest.raises(ConstraintViolation, match=r"violated at t = 0\.001 s: \|e_x\[1\]\|"):
+        strict.step(1e-3, 1e-3)
+    np.testing.assert_array_equal(strict.x, x)                         # refused: nothing changed
+    np.testing.assert_array_equal(strict.values, values)
 
 
 # ---- tracking and scenario edits ---------------------------------------------------------------
@@ -345,7 +364,7 @@ def test_analytic_desired_velocity_rate_matches_finite_differences(task):
     off = sl["tau"].start
 
     def evaluate(x, u):
-        dx, out = np.empty(x.size), np.empty(sl["violation"].stop - off)
+        dx, out = np.empty(x.size), np.empty(sl["violation_limit"].stop - off)
         _evaluate(x, u, p, dx, out)
         return dx, out
 
@@ -395,7 +414,7 @@ def test_control_and_adaptation_laws_match_an_independent_evaluation(task):
     x[24:30] *= rng.uniform(0.8, 1.2, 6)        # μ̂
     u = ctrl.values[ctrl._u_index].copy()
     sl, off = ctrl._layout.slices, ctrl._layout.slices["tau"].start
-    dx, out = np.empty(x.size), np.empty(sl["violation"].stop - off)
+    dx, out = np.empty(x.size), np.empty(sl["violation_limit"].stop - off)
     _evaluate(x, u, ctrl._p, dx, out)
     get = lambda name: out[sl[name].start - off:sl[name].stop - off]
 

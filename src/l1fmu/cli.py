@@ -80,6 +80,7 @@ def _cmd_run(args: argparse.Namespace) -> int:
     progress = Progress(Path(args.scenario).stem, enabled=not args.quiet)
     try:
         from .analysis.evaluate import format_summary
+        from .analysis.violations import EXIT_VIOLATED, summary_lines
         from .runner import run_to_folder
 
         report = run_to_folder(args.scenario, out, engine=args.engine, fmu_dir=Path(args.fmu_dir),
@@ -90,16 +91,22 @@ def _cmd_run(args: argparse.Namespace) -> int:
             exc.note = _NOTHING_RUN
         raise
     try:
+        violated = [f"violated: {line}" for line in summary_lines(report.violations, report.steps)]
         if report.failure is not None:
             last = report.result.time[-1] if len(report.result.time) else report.scenario.start
-            print(f"error: {report.failure}", file=sys.stderr)
+            if not report.violated:
+                print(f"error: {report.failure}", file=sys.stderr)
+            print("\n".join(violated), file=sys.stderr)
             print(f"results up to t = {last:.6g} s are in {out / 'results.csv'}", file=sys.stderr)
-            return 1
+            return EXIT_VIOLATED if report.violated else 1
         print(format_summary(report.metrics))
         print(f"\n{report.scenario.title or Path(args.scenario).stem}: {report.steps} steps in "
               f"{report.wall_time:.2f} s wall ({report.real_time_factor:.1f}x real time), "
               f"engine {args.engine}")
         print(f"wrote {out / 'results.csv'}, {out / 'metrics.json'} and {out / 'run.json'}")
+        if violated:
+            print("\n".join(violated), file=sys.stderr)
+            return EXIT_VIOLATED
         return 0
     except Interrupted as exc:  # while reporting: the files are complete
         if report.failure is None:

@@ -3,11 +3,12 @@
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable
 
 from .analysis.evaluate import evaluate
+from .analysis.violations import EXIT_VIOLATED, stopped_by_violation, summary_lines, violations
 from .cosim.master import SIGNALS, Interrupted, Result, SimulationFailed, deferred_signals
 from .cosim.scenario import Scenario, build_master, load_scenario
 from .paths import folder_place
@@ -70,6 +71,8 @@ class RunReport:
     wall_time : float
         Wall-clock time of the simulation, s.
     failure : SimulationFailed or None
+    violations : dict
+        Per controller that violated a bound, its record (``l1fmu.analysis.violations``).
     """
 
     scenario: Scenario
@@ -78,6 +81,13 @@ class RunReport:
     steps: int
     wall_time: float
     failure: SimulationFailed | None = None
+    violations: dict = field(default_factory=dict)
+
+    @property
+    def violated(self) -> bool:
+        """Whether the run's outcome is a violated barrier: it violated one and either ended
+        or was stopped by ``on_violation = "stop"`` (exit code ``EXIT_VIOLATED``)."""
+        return bool(self.violations) and stopped_by_violation(self.violations, self.failure)
 
     @property
     def real_time_factor(self) -> float:
@@ -93,7 +103,9 @@ def run_to_folder(path: str | Path, out: Path, engine: str = "direct", fmu_dir: 
     The run holds ``out`` for its whole life (a second run into it is refused), streams
     ``results.csv`` as it goes (a kill keeps every row up to the last flush) and records how it
     ended in ``run.json``. A failing run still writes everything recorded up to the failure;
-    the report carries it. An interrupted run (SIGINT or SIGTERM with l1fmu's handler
+    the report carries it. A run in which a controller violated a barrier constraint (stopped
+    there by ``on_violation = "stop"``, or gone on) ends with status ``violated``, and
+    ``metrics.json`` has its record under ``"violations"``. An interrupted run (SIGINT or SIGTERM with l1fmu's handler
     installed, see ``l1fmu.cosim.master.handle_signal``) writes ``results.csv`` up to the step
     boundary where it stopped and an empty ``metrics.json`` (``{}``, as for a failed run:
     metrics of a cut horizon would mislead), then raises ``Interrupted`` with ``saved`` set to
@@ -136,15 +148,20 @@ def run_to_folder(path: str | Path, out: Path, engine: str = "direct", fmu_dir: 
             stream.close(result)
             metrics = evaluate(scenario.metrics, result) if failure is None and interrupted is None \
                 else {}
-            write_json(out / METRICS, metrics)
+            found = violations(scenario, result)
+            write_json(out / METRICS, {**metrics, "violations": found} if found else metrics)
             if interrupted is None and failure is None and SIGNALS.pending is not None:
                 interrupted = Interrupted(SIGNALS.take(), result, scenario.stop)  # after the last step
             if interrupted is not None:
                 folder.finish("interrupted", interrupted.exit_code, str(interrupted), stream)
                 interrupted.saved = stream.final
                 raise interrupted
-            if failure is not None:
+            report = RunReport(scenario, result, metrics, scenario.n_steps, wall, failure, found)
+            if report.violated:
+                folder.finish("violated", EXIT_VIOLATED,
+                              "; ".join(summary_lines(found, scenario.n_steps)), stream)
+            elif failure is not None:
                 folder.finish("failed", 1, str(failure), stream)
             else:
                 folder.finish("done", 0, None, stream)
-    return RunReport(scenario, result, metrics, scenario.n_steps, wall, failure)
+    return report

@@ -14,7 +14,7 @@ from __future__ import annotations
 import difflib
 import math
 from dataclasses import dataclass
-from typing import ClassVar, Literal
+from typing import Callable, ClassVar, Literal
 
 import numpy as np
 
@@ -213,6 +213,8 @@ class Component:
     VARIABLES: ClassVar[tuple[Variable, ...]] = ()
     default_step: ClassVar[float] = 1e-3
     initial_feedthrough: ClassVar[bool] = False
+    violation_outputs: ClassVar[tuple[str, ...]] = ()
+    """Outputs that record violated bounds (count first), recorded at every point of a run."""
     kernel: ClassVar = None
     native_kernel: ClassVar = None
     _layouts: ClassVar[dict[type, _Layout]] = {}
@@ -229,6 +231,9 @@ class Component:
         self._dirty = False
         self._set_starts()
         self._construction_parameters = dict(parameters)
+        self.log: Callable[[str], None] | None = None
+        """Receives what the component reports without failing a call (a controller's first
+        violation of a bound): the FMU logs it with status Error, ``DirectSlave`` keeps it."""
         self.set_parameters(parameters)
 
     @classmethod

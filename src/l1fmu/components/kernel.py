@@ -39,7 +39,8 @@ STATUS_NEEDS_PREPARATION = -1
 MESSAGES = {
     STATUS_NONFINITE: "the state or an output became non-finite",
     STATUS_BAD_SUBSTEP: "rk4_step must be positive and finite",
-    STATUS_BARRIER: "barrier constraint violated (stop_on_violation is on)",
+    STATUS_BARRIER: "a barrier constraint was violated at the previous communication point "
+                    "(on_violation = \"stop\": the run stops there)",
     STATUS_NEEDS_PREPARATION: "the step needs a preparation the kernel cannot do",
 }
 """What each failure status means; the native layer logs the same texts."""

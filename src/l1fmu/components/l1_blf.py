@@ -51,7 +51,7 @@ from ..math.jit import jit
 from ..math.projection import proj_1, proj_into, proj_scalar
 from .base import RK4_STEP, Component, Inconsistency, Variable
 from .kernel import (KERNEL_OPTIONS, KERNEL_SIGNATURE, STATUS_BAD_SUBSTEP, STATUS_BARRIER,
-                     finite_status, substeps)
+                     STATUS_NEEDS_PREPARATION, finite_status, substeps)
 
 _ACC = ("m/s2", "m/s2", "m/s2", "rad/s2", "rad/s2", "rad/s2")
 
@@ -62,20 +62,30 @@ _TASKS = {"position": 0.0, "velocity": 1.0}
 _REGRESSORS = {"nu_inf": 0.0, "x_inf": 1.0, "state": 2.0}
 
 # ---- layout of the flat parameter vector p -------------------------------------------------
-P_N, P_TASK, P_REG, P_KG, P_WBAR, P_GTH, P_GSI, P_GMU, P_EPS, P_THMAX, P_KIN, P_M = range(12)
-P_RK4, P_IN, P_OUT, P_STOP = range(12, 16)
+P_N, P_TASK, P_REG, P_KG, P_WBAR, P_GTH, P_GSI, P_GMU, P_EPS, P_KIN, P_M = range(11)
+P_RK4, P_IN, P_OUT, P_STOP, P_PY = range(11, 16)
 """The kernel's slots: offsets in values of rk4_step, of [eta, nu, r] and of the outputs from
-tau on, and stop_on_violation."""
+tau on; 1 if on_violation is "stop"; 1 while the Python side runs the kernel (else a step that
+violates a bound for the first time is handed back to it, see ``kernel``)."""
 P_ARR = 16
 """Per-axis arrays start here, each n long, in the order of ``_ARRAYS``."""
 _ARRAYS = ("k_x", "k_v", "A_m", "K_p", "Lam", "F", "K_m", "K_g", "sig_max", "mu_lo", "mu_hi",
-           "d_ex", "d_ev")
-A_KX, A_KV, A_AM, A_KP, A_LAM, A_F, A_KM, A_KG, A_SMAX, A_MULO, A_MUHI, A_DEX, A_DEV = range(13)
+           "d_ex", "d_ev", "th_max")
+(A_KX, A_KV, A_AM, A_KP, A_LAM, A_F, A_KM, A_KG, A_SMAX, A_MULO, A_MUHI, A_DEX, A_DEV,
+ A_THMAX) = range(14)
 
-# ---- outputs written by the kernel, in this order (each n long unless noted) -----------------
-_OUT_VECTORS = ("tau", "e_x", "e_v", "barrier_usage_x", "barrier_usage_v", "theta_hat",
-                "sigma_hat", "mu_hat", "x_ref", "v_ref", "v_d", "u_ad", "v_d_dot",
-                "position_error_coefficient")
+# ---- the tail of the state x: per-bound flags, the first violation, count, flag --------------
+N_RECORD = 4
+"""``[time (s), bound (1..2n: e_x[i] is i, e_v[i] is n + i), |e|, Δ]`` of the first violation."""
+VIOLATION_OUTPUTS = ("violation", "violation_time", "violation_bound", "violation_error",
+                     "violation_limit")
+"""The outputs that say whether, when and where a bound was violated (``x``'s tail)."""
+
+
+@jit
+def _tail(x, n):
+    """Offset in ``x`` of the 2n per-bound flags (then the first violation, count, flag)."""
+    return x.shape[0] - 2 * n - N_RECORD - 2
 
 
 @jit
@@ -279,11 +289,11 @@ def _rhs(t, x, u, p, dx, work):
         s = w[o_sv + i] * w[o_ev + i]
         if m == 1:
             # the scalar form of proj_into, without array views
-            dx[o_th + i] = g_th * proj_1(x[o_th + i], -s * w[o_phi], p[P_THMAX], eps)
+            dx[o_th + i] = g_th * proj_1(x[o_th + i], -s * w[o_phi], _arr(p, A_THMAX, i), eps)
         else:
             for j in range(m):
                 w[o_y + j] = -s * w[o_phi + j]
-            proj_into(x[o_th + i * m:o_th + (i + 1) * m], w[o_y:o_y + m], p[P_THMAX], eps,
+            proj_into(x[o_th + i * m:o_th + (i + 1) * m], w[o_y:o_y + m], _arr(p, A_THMAX, i), eps,
                       w[o_y + m:o_y + 2 * m])
             for j in range(m):
                 dx[o_th + i * m + j] = g_th * w[o_y + j]
@@ -291,8 +301,8 @@ def _rhs(t, x, u, p, dx, work):
         lo, hi = _arr(p, A_MULO, i), _arr(p, A_MUHI, i)
         dx[o_mu + i] = g_mu * proj_scalar(x[o_mu + i], s * w[o_xi + i], 0.5 * (lo + hi),
                                            0.5 * (hi - lo), eps)
-    dx[o_mu + n] = 0.0
-    dx[o_mu + n + 1] = 0.0
+    for j in range(o_mu + n, x.shape[0]):
+        dx[j] = 0.0    # the violation record changes between steps only
     return clamped
 
 
@@ -327,16 +337,20 @@ def _write_outputs(x, p, w, out):
         out[k + 5 * n + i] = w[_SX * n + i] / w[_SV * n + i]
     k += 6 * n
     out[k] = V
-    out[k + 1] = x[o_mu + n]
+    o_rec = _tail(x, n) + 2 * n
+    out[k + 1] = x[o_rec + N_RECORD]
+    for j in range(N_RECORD):
+        out[k + 2 + j] = x[o_rec + j]
 
 
 @jit
 def _evaluate(x, u, p, dx, out):
     """The controller at one instant: state derivative into ``dx``, outputs into ``out``.
 
-    ``x = [x_ref (n), v_ref (n), θ̂ (n m), σ̂ (n), μ̂ (n), violations, flag]``,
-    ``u = [η (n), ν (n), r (n)]``. Returns True if a tan argument had to be clamped.
-    ``out`` layout: the vectors of ``_OUT_VECTORS`` (θ̂ n m long), then ``V_blf``.
+    ``x = [x_ref (n), v_ref (n), θ̂ (n m), σ̂ (n), μ̂ (n), bound violated yet (2n), first
+    violation (N_RECORD), violations, flag]``, ``u = [η (n), ν (n), r (n)]``. Returns True if a
+    tan argument had to be clamped. ``out``: the declared outputs from ``tau`` to
+    ``violation_limit``, in declaration order.
     """
     work = _workspace(p)
     _held_terms(u, p, work[0], work[1])
@@ -348,20 +362,47 @@ def _evaluate(x, u, p, dx, out):
 @jit
 def _out_size(p):
     n = int(p[P_N])
-    return 13 * n + n * int(p[P_M]) + 2
+    return 13 * n + n * int(p[P_M]) + 2 + N_RECORD
 
 
 _rk4 = make_rk4_into(_rhs)
 
 
 @jit
-def _bounds_exceeded(out, p):
-    """Whether any ``|e_x,i| ≥ Δe_x,i`` or ``|e_v,i| ≥ Δe_v,i`` (from the usage outputs)."""
+def _record_violations(t, x, p, out):
+    """The barrier check at time ``t`` (s) on the outputs ``out``: a point with some
+    ``|e_x,i| ≥ Δe_x,i`` or ``|e_v,i| ≥ Δe_v,i`` is counted, each bound's first violation is
+    flagged, and the first violation of all is kept (of several bounds first violated at the
+    same point, the most used one). Returns the number of bounds violated for the first time."""
     n = int(p[P_N])
+    o_hit = _tail(x, n)
+    o_rec = o_hit + 2 * n
+    worst, fresh = -1, 0
     for i in range(2 * n):
         if out[3 * n + i] >= 1.0:
-            return True
-    return False
+            if x[o_hit + i] == 0.0:
+                x[o_hit + i] = 1.0
+                fresh += 1
+                if worst < 0 or out[3 * n + i] > out[3 * n + worst]:
+                    worst = i
+    hit = fresh > 0
+    for i in range(2 * n):
+        hit = hit or out[3 * n + i] >= 1.0
+    if not hit:
+        return 0
+    x[o_rec + N_RECORD] += 1.0
+    x[o_rec + N_RECORD + 1] = 1.0
+    if worst >= 0 and x[o_rec + 1] == 0.0:
+        limit = _arr(p, A_DEX, worst) if worst < n else _arr(p, A_DEV, worst - n)
+        x[o_rec] = t
+        x[o_rec + 1] = worst + 1.0
+        x[o_rec + 2] = out[3 * n + worst] * limit
+        x[o_rec + 3] = limit
+    k = out.shape[0] - N_RECORD - 1
+    out[k] = x[o_rec + N_RECORD]
+    for j in range(N_RECORD):
+        out[k + 1 + j] = x[o_rec + j]
+    return fresh
 
 
 @jit
@@ -378,8 +419,8 @@ def _clip(x, p):
     o_th = 2 * n
     o_si = o_th + n * m
     o_mu = o_si + n
-    thmax = p[P_THMAX]
     for i in range(n):
+        thmax = _arr(p, A_THMAX, i)
         s = 0.0
         for j in range(m):
             s += x[o_th + i * m + j] ** 2
@@ -395,12 +436,10 @@ def _clip(x, p):
 @jit
 def advance(t, x, h, steps, u, p, out):
     """RK4 over ``[t, t + h]`` with ``u`` held, ``x`` updated in place, then the outputs at
-    ``t + h`` into ``out``.
+    ``t + h`` into ``out`` and the barrier check there (``_record_violations``).
 
-    ``steps`` RK4 sub-steps, each followed by ``_clip``.
-
-    The barrier check at ``t + h`` increments the violation count ``x[-2]`` and sets the flag
-    ``x[-1]``.
+    ``steps`` RK4 sub-steps, each followed by ``_clip``. Returns the number of bounds violated
+    for the first time at ``t + h``.
     """
     work = _workspace(p)
     _held_terms(u, p, work[0], work[1])
@@ -411,27 +450,38 @@ def advance(t, x, h, steps, u, p, out):
         _clip(x, p)
     _rhs(t + h, x, u, p, k[0], work)
     _write_outputs(x, p, work[1], out)
-    if _bounds_exceeded(out, p):
-        x[-2] += 1.0
-        x[-1] = 1.0
-        out[out.shape[0] - 1] = x[-2]
+    return _record_violations(t + h, x, p, out)
 
 
 @jit
 def kernel(t, h, values, x, p):
-    """One communication step of the controller (see ``kernel.py`` for the contract)."""
+    """One communication step of the controller (see ``kernel.py`` for the contract).
+
+    With ``on_violation = "stop"`` a step after a violated point is refused
+    (``STATUS_BARRIER``, nothing changed). A step that violates a bound for the first time,
+    run from C (``p[P_PY] = 0``), is undone and handed to the Python side
+    (``STATUS_NEEDS_PREPARATION``), which runs it again and logs the violation: the native data
+    plane has no logger of its own for the message.
+    """
+    n = int(p[P_N])
+    if p[P_STOP] != 0.0 and x[x.shape[0] - 2] > 0.0:
+        return STATUS_BARRIER
     steps = substeps(h, values[int(p[P_RK4])])
     if steps == 0:
         return STATUS_BAD_SUBSTEP
-    n = int(p[P_N])
     o_in, o_out = int(p[P_IN]), int(p[P_OUT])
     out = values[o_out:o_out + _out_size(p)]
-    before = x[x.shape[0] - 2]
-    advance(t, x, h, steps, values[o_in:o_in + 3 * n], p, out)
-    status = finite_status(x, out)
-    if status == 0 and p[P_STOP] != 0.0 and x[x.shape[0] - 2] > before:
-        return STATUS_BARRIER
-    return status
+    native = p[P_PY] == 0.0
+    if native:
+        x_before, out_before = x.copy(), out.copy()
+    else:
+        x_before, out_before = x[:0], out[:0]
+    fresh = advance(t, x, h, steps, values[o_in:o_in + 3 * n], p, out)
+    if native and fresh > 0:
+        x[:] = x_before
+        out[:] = out_before
+        return STATUS_NEEDS_PREPARATION
+    return finite_status(x, out)
 
 
 @cfunc(KERNEL_SIGNATURE, **KERNEL_OPTIONS)
@@ -456,9 +506,11 @@ def _declare(n: int, pose_unit, rate_unit, force_unit, mass_unit, defaults: dict
         Variable("use_kg_r", "parameter", start=False, type="Boolean",
                  description="Add the paper's feed-forward K_g r to u_ad (eq. 44); breaks V̇ ≤ 0, "
                              "off by default"),
-        Variable("stop_on_violation", "parameter", start=False, type="Boolean",
-                 description="Raise ConstraintViolation at the first communication point with "
-                             "|e| ≥ Δ (default: count it in 'violation' and go on)"),
+        Variable("on_violation", "parameter", start="stop", type="String",
+                 choices=("stop", "continue"),
+                 description="After a communication point with some |e| ≥ Δ: stop (the next "
+                             "step fails) or continue (e.g. to study recovery); either way the "
+                             "first violation of each bound is logged with status Error"),
         Variable("gamma_theta", "parameter", "", d["gamma"], min=0.0,
                  description="Adaptation gain Γ of the θ̂ law"),
         Variable("gamma_sigma", "parameter", "", d["gamma"], min=0.0,
@@ -487,12 +539,14 @@ def _declare(n: int, pose_unit, rate_unit, force_unit, mass_unit, defaults: dict
                  description="Nominal linear damping per axis, for K_m = −(M_nom A'_m + D_nom)/ω̄"),
         Variable("mu_bounds", "parameter", "", (0.3, 3.0), (2,), min=1e-9,
                  description="μ̂ kept in [lower, upper]·M_nom/ω̄"),
-        Variable("theta_max", "parameter", "", d["theta_max"], min=1e-12,
-                 description="Projection bound on θ̂ (per-axis ball radius)"),
+        Variable("theta_max", "parameter", "", d["theta_max"], vec, min=1e-12,
+                 description="Projection radius of θ̂_i (ball per axis)"),
         Variable("sigma_max", "parameter", force_unit, d["sigma_max"], vec, min=1e-12,
                  description="Projection bound |σ̂_i| ≤ sigma_max_i"),
         Variable("proj_eps", "parameter", "", 0.1, min=1e-6,
                  description="Projection tolerance ε"),
+        Variable("theta0", "parameter", "", 0.0, description="θ̂(t0), every element"),
+        Variable("sigma0", "parameter", force_unit, 0.0, vec, description="σ̂(t0)"),
         Variable("e_x0", "parameter", pose_unit, 0.0, vec,
                  description="Initial position error: the reference starts at η(t0) + e_x0"),
         Variable("dv0", "parameter", rate_unit, 0.0, vec,
@@ -527,6 +581,14 @@ def _declare(n: int, pose_unit, rate_unit, force_unit, mass_unit, defaults: dict
                  description="Σ tan(Λe_x²)/(2Λ) + Σ μ̂ tan(Fe_v²)/(2F): the barrier part of V"),
         Variable("violation", "output", "", 0.0,
                  description="Number of communication points with some |e| ≥ Δ (0 = never)"),
+        Variable("violation_time", "output", "s", 0.0,
+                 description="Time of the first violation (0 while violation_bound = 0)"),
+        Variable("violation_bound", "output", "", 0.0,
+                 description="Bound first violated: i for e_x[i], n + i for e_v[i]; 0 = none"),
+        Variable("violation_error", "output", "", 0.0,
+                 description="|e| of the first violation (unit of its bound)"),
+        Variable("violation_limit", "output", "", 0.0,
+                 description="Δ of the bound first violated (delta_ex[i] or delta_ev[i])"),
     )
 
 
@@ -537,6 +599,7 @@ class _BlfController(Component):
     m = 2
     kinematics = 0.0
     initial_feedthrough = True      # tau(t0) is computed from eta, nu, r at t0
+    violation_outputs = VIOLATION_OUTPUTS
 
     kernel = staticmethod(kernel)
     native_kernel = native_kernel
@@ -545,8 +608,9 @@ class _BlfController(Component):
         super().__init__(**parameters)
         sl = self._layout.slices
         self._u_index = np.r_[sl["eta"], sl["nu"], sl["r"]]
-        self._out_slice = slice(sl["tau"].start, sl["violation"].stop)
-        assert self._out_slice.stop - self._out_slice.start == 13 * self.n + self.n * self.m + 2
+        self._out_slice = slice(sl["tau"].start, sl[VIOLATION_OUTPUTS[-1]].stop)
+        assert (self._out_slice.stop - self._out_slice.start
+                == 13 * self.n + self.n * self.m + 2 + N_RECORD)
         assert sl["r"].stop - sl["eta"].start == 3 * self.n
 
     # ---- parameters ---------------------------------------------------------------------
@@ -597,6 +661,7 @@ class _BlfController(Component):
             "Lam": math.pi / (2.0 * v("delta_ex") ** 2), "F": math.pi / (2.0 * v("delta_ev") ** 2),
             "K_m": k_m, "K_g": k_g, "sig_max": v("sigma_max"),
             "mu_lo": lo * mu_nom, "mu_hi": hi * mu_nom, "d_ex": v("delta_ex"), "d_ev": v("delta_ev"),
+            "th_max": v("theta_max"),
         }
         p = np.zeros(P_ARR + len(_ARRAYS) * n)
         p[P_N], p[P_M], p[P_KIN] = n, m, self.kinematics
@@ -607,9 +672,8 @@ class _BlfController(Component):
         p[P_GTH], p[P_GSI], p[P_GMU] = (float(v(g)[0]) for g in
                                          ("gamma_theta", "gamma_sigma", "gamma_mu"))
         p[P_EPS] = float(v("proj_eps")[0])
-        p[P_THMAX] = float(v("theta_max")[0])
         p[P_RK4], p[P_IN], p[P_OUT] = self.offset("rk4_step"), self.offset("eta"), self.offset("tau")
-        p[P_STOP] = 1.0 if self.options["stop_on_violation"] else 0.0
+        p[P_STOP] = 1.0 if self.options["on_violation"] == "stop" else 0.0
         for k, name in enumerate(_ARRAYS):
             p[P_ARR + k * n:P_ARR + (k + 1) * n] = arrays[name]
         return p
@@ -648,7 +712,8 @@ class _BlfController(Component):
         else:
             vr = nu + self.v("dv0")
         mu0 = self.v("M_nom") / float(self.v("omega_bar")[0])
-        self.x = np.concatenate([xr, vr, np.zeros(n * m), np.zeros(n), mu0, [0.0, 0.0]])
+        self.x = np.concatenate([xr, vr, np.full(n * m, self.v("theta0")[0]), self.v("sigma0"),
+                                 mu0, np.zeros(2 * n + N_RECORD + 2)])
         out = self.values[self._out_slice]
         _evaluate(self.x, u, self._p, np.empty(self.x.size), out)
         self._check_start(out)
@@ -670,14 +735,45 @@ class _BlfController(Component):
                 + "; ".join(bad) + ". Reduce e_x0/dv0 (e_v(0) = k_x J^-1 e_x0 + dv0) or widen "
                 "the barriers.")
 
+    def advance(self, t: float, h: float) -> None:
+        """``Component.advance``, logging the first violation of each bound (``log``).
+
+        Raises
+        ------
+        ConstraintViolation
+            For a step after a violated point with ``on_violation = "stop"``.
+        """
+        hits = self.x[_tail(self.x, self.n):][:2 * self.n].copy()
+        self.p[P_PY] = 1.0
+        try:
+            super().advance(t, h)
+        finally:
+            self.p[P_PY] = 0.0
+        fresh = np.flatnonzero(self.x[_tail(self.x, self.n):][:2 * self.n] > hits)
+        if fresh.size and self.log is not None:
+            n, out = self.n, self.values[self._out_slice]
+            for k in fresh:
+                error = abs(out[(1 if k < n else 2) * n + k % n])
+                delta = (self.v("delta_ex") if k < n else self.v("delta_ev"))[k % n]
+                self.log(f"{self.type_name}: barrier constraint violated at t = {self.time:.9g} s: "
+                         f"{self.bound_text(k, error, delta)} (the first violation of this bound; "
+                         f"on_violation = \"{self.options['on_violation']}\")")
+
+    @classmethod
+    def bound_text(cls, k: int, error: float, delta: float) -> str:
+        """``|e_x[i]| = error >= delta_ex[i] = delta`` for bound ``k`` (0-based: e_x[1..n],
+        then e_v[1..n])."""
+        i, which = k % cls.n, "x" if k < cls.n else "v"
+        return f"|e_{which}[{i + 1}]| = {error:.6g} >= delta_e{which}[{i + 1}] = {delta:.6g}"
+
     def _kernel_failed(self, status: int, t: float) -> None:
         if status != STATUS_BARRIER:
             super()._kernel_failed(status, t)
-        n = self.n
-        worst = np.max(self.values[self._out_slice][3 * n:5 * n])
+        rec = self.x[_tail(self.x, self.n) + 2 * self.n:][:N_RECORD]
         raise ConstraintViolation(
-            f"{self.type_name}: barrier constraint violated in the step from t = {t:.6g} s "
-            f"(max |e|/Δ = {worst:.6g})")
+            f"{self.type_name}: step from t = {t:.9g} s refused: a barrier constraint was "
+            f"violated at t = {rec[0]:.9g} s: {self.bound_text(int(rec[1]) - 1, rec[2], rec[3])} "
+            "(on_violation = \"stop\")")
 
 
 _M_NOM_MINERVA = (460.0 + 0.7 * 293.0, 460.0 + 0.7 * 302.0, 460.0 + 0.7 * 326.0,

@@ -737,8 +737,11 @@ def build_master(scenario: Scenario, engine: str = "direct", fmu_dir: Path | Non
         metric_signals += [m.reference for m in scenario.metrics if isinstance(m.reference, str)]
         recording = Recording(decimation=scenario.decimation,
                               full_rate=list(dict.fromkeys(metric_signals)))
+        guarded = [f"{n}.{v}" for n, spec in scenario.components.items() if spec.type
+                   for v in components.get(spec.type).violation_outputs]
+        recording.full_rate = list(dict.fromkeys(recording.full_rate + guarded))
         by_comp: dict[int, list[str]] = {}
-        for full in scenario.record:
+        for full in dict.fromkeys(scenario.record + guarded):
             comp, _, var = full.partition(".")
             by_comp.setdefault(index[comp], []).append(var)
         for i, variables in by_comp.items():

@@ -147,9 +147,13 @@ class DirectSlave(Slave):
         self.component = component
         self.ports, self.groups = ports_of(type(component))
         self._time = 0.0
+        self.log: list[str] = []
+        """What the component reported (``Component.log``), oldest first."""
+        component.log = self.log.append
 
     def _fail(self, call: str, exc: Exception) -> SlaveError:
-        return SlaveError(self.name, call, self._time, type(exc).__name__, str(exc))
+        detail = "\n".join([str(exc)] + [f"  reported: {line}" for line in self.log[-20:]])
+        return SlaveError(self.name, call, self._time, type(exc).__name__, detail)
 
     def set_start(self, values: dict[str, object]) -> None:
         try:

@@ -82,6 +82,7 @@ class ComponentSlave(Fmi2Slave):
         self.modelName = type(self).__name__
         self.guid = interface_guid(self.modelName, cls)
         self.component = cls()
+        self.component.log = self._report
         scalars = cls.scalar_variables()
         self._offsets = np.array([s.offset for s in scalars], dtype=np.intp)
         self._names = [s.name for s in scalars]
@@ -128,6 +129,10 @@ class ComponentSlave(Fmi2Slave):
     # ---- statuses ---------------------------------------------------------------------------
     def _warn(self, message: str) -> None:
         self.log(fmi_text(message), status=Fmi2Status.warning, category="logStatusWarning")
+
+    def _report(self, message: str) -> None:
+        """Log what the component reports with status Error; the call itself succeeds."""
+        self.log(fmi_text(message), status=Fmi2Status.error, category="logStatusError")
 
     def _log_error(self, message: str) -> None:
         """Log ``message`` with status Error; the current FMI call returns fmi2Error."""

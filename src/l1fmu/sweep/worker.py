@@ -1,7 +1,8 @@
 """What runs inside a Dask worker: one sweep run, and the per-worker pool of FMU instances.
 
 ``execute(task)`` never raises for a failing run: it returns a record with status ``ok``,
-``failed`` (SimulationFailed, ScenarioError, any other error) or ``timeout``. The timeout is
+``failed`` (SimulationFailed, BarrierViolation: a controller violated a barrier, whether its
+``on_violation`` stopped the run or not; ScenarioError, any other error) or ``timeout``. The timeout is
 checked by the master's progress callback (every 1000 communication steps) against the run's
 wall time; it raises inside the run, the master closes its slaves, and the worker stays alive
 for the next run. A single step that never returns is not interrupted (documented).
@@ -196,6 +197,7 @@ def execute(task: dict[str, Any]) -> dict[str, Any]:
     import sys
 
     from ..analysis.evaluate import evaluate
+    from ..analysis.violations import stopped_by_violation, summary_lines, violations
     from ..cosim.master import SimulationFailed
     from ..cosim.scenario import build_master, parse_scenario
     from ..errors import L1fmuError, ScenarioError
@@ -251,9 +253,17 @@ def execute(task: dict[str, Any]) -> dict[str, Any]:
         result = master.run(progress)
         record["sim_time"] = float(result.time[-1]) if len(result.time) else None
         record["metrics"] = evaluate(scenario.metrics, result)
+        found = violations(scenario, result)
+        if found:  # on_violation = "continue": the run ended, but it is not a success
+            record.update(status="failed", error="; ".join(summary_lines(found, scenario.n_steps)),
+                          error_type="BarrierViolation", metrics={})
     except SimulationFailed as exc:
         healthy = False
-        record.update(status="failed", error=str(exc), error_type="SimulationFailed",
+        found = violations(scenario, exc.result)
+        violated = bool(found) and stopped_by_violation(found, exc)
+        record.update(status="failed", error="; ".join(summary_lines(found, scenario.n_steps))
+                      if violated else str(exc),
+                      error_type="BarrierViolation" if violated else "SimulationFailed",
                       sim_time=float(exc.result.time[-1]) if len(exc.result.time) else None)
     except ScenarioError as exc:
         record.update(status="failed", error=str(exc), error_type="ScenarioError")
