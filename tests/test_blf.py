@@ -47,6 +47,11 @@ def _load_dict(name: str) -> dict:
         return tomllib.load(fh)
 
 
+def _ctrl_parameters(data: dict) -> dict:
+    """The controller's parameters as the scenario gives them (its sub-table, nominal model)."""
+    return dict(parse_scenario(data).components["ctrl"].parameters)
+
+
 def _cols(res, name: str, n: int) -> np.ndarray:
     return np.column_stack([res[f"{name}[{i + 1}]"] for i in range(n)])
 
@@ -143,7 +148,7 @@ def test_rov_V_rises_only_by_the_uncertainty_rate_term():
         "rov.eta", "rov.nu", "ctrl.tau", "ctrl.e_x", "ctrl.e_v", "ctrl.theta_hat",
         "ctrl.sigma_hat", "ctrl.mu_hat", "ctrl.u_ad"]}
     res = simulate(parse_scenario(data))
-    pars = data["components"]["ctrl"]["parameters"]
+    pars = _ctrl_parameters(data)
     wbar, am, gamma = pars["omega_bar"], np.array(pars["A_m"]), pars["gamma_sigma"]
     assert pars["gamma_theta"] == pars["gamma_mu"] == gamma
     k_x, k_v = np.array(pars["k_x"]), np.array(pars["k_v"])
@@ -181,8 +186,7 @@ def test_rov_V_rises_only_by_the_uncertainty_rate_term():
 @pytest.mark.parametrize("name", ROV_SCENARIOS)
 def test_rov_scenarios_respect_the_barriers_from_table2_errors(name):
     res = _scenario_result(name)
-    data = _load_dict(name)
-    pars = data["components"]["ctrl"]["parameters"]
+    pars = _ctrl_parameters(_load_dict(name))
     np.testing.assert_allclose(_cols(res, "ctrl.e_x", 6)[0], TABLE2_EX0, atol=1e-12)
     np.testing.assert_allclose(_cols(res, "ctrl.e_v", 6)[0], TABLE2_EV0, atol=1e-12)
     ex, ev = np.abs(_cols(res, "ctrl.e_x", 6)), np.abs(_cols(res, "ctrl.e_v", 6))
@@ -208,7 +212,7 @@ def test_case_I_respects_the_barriers():
 # ---- refusal of starts outside the barriers ---------------------------------------------------
 def test_start_outside_the_position_barrier_is_a_parameter_error():
     """e_x(0) = e_x0 (angles wrapped) depends on parameters only: refused at construction."""
-    params = _load_dict("rov_position_blf")["components"]["ctrl"]["parameters"]
+    params = _ctrl_parameters(_load_dict("rov_position_blf"))
     params["e_x0"] = [1.2, 0.5, 0.4, 0.0, 0.36, 0.4]
     with pytest.raises(ParameterError, match=r"barrier constraints: \|e_x0\[1\]\| = 1\.2 must be "
                        r"below delta_ex\[1\] = 1\.1"):
@@ -230,7 +234,7 @@ def test_start_outside_the_velocity_barrier_is_refused_at_initialisation():
     assert "outside the barrier constraints" in str(info.value)
     assert "e_v[6]" in str(info.value)
     # directly, the component raises the typed error
-    ctrl = components.create("blf_6dof", **data["components"]["ctrl"]["parameters"])
+    ctrl = components.create("blf_6dof", **_ctrl_parameters(data))
     with pytest.raises(ConstraintViolation, match=r"outside the barrier"):
         ctrl.initialize(0.0)
 

@@ -1,7 +1,7 @@
 """Every check a component makes on its parameters runs when the parameters are given.
 
 A mistake in a scenario's parameters (a wrong type or shape, a table not in ascending time, an
-L1 design that is not Hurwitz, inconsistent ω bounds, a BLF start outside its barriers, ...)
+L1 design matrix outside its bounds, inconsistent ω bounds, a BLF start outside its barriers, ...)
 ends ``l1fmu run`` with exit code 2 and one ``error:`` message naming the parameter, before
 anything runs: never a traceback, never exit 1 ("a run failed"). Through an FMU, where
 parameters are set one by one, the same checks run at initialisation and give fmi2Error.
@@ -49,16 +49,16 @@ MISTAKES = [
     ("single_link_l1", "ref", {"step_count": "[1, 2]"}, "step_count", "expects an integer"),
     ("single_link_l1", "ref", {"step_count": "2.0"}, "step_count", "expects an integer"),
     ("single_link_l1", "ref", {"step_count": "true"}, "step_count", "expects an integer"),
-    ("single_link_l1", "ctrl", {"eps": '"0.1"'}, "eps", "expects a number"),
+    ("single_link_l1", "ctrl", {"proj_eps": '"0.1"'}, "proj_eps", "expects a number"),
     ("single_link_l1", "ctrl", {"q": '["1", "1"]'}, "q", "expects a number"),
     ("single_link_l1", "ctrl", {"q": "[true, false]"}, "q", "expects a number"),
-    ("single_link_l1", "ctrl", {"a_m": "[[0.0, 1.0, -1.0, -1.4]]"}, "a_m", "2 rows of 2 values"),
+    ("single_link_l1", "ctrl", {"K_p": "[[1.0, 2.0]]"}, "K_p", "expects 1 value(s)"),
     ("single_link_l1", "ctrl", {"k": "[[60.0]]"}, "k", "expects 1 value(s)"),
     ("single_link_l1", "ctrl", {"regressor": "1"}, "regressor", "expects a string"),
     ("single_link_l1", "ref", {"step_count": "3", "step_times": "[0, 2, 1, 0, 0, 0, 0, 0]"},
      "step_times", "must be ascending"),
-    ("single_link_l1", "ctrl", {"a_m": "[[0.0, 1.0], [1.0, -1.4]]"}, "a_m", "not Hurwitz"),
-    ("single_link_l1", "ctrl", {"a_m": "[[1.0, 1.0], [-1.0, -1.4]]"}, "a_m", "companion form"),
+    ("single_link_l1", "ctrl", {"A_m": "[0.5]"}, "A_m", "above its maximum"),   # not Hurwitz
+    ("single_link_l1", "ctrl", {"K_p": "[0.0]"}, "K_p", "below its minimum"),
     ("single_link_l1", "ctrl", {"omega_min": "[3.0]"}, "omega_min[1]", "must be below"),
     ("single_link_l1", "ctrl", {"omega0": "[2.5]"}, "omega0[1]", "must lie in"),
     ("single_link_blf", "ctrl", {"mu_bounds": "[3.0, 0.3]"}, "mu_bounds", "must be increasing"),
@@ -97,13 +97,12 @@ def test_the_console_script_reports_a_list_for_an_integer_without_a_traceback(tm
 
 def test_construction_lists_every_problem_at_once():
     with pytest.raises(ParameterError) as info:
-        components.create("l1_1dof", a_m=[[0.0, 1.0], [1.0, -1.4]], omega_min=[3.0], eps="x",
-                          gain=1.0)
+        components.create("l1_1dof", proj_eps="x", gain=1.0, A_m=[0.5], omega_min=[3.0])
     problems = str(info.value).split(": ", 1)[1].split("; ")
     assert len(problems) == 4, problems
-    assert problems[0].startswith("'eps' expects a number")
+    assert problems[0].startswith("'proj_eps' expects a number")
     assert problems[1].startswith("unknown variable 'gain'")
-    assert any("not Hurwitz" in p for p in problems)
+    assert problems[2] == "'A_m' = 0.5 is above its maximum -1e-09"
     assert any("'omega_min[1]' = 3 must be below 'omega_max[1]' = 2" in p for p in problems)
 
 
@@ -142,7 +141,7 @@ def two_fmus(tmp_path_factory) -> Path:
     ("reference_1", {"step_count": 3, "step_times": [0.0, 2.0, 1.0, 0, 0, 0, 0, 0]},
      "'step_times' must be ascending"),
     ("l1_1dof", {"omega_min": 3.0}, "'omega_min[1]' = 3 must be below"),
-    ("l1_1dof", {"a_m[2,1]": 1.0}, "not Hurwitz"),
+    ("l1_1dof", {"omega0": 2.5}, "must lie in [omega_min, omega_max]"),
 ])
 def test_an_fmu_checks_parameters_set_through_fmi_at_initialisation(two_fmus, name, parameters,
                                                                      needle):

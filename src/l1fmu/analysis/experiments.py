@@ -302,7 +302,7 @@ def jobs(scenario_dir: Path = Path("scenarios")) -> list[Job]:
                        {"ctrl": {"e_x0": TABLE2_EX0, "dv0": [0.0] * 6}}))
     l1_path = d / "rov_velocity_l1.toml"
     scenario, _ = load_experiment(l1_path)
-    m_nom = controller_instance(scenario, "ctrl").v("m_nom")
+    m_nom = controller_instance(scenario, "ctrl").v("M_nom")
     q_identity = (1.0 / m_nom ** 2).tolist()            # Q = diag(q ⊙ M_nom²) = I
     out.append(Job("rov_velocity_l1@paper", l1_path, {"ctrl": {"q": q_identity}}))
     out.append(Job("rov_velocity_l1@paper_one_gamma", l1_path,

@@ -293,7 +293,7 @@ def _table_l1_rows(runs: dict[str, Run]) -> dict:
     for name, what in L1_ROWS.items():
         run = runs[name]
         p = effective_parameters(run.scenario, run.ctrl)
-        m_nom = np.asarray(p["m_nom"])
+        m_nom = np.asarray(p["M_nom"])
         q = np.asarray(p["q"])
         q_label = ("I" if np.allclose(q * m_nom ** 2, 1.0) else
                    "diag(M_nom²)" if np.allclose(q, 1.0) else "diag(q ⊙ M_nom²)")

@@ -15,7 +15,9 @@ The plant is written as ``ẋ = A_m x + B (ω u_ad + θᵀφ(x) + σ)`` (paper e
 
 The applied control is ``tau = u_m + u_ad`` with a known state feedback ``u_m = −K_m x`` that
 places the nominal plant at ``A_m`` (zero for case study I, whose plant is already in A_m form).
-The regressor is ``φ(x) = x`` (``regressor = "state"``) or ``φ = ‖x‖∞`` (``"norm"``, eq. 11).
+The regressor is ``φ(x) = x`` (``regressor = "state"``) or ``φ = ‖x‖∞`` (eq. 11:
+``"nu_inf"`` for the ROV, where x = ν; ``"x_inf"`` for the single link, where x = [φ, φ̇]; the
+names of the BLF controller for the same quantities).
 The estimates are clamped to their projection sets after every RK4 sub-step and inside the
 stages (``_clamp``): a discrete-time safeguard against the stiff boundary correction of the
 projection under large gains, inactive while the estimates are inside their sets.
@@ -23,18 +25,20 @@ projection under large gains, inactive while the estimates are inside their sets
 Designs
 -------
 ``L1Controller1`` (``l1_1dof``), case study I: ``x = [φ, φ̇]`` (inputs ``eta``, ``nu``),
-``A_m = [[0, 1], [−1, −1.4]]``, ``B = [0, 1]``, ``C = [1, 0]``, ``K_g = 1``; ``r`` is the angle
-reference.
+``A_m = [[0, 1], [−K_p, A'_m]]`` (the BLF's reference model; defaults K_p = 1, A'_m = −1.4 give
+the paper's ``[[0, 1], [−1, −1.4]]``), ``B = [0, 1]``, ``C = [1, 0]``, ``K_g = 1``; ``r`` is the
+angle reference.
 
 ``L1Controller6`` (``l1_6dof``), the ROV comparison of the paper (eq. 56-58): velocity-level design
-``x = ν``, ``A_m = diag(a_m)`` (Table 2: −2 I), ``B = M_nom⁻¹``, ``C = I``,
+``x = ν``, ``A_m = diag(A'_m)`` (parameter ``A_m``, Table 2: −2 I), ``B = M_nom⁻¹``, ``C = I``,
 ``K_m = −D_L,nom − M_nom A_m`` (so ``A − B K_m = A_m`` for the nominal ``A = −M_nom⁻¹ D_L,nom``),
 ``Q = diag(q ⊙ M_nom²)`` and the filter bandwidths from the time constants of eq. 58,
 ``k_i = 1 / (ω̂_i(0) τ_i)``. ``task = "velocity"``: ``r`` is the body-velocity reference.
 ``task = "position"``: an outer kinematic loop turns the position reference into a velocity
-reference, ``ν_ref = J(η)⁻¹ K_p (r − η)`` (angle errors wrapped to (−π, π]), tracked by the
-velocity-level L1 loop; with ``A_m = −2 I`` and ``K_p = 0.5 I`` each axis is a critically damped
-second-order loop ``s² + 2s + 1``. See docs/paper-notes.md.
+reference, ``ν_ref = J(η)⁻¹ k_o (r − η)`` with ``k_o = K_p/(−A'_m)`` (angle errors wrapped to
+(−π, π]), tracked by the velocity-level L1 loop, so that each axis follows the BLF's reference
+model ``s² − A'_m s + K_p``: with ``A'_m = −2``, ``K_p = 1`` the critically damped
+``s² + 2s + 1``. See docs/paper-notes.md.
 
 Piecewise-constant adaptation (``adaptation = "piecewise_constant"``, docs/paper-notes.md, sampled
 variant): with sample time ``T_s`` = the communication step ``h``, predictor
@@ -65,6 +69,7 @@ from ..math.integrators import make_rk4_into
 from ..math.jit import jit
 from ..math.projection import proj_1, proj_interval, proj_into
 from .base import RK4_STEP, Component, Inconsistency, Variable
+from .controllers import NOMINAL_DAMPING, NOMINAL_MASS
 from .kernel import (KERNEL_OPTIONS, KERNEL_SIGNATURE, STATUS_BAD_SUBSTEP,
                      STATUS_NEEDS_PREPARATION, finite_status, substeps)
 
@@ -74,12 +79,8 @@ _RATE = ("m/s", "m/s", "m/s", "rad/s", "rad/s", "rad/s")
 
 #: ROV time constants of the paper's eq. 58 (s), per channel [u, v, w, p, q, r].
 EQ58_TAU = (0.0025, 0.005, 0.005, 0.0025, 0.0014, 0.002)
-#: Minerva nominal model used by default (docs/paper-notes.md): M_RB + 0.7 M_A and 0.7 D_L, diagonal.
-MINERVA_M_NOM = (460.0 + 0.7 * 293.0, 460.0 + 0.7 * 302.0, 460.0 + 0.7 * 326.0,
-                 105.26 + 0.7 * 52.0, 104.02 + 0.7 * 52.0, 50.31 + 0.7 * 57.0)
-MINERVA_D_NOM = (0.7 * 29.0, 0.7 * 41.0, 0.7 * 254.0, 0.7 * 34.0, 0.7 * 59.0, 0.7 * 45.0)
 
-_REGRESSORS = {"state": 0, "norm": 1}
+_REGRESSORS = {"state": 0, "nu_inf": 1, "x_inf": 1}
 _HEADER = 8  # p = [N, m, pd, mode, Γθ, Γσ, Γω, ε, A, B, PB, k, θmax, σmax, ωl, ωu]
 
 
@@ -518,9 +519,10 @@ def _common_variables(n, n_x, x_units, sigma_unit, theta_shape, tau_unit, eta_un
     """Variables shared by both designs (``n`` channels, ``n_x`` design states)."""
     return (
         Variable("regressor", "parameter", start=defaults["regressor"], type="String",
-                 choices=tuple(_REGRESSORS),
-                 description="φ(x): state (φ = x, θ̂ has N entries per channel) or norm "
-                             "(φ = ‖x‖∞, one θ̂ per channel)"),
+                 choices=defaults["regressor_choices"],
+                 description="φ(x): state (φ = x, θ̂ has N entries per channel), or ‖x‖∞ (one θ̂ "
+                             "per channel): nu_inf = ‖ν‖∞ (ROV, x = ν), x_inf = ‖[φ, φ̇]‖∞ "
+                             "(single link)"),
         Variable("adaptation", "parameter", start="continuous", type="String",
                  choices=("continuous", "piecewise_constant"),
                  description="continuous: projection laws of eq. 13; piecewise_constant: "
@@ -543,7 +545,7 @@ def _common_variables(n, n_x, x_units, sigma_unit, theta_shape, tau_unit, eta_un
                  description="Lower bound ω_l of ω̂_i"),
         Variable("omega_max", "parameter", "", 2.0, (n,), min=1e-9,
                  description="Upper bound ω_u of ω̂_i"),
-        Variable("eps", "parameter", "", 0.1, min=1e-9, max=1e3,
+        Variable("proj_eps", "parameter", "", 0.1, min=1e-9, max=1e3,
                  description="Projection tolerance ε"),
         Variable("theta0", "parameter", "", 0.0, description="θ̂(t0), every element"),
         Variable("sigma0", "parameter", sigma_unit, 0.0, (n,), description="σ̂(t0)"),
@@ -626,20 +628,10 @@ class _L1Controller(Component):
 
     # ---- design ---------------------------------------------------------------------------
     def check_parameters(self) -> list[Inconsistency]:
-        """``Component.check_parameters`` and the design conditions: A_m Hurwitz and
-        ``C A_m⁻¹ B`` regular (K_g defined), ``omega_min < omega_max`` and, with continuous
-        adaptation, ``omega0`` in ``[omega_min, omega_max]``, per channel."""
+        """``Component.check_parameters`` and, per channel, ``omega_min < omega_max`` and, with
+        continuous adaptation, ``omega0`` in ``[omega_min, omega_max]``. (A_m is Hurwitz and
+        ``C A_m⁻¹ B`` regular by the declared bounds: ``A'_m < 0``, ``K_p > 0``.)"""
         problems = super().check_parameters()
-        d = self._design()
-        A, B, C = d["A"], d["B"], d["C"]
-        if np.isfinite(A).all():
-            lam = np.linalg.eigvals(A)
-            if np.any(lam.real >= 0.0):
-                problems.append(Inconsistency(("a_m",), "A_m ('a_m') is not Hurwitz: eigenvalues "
-                                              + ", ".join(f"{z:.4g}" for z in lam)))
-            elif abs(np.linalg.det(C @ np.linalg.solve(A, B))) < 1e-300:
-                problems.append(Inconsistency(("a_m",), "C A_m⁻¹ B is singular for this 'a_m': "
-                                              "K_g is undefined"))
         lo, hi, w0 = self.v("omega_min"), self.v("omega_max"), self.v("omega0")
         continuous = self.options["adaptation"] == "continuous"
         for i in range(len(lo)):
@@ -666,7 +658,7 @@ class _L1Controller(Component):
         Raises
         ------
         ParameterError
-            If ``check_parameters`` finds a problem (A_m not Hurwitz, inconsistent ω bounds, ...).
+            If ``check_parameters`` finds a problem (inconsistent ω bounds, ...).
         """
         self.require_valid_parameters()
         return self._checked_design()
@@ -707,7 +699,7 @@ class _L1Controller(Component):
         self._dims = (n_x, m, pd)
         header = [n_x, m, pd, _REGRESSORS[self.options["regressor"]],
                   self.v("gamma_theta")[0], self.v("gamma_sigma")[0], self.v("gamma_omega")[0],
-                  self.v("eps")[0]]
+                  self.v("proj_eps")[0]]
         law = np.concatenate([header, A.ravel(), B.ravel(), (d["P"] @ B).ravel(), d["k"],
                               self.v("theta_max"), self.v("sigma_max"), self.v("omega_min"),
                               self.v("omega_max")]).astype(float)
@@ -758,8 +750,8 @@ class _L1Controller(Component):
 
 
 class L1Controller1(_L1Controller):
-    """Standard L1 controller of case study I (single link), ``x = [φ, φ̇]``; see the module
-    docstring. ``a_m`` must be in companion form with ``B = [0, 1]``."""
+    """Standard L1 controller of case study I (single link), ``x = [φ, φ̇]``,
+    ``A_m = [[0, 1], [−K_p, A'_m]]``; see the module docstring."""
 
     type_name = "l1_1dof"
     summary = "Standard L1 adaptive controller, single link (case study I)"
@@ -767,28 +759,21 @@ class L1Controller1(_L1Controller):
     VARIABLES = (
         Variable("task", "parameter", start="position", type="String", choices=("position",),
                  description="position: r is the angle reference, design state x = [φ, φ̇]"),
-        Variable("a_m", "parameter", "", ((0.0, 1.0), (-1.0, -1.4)), (2, 2),
-                 description="Design matrix A_m (companion form, B = [0, 1])"),
+        Variable("K_p", "parameter", "1/s2", 1.0, (1,), min=1e-9,
+                 description="Reference-model stiffness: A_m = [[0, 1], [−K_p, A'_m]]"),
+        Variable("A_m", "parameter", "1/s", -1.4, (1,), max=-1e-9,
+                 description="Reference-model damping A'_m (< 0): A_m = [[0, 1], [−K_p, A'_m]]"),
         Variable("k", "parameter", "", 60.0, (1,), min=1e-9,
                  description="Filter gain K of D(s) = 1/s: C(s) = ωk/(s + ωk)"),
         Variable("q", "parameter", "", 1.0, (2,), min=1e-12,
                  description="Diagonal of Q in A_mᵀP + PA_m = −Q"),
     ) + _common_variables(
         1, 2, ("rad", "rad/s"), "rad/s2", (2,), "N.m", "rad", "rad/s",
-        {"regressor": "state", "gamma": (1e4, 1e4, 1e4), "theta_max": 5.0, "sigma_max": 10.0})
-
-    def check_parameters(self) -> list[Inconsistency]:
-        """``_L1Controller.check_parameters`` and: ``a_m`` is in companion form."""
-        problems = super().check_parameters()
-        a = self.v("a_m")
-        if a[0, 0] != 0.0 or a[0, 1] != 1.0:
-            problems.append(Inconsistency(("a_m",), (
-                f"'a_m' must be in companion form [[0, 1], [a21, a22]] (x = [φ, φ̇], B = [0, 1]), "
-                f"got first row [{a[0, 0]:g}, {a[0, 1]:g}]")))
-        return problems
+        {"regressor": "state", "regressor_choices": ("state", "x_inf"),
+         "gamma": (1e4, 1e4, 1e4), "theta_max": 5.0, "sigma_max": 10.0})
 
     def _design(self) -> dict:
-        A = self.v("a_m").copy()
+        A = np.array([[0.0, 1.0], [-self.v("K_p")[0], self.v("A_m")[0]]])
         return {"A": A, "B": np.array([[0.0], [1.0]]), "C": np.array([[1.0, 0.0]]),
                 "Q": np.diag(self.v("q")), "K_m": np.zeros((1, 2)), "k": self.v("k").copy(),
                 "xsel": 0, "task": 0, "kp": np.zeros(1)}
@@ -807,38 +792,35 @@ class L1Controller6(_L1Controller):
                  choices=("velocity", "position"),
                  description="velocity: r = ν reference; position: r = η reference through "
                              "ν_ref = J(η)⁻¹ K_p (r − η)"),
-        Variable("a_m", "parameter", "1/s", -2.0, (6,), max=-1e-9,
-                 description="Diagonal of A_m = A'_m (Table 2: −2)"),
+        Variable("A_m", "parameter", "1/s", -2.0, (6,), max=-1e-9,
+                 description="Diagonal of A'_m (< 0): desired velocity dynamics, A_m = A'_m "
+                             "(Table 2: −2)"),
         Variable("filter_tau", "parameter", "s", EQ58_TAU, (6,), min=1e-9,
                  description="Filter time constants τ_i of eq. 58: k_i = 1/(omega0_i τ_i)"),
-        Variable("m_nom", "parameter", ("kg", "kg", "kg", "kg.m2", "kg.m2", "kg.m2"),
-                 MINERVA_M_NOM, (6,), min=1e-9,
-                 description="Nominal diagonal inertia M_nom (B = M_nom⁻¹); default Minerva "
-                             "M_RB + 0.7 M_A"),
-        Variable("d_nom", "parameter", ("N.s/m", "N.s/m", "N.s/m", "N.m.s", "N.m.s", "N.m.s"),
-                 MINERVA_D_NOM, (6,),
-                 description="Nominal diagonal linear damping (u_m); default 0.7 D_L (Minerva)"),
+        NOMINAL_MASS,
+        NOMINAL_DAMPING,
         Variable("nominal_feedback", "parameter", start=True, type="Boolean",
                  description="Apply u_m = −K_m ν, K_m = −D_nom − M_nom A_m (else u_m = 0)"),
         Variable("q", "parameter", "", 1.0, (6,), min=1e-12,
                  description="Q = diag(q ⊙ M_nom²) (force-scaled Lyapunov weight)"),
-        Variable("k_p", "parameter", "1/s", 0.5, (6,), min=0.0,
-                 description="Outer-loop gain of the position task"),
+        Variable("K_p", "parameter", "1/s2", 1.0, (6,), min=1e-9,
+                 description="Reference-model stiffness of the position task: outer loop "
+                             "ν_ref = J⁻¹ (K_p/−A'_m)(r − η), so η follows s² − A'_m s + K_p"),
     ) + _common_variables(
         6, 6, _RATE, _FORCE, (6, 6), _FORCE, _POSE, _RATE,
-        {"regressor": "norm", "gamma": (5e5, 5e5, 0.5), "theta_max": 2000.0,
-         "sigma_max": 5000.0}) + (
+        {"regressor": "nu_inf", "regressor_choices": ("nu_inf", "state"),
+         "gamma": (5e5, 5e5, 0.5), "theta_max": 2000.0, "sigma_max": 5000.0}) + (
         Variable("nu_ref", "output", _RATE, 0.0, (6,),
                  description="Velocity reference of the L1 loop (r, or the outer-loop ν_ref)"),
     )
 
     def _design(self) -> dict:
-        a = self.v("a_m").copy()
-        M = self.v("m_nom").copy()
-        D = self.v("d_nom").copy()
+        a = self.v("A_m").copy()
+        M = self.v("M_nom").copy()
+        D = self.v("D_nom").copy()
         K_m = np.diag(-D - M * a) if self.options["nominal_feedback"] else np.zeros((6, 6))
         k = 1.0 / (self.v("omega0") * self.v("filter_tau"))
         return {"A": np.diag(a), "B": np.diag(1.0 / M), "C": np.eye(6),
                 "Q": np.diag(self.v("q") * M ** 2), "K_m": K_m, "k": k,
                 "xsel": 1, "task": 1 if self.options["task"] == "position" else 0,
-                "kp": self.v("k_p").copy()}
+                "kp": self.v("K_p") / -a}

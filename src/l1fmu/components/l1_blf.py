@@ -50,6 +50,7 @@ from ..math.integrators import make_rk4_into
 from ..math.jit import jit
 from ..math.projection import proj_1, proj_into, proj_scalar
 from .base import RK4_STEP, Component, Inconsistency, Variable
+from .controllers import NOMINAL_DAMPING, NOMINAL_MASS
 from .kernel import (KERNEL_OPTIONS, KERNEL_SIGNATURE, STATUS_BAD_SUBSTEP, STATUS_BARRIER,
                      STATUS_NEEDS_PREPARATION, finite_status, substeps)
 
@@ -477,11 +478,12 @@ def kernel(t, h, values, x, p):
     else:
         x_before, out_before = x[:0], out[:0]
     fresh = advance(t, x, h, steps, values[o_in:o_in + 3 * n], p, out)
-    if native and fresh > 0:
+    status = finite_status(x, out)
+    if status == 0 and native and fresh > 0:   # a failed step is the failure, not a violation
         x[:] = x_before
         out[:] = out_before
         return STATUS_NEEDS_PREPARATION
-    return finite_status(x, out)
+    return status
 
 
 @cfunc(KERNEL_SIGNATURE, **KERNEL_OPTIONS)
@@ -533,17 +535,14 @@ def _declare(n: int, pose_unit, rate_unit, force_unit, mass_unit, defaults: dict
                  description="Back-stepping gain k_x: ν_d = J⁻¹(η̇_d + k_x e_x)"),
         Variable("k_v", "parameter", "", d["k_v"], vec, min=0.0,
                  description="Velocity-error gain k_v (units of μ per s)"),
-        Variable("M_nom", "parameter", mass_unit, d["M_nom"], vec, min=1e-12,
-                 description="Nominal inertia per axis: μ̂(0) = M_nom/ω̄, bounds and K_m"),
-        Variable("D_nom", "parameter", "", d["D_nom"], vec,
-                 description="Nominal linear damping per axis, for K_m = −(M_nom A'_m + D_nom)/ω̄"),
+        *d["nominal"],
         Variable("mu_bounds", "parameter", "", (0.3, 3.0), (2,), min=1e-9,
                  description="μ̂ kept in [lower, upper]·M_nom/ω̄"),
         Variable("theta_max", "parameter", "", d["theta_max"], vec, min=1e-12,
                  description="Projection radius of θ̂_i (ball per axis)"),
         Variable("sigma_max", "parameter", force_unit, d["sigma_max"], vec, min=1e-12,
                  description="Projection bound |σ̂_i| ≤ sigma_max_i"),
-        Variable("proj_eps", "parameter", "", 0.1, min=1e-6,
+        Variable("proj_eps", "parameter", "", 0.1, min=1e-9, max=1e3,
                  description="Projection tolerance ε"),
         Variable("theta0", "parameter", "", 0.0, description="θ̂(t0), every element"),
         Variable("sigma0", "parameter", force_unit, 0.0, vec, description="σ̂(t0)"),
@@ -776,9 +775,6 @@ class _BlfController(Component):
             "(on_violation = \"stop\")")
 
 
-_M_NOM_MINERVA = (460.0 + 0.7 * 293.0, 460.0 + 0.7 * 302.0, 460.0 + 0.7 * 326.0,
-                  105.26 + 0.7 * 52.0, 104.02 + 0.7 * 52.0, 50.31 + 0.7 * 57.0)
-_D_NOM_MINERVA = tuple(0.7 * d for d in (29.0, 41.0, 254.0, 34.0, 59.0, 45.0))
 _POSE = ("m", "m", "m", "rad", "rad", "rad")
 _RATE = ("m/s", "m/s", "m/s", "rad/s", "rad/s", "rad/s")
 _FORCE = ("N", "N", "N", "N.m", "N.m", "N.m")
@@ -798,8 +794,13 @@ class BlfController1(_BlfController):
     n, m, kinematics = 1, 2, 0.0
     VARIABLES = _declare(1, "rad", "rad/s", "N.m", "kg.m2", dict(
         regressor="state", regressor_choices=("state",), gamma=1e4, A_m=-1.4, K_p=1.0,
-        omega_bar=1.0, delta_ex=0.5, delta_ev=1.5, k_x=1.0, k_v=10.0, M_nom=1.0, D_nom=1.4,
-        theta_max=5.0, sigma_max=10.0), theta_names=2)
+        omega_bar=1.0, delta_ex=0.5, delta_ev=1.5, k_x=1.0, k_v=10.0, theta_max=5.0,
+        sigma_max=10.0, nominal=(
+            Variable("M_nom", "parameter", "kg.m2", 1.0, (1,), min=1e-9,
+                     description="Nominal inertia J: μ̂(0) = M_nom/ω̄, bounds and K_m"),
+            Variable("D_nom", "parameter", "N.m.s", 1.4, (1,),
+                     description="Nominal linear damping, K_m = −(M_nom A'_m + D_nom)/ω̄"))),
+        theta_names=2)
 
 
 class BlfController6(_BlfController):
@@ -815,5 +816,5 @@ class BlfController6(_BlfController):
     n, m, kinematics = 6, 1, 1.0
     VARIABLES = _declare(6, _POSE, _RATE, _FORCE, _MASS, dict(
         regressor="nu_inf", regressor_choices=("nu_inf", "x_inf"), gamma=5e5, A_m=-2.0, K_p=1.0,
-        omega_bar=1.1, delta_ex=1.1, delta_ev=0.9, k_x=0.5, k_v=850.0, M_nom=_M_NOM_MINERVA,
-        D_nom=_D_NOM_MINERVA, theta_max=2000.0, sigma_max=5000.0), theta_names=6)
+        omega_bar=1.1, delta_ex=1.1, delta_ev=0.9, k_x=0.5, k_v=850.0, theta_max=2000.0,
+        sigma_max=5000.0, nominal=(NOMINAL_MASS, NOMINAL_DAMPING)), theta_names=6)

@@ -53,6 +53,7 @@ from typing import Any, Callable
 import numpy as np
 
 from .. import components
+from ..components.controllers import scenario_parameters
 from ..errors import L1fmuError, Problem, ScenarioError
 from .master import Connection, Event, Master, Recording, deferred_signals, event_step
 from .slave import DirectSlave, Port, Slave, ports_of, resolve_ports
@@ -310,7 +311,7 @@ class _Validator:
             if result is None:
                 self.invalid.add(name)
                 continue
-            ctype, fmu, ports, groups = result
+            ctype, fmu, ports, groups, params = result
             out[name] = ComponentSpec(name, ctype, fmu, params, multiple, ports, groups)
         return out
 
@@ -326,12 +327,16 @@ class _Validator:
             except KeyError as exc:
                 self.problem(path + ("type",), exc.args[0])
                 return None
+            # sub-tables per controller type and nominal = <set> (components.controllers)
+            params, places, found = scenario_parameters(str(spec["type"]), params)
+            for key, message in found:
+                self.problem(path + ("parameters",) + key, message)
             # each refused value and each inconsistency, at the key of the parameter at fault
             for pname, message in cls().parameter_problems(params):
-                self.problem(path + (("parameters", pname) if pname in params else ("parameters",)),
-                             message)
+                self.problem(path + ("parameters",) + places.get(pname, ()), message)
             ports, groups = _class_ports(cls)
-            return str(spec["type"]), None, dict(ports), {k: list(v) for k, v in groups.items()}
+            return (str(spec["type"]), None, dict(ports), {k: list(v) for k, v in groups.items()},
+                    params)
         fmu = (self.base_dir / str(spec["fmu"])).resolve()
         if not fmu.is_file():
             self.problem(path + ("fmu",), f"no FMU file at {fmu}")
@@ -351,7 +356,7 @@ class _Validator:
             if any(p.causality not in ("parameter", "input") for p in found):
                 self.problem(path + ("parameters", pname),
                              f"'{pname}' is an {found[0].causality}, not a parameter or input")
-        return None, fmu, ports, groups
+        return None, fmu, ports, groups, params
 
     def _algorithm(self, alg: Any):
         if not isinstance(alg, dict):
@@ -520,7 +525,9 @@ class _Validator:
         if not isinstance(rec, dict):
             self.problem(("record",), "must be a table")
             return [], 1
-        self.known_keys(rec, ("record",), ("variables", "decimation"))
+        by_type = {k: v for k, v in rec.items() if k in components.names()}
+        self.known_keys({k: v for k, v in rec.items() if k not in by_type}, ("record",),
+                        ("variables", "decimation", "<a component type>"))
         decimation = rec.get("decimation", 1)
         if isinstance(decimation, bool) or not isinstance(decimation, int) or decimation < 1:
             self.problem(("record", "decimation"),
@@ -540,7 +547,33 @@ class _Validator:
             found = self._endpoint(str(text), comps, ("record", "variables", i))
             if found is not None:
                 names += [f"{found[0]}.{p.name}" for p in found[2] if p.type == "Real"]
+        # [record] <type> = [...]: recorded where the component is of that type (a swap of
+        # controllers keeps the scenario valid); the others are checked against that type
+        for ctype, entries in by_type.items():
+            if not isinstance(entries, list):
+                self.problem(("record", ctype), "must be a list of variable names")
+                continue
+            for i, text in enumerate(entries):
+                if self._of_type(str(text), ctype, comps, ("record", ctype, i)):
+                    found = self._endpoint(str(text), comps, ("record", ctype, i))
+                    if found is not None:
+                        names += [f"{found[0]}.{p.name}" for p in found[2] if p.type == "Real"]
         return list(dict.fromkeys(names)), decimation
+
+    def _of_type(self, text: str, ctype: str, comps, path: KeyPath) -> bool:
+        """Whether the component of ``text`` (``comp.var``) is of type ``ctype``; if it is
+        not, ``var`` is checked against that type's variables (a problem if it has none)."""
+        comp, _, var = text.partition(".")
+        if comp in comps and comps[comp].type == ctype:
+            return True
+        if comp not in comps and comp not in self.invalid:
+            self.problem(path, f"unknown component '{comp}'")
+        elif comp in comps:
+            try:
+                components.get(ctype).resolve(var)
+            except KeyError as exc:
+                self.problem(path, f"{ctype}: {exc.args[0]}")
+        return False
 
     def _metrics(self, metrics: Any, comps, record: list[str]) -> list[MetricSpec]:
         out: list[MetricSpec] = []
@@ -559,13 +592,20 @@ class _Validator:
                 continue
             n_problems = len(self.problems)
             signal = str(m.get("signal", ""))
+            ctype = m.get("type")   # the metric applies where the signal's component has it
+            if ctype is not None and ctype not in components.names():
+                self.problem(path + ("type",), f"unknown component type {ctype!r}")
+                continue
+            if ctype is not None and not self._of_type(signal, ctype, comps, path + ("signal",)):
+                continue
             ref = m.get("reference")
             resolved = self._scalar(signal, comps, path + ("signal",))
             if isinstance(ref, str):
                 resolved = self._scalar(ref, comps, path + ("reference",)) and resolved
             elif ref is not None and not _is_real(ref):
                 self.problem(path + ("reference",), f"must be a variable or a number, got {ref!r}")
-            options = {k: v for k, v in m.items() if k not in ("name", "signal", "reference", "metrics")}
+            options = {k: v for k, v in m.items()
+                       if k not in ("name", "signal", "reference", "metrics", "type")}
             for key, value in options.items():
                 if key not in known_options:
                     self.problem(path + (key,), f"unknown metric option '{key}' "
