@@ -36,7 +36,7 @@ def _load(name: str) -> dict:
 def test_every_rov_scenario_with_a_controller_is_swapped():
     names = {p.stem for p in (ROOT / "scenarios").glob("rov_*.toml")}
     assert names - set(CONTROLLED) == {"rov_free_decay"}     # no controller to swap
-    assert len(CONTROLLED) == 9
+    assert len(CONTROLLED) == 11
 
 
 @pytest.mark.parametrize("name", CONTROLLED)
