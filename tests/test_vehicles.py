@@ -5,8 +5,9 @@ parameter sets, with nominal models by name and gains scaled from Minerva (docs/
 Ringing is the high-passed τ (0.5 Hz corner: the position loop's own dynamics are near 0.16 Hz)
 after 5 s, when the transient from Table 2's initial errors is over. Its bound is 2 % of the
 axis's peak command, the 2 % band the tracking is held to: below it the ringing is small beside
-what the controller commands anyway. Table 2's Γ = 5e5 on RexROV leaves 608 N of it after 5 s
-on the worst axis (``python benchmarks/gain_scaling.py``), 19 % of the surge peak.
+what the controller commands anyway. Table 2's Γ = 5e5 and k_v on RexROV leave 608 N of it
+between 5 and 10 s on the worst axis, the shipped gains 28 N, where the surge command peaks at
+about 3.2 kN (``python benchmarks/gain_scaling.py``; docs/paper-notes.md).
 """
 
 from __future__ import annotations
