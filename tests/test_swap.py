@@ -62,6 +62,20 @@ def test_swapped_controller_is_valid_runs_and_converges_within_2_percent_by_20_s
     assert np.all(np.abs(y - r) <= band), (y - r, band)
 
 
+@pytest.mark.parametrize("name, plant", [("single_link_l1", "plant"), ("single_link_blf", "link")])
+def test_the_single_link_scenarios_swap_too(name, plant):
+    """Case I: the other controller with the scenario's shared values and its own sub-table
+    holds the unit step within 2 % from 10 s on."""
+    data = _load(name)
+    data["components"]["ctrl"]["type"] = {"l1_1dof": "blf_1dof",
+                                          "blf_1dof": "l1_1dof"}[data["components"]["ctrl"]["type"]]
+    parse_scenario(copy.deepcopy(data))
+    data["metrics"] = []
+    data["record"] = {"variables": [f"{plant}.eta"]}
+    res = simulate(parse_scenario(data))
+    assert np.all(np.abs(res[f"{plant}.eta[1]"][res.time >= 10.0] - 1.0) <= 0.02)
+
+
 def test_a_parameter_of_the_other_controller_outside_its_sub_table_is_an_error_with_a_hint():
     data = _load("rov_position_blf")
     data["components"]["ctrl"]["parameters"]["filter_tau"] = [0.01] * 6
