@@ -138,14 +138,23 @@ def test_a_grid_value_that_fails_a_parameter_check_is_found_before_running(scena
 
 
 def test_apply_parameters_element_and_base(scenario):
+    """A varied element overrides that element of the scenario's vector (here in the BLF's
+    sub-table), a varied base name the whole vector and the elements varied before."""
+    from l1fmu import components
+    from l1fmu.cosim.scenario import parse_scenario
+
+    def controller(data):
+        return components.create("blf_6dof", **parse_scenario(data).components["ctrl"].parameters)
+
     data = tomllib.loads(scenario.read_text())
     out = apply_parameters(data, {"ctrl.k_v[1]": 900.0, "ctrl.gamma_theta": 1e4})
-    params = out["components"]["ctrl"]["parameters"]
-    assert params["k_v"] == [850.0] * 6 and params["k_v[1]"] == 900.0
-    assert params["gamma_theta"] == 1e4
+    ctrl = controller(out)
+    assert ctrl.v("k_v").tolist() == [900.0] + [850.0] * 5
+    assert ctrl.v("gamma_theta")[0] == 1e4
     assert data["components"]["ctrl"]["parameters"]["gamma_theta"] == 5e5  # not modified
-    again = apply_parameters(out, {"ctrl.k_v": 700.0})["components"]["ctrl"]["parameters"]
-    assert again["k_v"] == 700.0 and "k_v[1]" not in again
+    again = apply_parameters(out, {"ctrl.k_v": 700.0})
+    assert "k_v[1]" not in again["components"]["ctrl"]["parameters"]
+    assert controller(again).v("k_v").tolist() == [700.0] * 6
 
 
 # ---- on Dask ----------------------------------------------------------------------------
