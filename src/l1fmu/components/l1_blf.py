@@ -378,27 +378,24 @@ def _record_violations(t, x, p, out):
     n = int(p[P_N])
     o_hit = _tail(x, n)
     o_rec = o_hit + 2 * n
-    worst, fresh = -1, 0
-    for i in range(2 * n):
+    worst, fresh, hit = -1, 0, False
+    for i in range(2 * n):      # usage |e|/Δ of e_x[1..n], then e_v[1..n]
         if out[3 * n + i] >= 1.0:
+            hit = True
             if x[o_hit + i] == 0.0:
                 x[o_hit + i] = 1.0
                 fresh += 1
                 if worst < 0 or out[3 * n + i] > out[3 * n + worst]:
                     worst = i
-    hit = fresh > 0
-    for i in range(2 * n):
-        hit = hit or out[3 * n + i] >= 1.0
     if not hit:
         return 0
     x[o_rec + N_RECORD] += 1.0
     x[o_rec + N_RECORD + 1] = 1.0
     if worst >= 0 and x[o_rec + 1] == 0.0:
-        limit = _arr(p, A_DEX, worst) if worst < n else _arr(p, A_DEV, worst - n)
         x[o_rec] = t
         x[o_rec + 1] = worst + 1.0
-        x[o_rec + 2] = out[3 * n + worst] * limit
-        x[o_rec + 3] = limit
+        x[o_rec + 2] = abs(out[n + worst])      # e_x is out[n:2n], e_v out[2n:3n]
+        x[o_rec + 3] = _arr(p, A_DEX, worst) if worst < n else _arr(p, A_DEV, worst - n)
     k = out.shape[0] - N_RECORD - 1
     out[k] = x[o_rec + N_RECORD]
     for j in range(N_RECORD):
@@ -750,10 +747,10 @@ class _BlfController(Component):
             self.p[P_PY] = 0.0
         fresh = np.flatnonzero(self.x[_tail(self.x, self.n):][:2 * self.n] > hits)
         if fresh.size and self.log is not None:
-            n, out = self.n, self.values[self._out_slice]
+            out = self.values[self._out_slice]         # e_x is out[n:2n], e_v out[2n:3n]
+            deltas = np.concatenate([self.v("delta_ex"), self.v("delta_ev")])
             for k in fresh:
-                error = abs(out[(1 if k < n else 2) * n + k % n])
-                delta = (self.v("delta_ex") if k < n else self.v("delta_ev"))[k % n]
+                error, delta = abs(out[self.n + k]), deltas[k]
                 self.log(f"{self.type_name}: barrier constraint violated at t = {self.time:.9g} s: "
                          f"{self.bound_text(k, error, delta)} (the first violation of this bound; "
                          f"on_violation = \"{self.options['on_violation']}\")")
