@@ -502,7 +502,10 @@ def test_signal_during_validation_is_raised_once_validation_is_done(handlers, mo
     with pytest.raises(Interrupted) as info:
         load_scenario(path)
     assert info.value.signum == signal.SIGTERM
-    assert set(seen) == {c["type"] for c in data["components"].values()}
+    # every component type, and the controller type of each per-type parameter sub-table
+    assert set(seen) == {c["type"] for c in data["components"].values()} | {
+        k for c in data["components"].values() for k, v in c.get("parameters", {}).items()
+        if isinstance(v, dict)}
 
 
 def test_signal_while_closing_closes_every_slave_then_interrupts(handlers):
