@@ -47,6 +47,11 @@ def _load_dict(name: str) -> dict:
         return tomllib.load(fh)
 
 
+def _ctrl_parameters(data: dict) -> dict:
+    """The controller's parameters as the scenario gives them (its sub-table, nominal model)."""
+    return dict(parse_scenario(data).components["ctrl"].parameters)
+
+
 def _cols(res, name: str, n: int) -> np.ndarray:
     return np.column_stack([res[f"{name}[{i + 1}]"] for i in range(n)])
 
@@ -143,7 +148,7 @@ def test_rov_V_rises_only_by_the_uncertainty_rate_term():
         "rov.eta", "rov.nu", "ctrl.tau", "ctrl.e_x", "ctrl.e_v", "ctrl.theta_hat",
         "ctrl.sigma_hat", "ctrl.mu_hat", "ctrl.u_ad"]}
     res = simulate(parse_scenario(data))
-    pars = data["components"]["ctrl"]["parameters"]
+    pars = _ctrl_parameters(data)
     wbar, am, gamma = pars["omega_bar"], np.array(pars["A_m"]), pars["gamma_sigma"]
     assert pars["gamma_theta"] == pars["gamma_mu"] == gamma
     k_x, k_v = np.array(pars["k_x"]), np.array(pars["k_v"])
@@ -181,8 +186,7 @@ def test_rov_V_rises_only_by_the_uncertainty_rate_term():
 @pytest.mark.parametrize("name", ROV_SCENARIOS)
 def test_rov_scenarios_respect_the_barriers_from_table2_errors(name):
     res = _scenario_result(name)
-    data = _load_dict(name)
-    pars = data["components"]["ctrl"]["parameters"]
+    pars = _ctrl_parameters(_load_dict(name))
     np.testing.assert_allclose(_cols(res, "ctrl.e_x", 6)[0], TABLE2_EX0, atol=1e-12)
     np.testing.assert_allclose(_cols(res, "ctrl.e_v", 6)[0], TABLE2_EV0, atol=1e-12)
     ex, ev = np.abs(_cols(res, "ctrl.e_x", 6)), np.abs(_cols(res, "ctrl.e_v", 6))
@@ -208,7 +212,7 @@ def test_case_I_respects_the_barriers():
 # ---- refusal of starts outside the barriers ---------------------------------------------------
 def test_start_outside_the_position_barrier_is_a_parameter_error():
     """e_x(0) = e_x0 (angles wrapped) depends on parameters only: refused at construction."""
-    params = _load_dict("rov_position_blf")["components"]["ctrl"]["parameters"]
+    params = _ctrl_parameters(_load_dict("rov_position_blf"))
     params["e_x0"] = [1.2, 0.5, 0.4, 0.0, 0.36, 0.4]
     with pytest.raises(ParameterError, match=r"barrier constraints: \|e_x0\[1\]\| = 1\.2 must be "
                        r"below delta_ex\[1\] = 1\.1"):
@@ -230,7 +234,7 @@ def test_start_outside_the_velocity_barrier_is_refused_at_initialisation():
     assert "outside the barrier constraints" in str(info.value)
     assert "e_v[6]" in str(info.value)
     # directly, the component raises the typed error
-    ctrl = components.create("blf_6dof", **data["components"]["ctrl"]["parameters"])
+    ctrl = components.create("blf_6dof", **_ctrl_parameters(data))
     with pytest.raises(ConstraintViolation, match=r"outside the barrier"):
         ctrl.initialize(0.0)
 
@@ -254,22 +258,41 @@ def test_a_value_set_after_construction_is_checked_at_initialisation():
     assert "mu_bounds" in str(info.value) and "e_x0[1]" in str(info.value)
 
 
-def test_crossing_is_counted_and_can_stop_the_run():
-    ctrl = components.create("blf_1dof")
+def test_crossing_is_counted_logged_once_per_bound_and_stops_by_default():
+    """A jump of the measured angle to 0.7 rad puts |e_x| beyond Δe_x = 0.5 (e_x = x_ref − η
+    with x_ref ≈ 0): "continue" counts every violated point, logs the bound's first violation
+    once and keeps it in the outputs; the default "stop" refuses the next step."""
+    ctrl = components.create("blf_1dof", on_violation="continue")
+    logged = []
+    ctrl.log = logged.append
     ctrl.initialize(0.0)
     ctrl.exit_initialization()
     ctrl.step(0.0, 1e-3)
-    assert ctrl.v("violation")[0] == 0.0
-    ctrl.v("eta")[0] = 0.7                                      # e_x ≈ −0.7, beyond Δe_x = 0.5
+    assert ctrl.v("violation")[0] == 0.0 and ctrl.v("violation_bound")[0] == 0.0 and not logged
+    ctrl.v("eta")[0] = 0.7
     ctrl.step(1e-3, 1e-3)
-    assert ctrl.v("violation")[0] == 1.0 and ctrl.x[-1] == 1.0
-    assert np.all(np.isfinite(ctrl.v("tau")))                  # tan argument clamped
-    strict = components.create("blf_1dof", stop_on_violation=True)
+    e_x = ctrl.v("e_x")[0]
+    assert abs(e_x) > 0.5 and np.all(np.isfinite(ctrl.v("tau")))      # tan argument clamped
+    assert ctrl.v("violation")[0] == 1.0
+    assert ctrl.v("violation_time")[0] == pytest.approx(2e-3)
+    assert ctrl.v("violation_bound")[0] == 1.0                           # e_x[1]
+    assert ctrl.v("violation_error")[0] == pytest.approx(abs(e_x), rel=1e-12)
+    assert ctrl.v("violation_limit")[0] == 0.5
+    assert len(logged) == 1 and "t = 0.002 s" in logged[0] and "|e_x[1]|" in logged[0] \
+        and "delta_ex[1] = 0.5" in logged[0]
+    ctrl.step(2e-3, 1e-3)
+    assert ctrl.v("violation")[0] == 2.0 and len(logged) == 1          # the same bound again
+    assert ctrl.v("violation_time")[0] == pytest.approx(2e-3)          # the first one is kept
+    strict = components.create("blf_1dof")
     strict.initialize(0.0)
     strict.exit_initialization()
     strict.v("eta")[0] = 0.7
-    with pytest.raises(ConstraintViolation, match="violated"):
-        strict.step(0.0, 1e-3)
+    strict.step(0.0, 1e-3)                                             # the violated point
+    x, values = strict.x.copy(), strict.values.copy()
+    with pytest.raises(ConstraintViolation, match=r"violated at t = 0\.001 s: \|e_x\[1\]\|"):
+        strict.step(1e-3, 1e-3)
+    np.testing.assert_array_equal(strict.x, x)                         # refused: nothing changed
+    np.testing.assert_array_equal(strict.values, values)
 
 
 # ---- tracking and scenario edits ---------------------------------------------------------------
@@ -345,7 +368,7 @@ def test_analytic_desired_velocity_rate_matches_finite_differences(task):
     off = sl["tau"].start
 
     def evaluate(x, u):
-        dx, out = np.empty(x.size), np.empty(sl["violation"].stop - off)
+        dx, out = np.empty(x.size), np.empty(sl["violation_limit"].stop - off)
         _evaluate(x, u, p, dx, out)
         return dx, out
 
@@ -395,7 +418,7 @@ def test_control_and_adaptation_laws_match_an_independent_evaluation(task):
     x[24:30] *= rng.uniform(0.8, 1.2, 6)        # μ̂
     u = ctrl.values[ctrl._u_index].copy()
     sl, off = ctrl._layout.slices, ctrl._layout.slices["tau"].start
-    dx, out = np.empty(x.size), np.empty(sl["violation"].stop - off)
+    dx, out = np.empty(x.size), np.empty(sl["violation_limit"].stop - off)
     _evaluate(x, u, ctrl._p, dx, out)
     get = lambda name: out[sl[name].start - off:sl[name].stop - off]
 

@@ -27,7 +27,7 @@ LAYERS = [
     ("blocks and measures", ["l1fmu.components", "l1fmu.metrics"]),
     ("FMI", ["l1fmu.fmi"]),
     ("co-simulation", ["l1fmu.cosim"]),
-    ("runs", ["l1fmu.runfolder", "l1fmu.runner"]),
+    ("runs", ["l1fmu.runfolder", "l1fmu.runner", "l1fmu.violations"]),
     ("studies", ["l1fmu.analysis", "l1fmu.sweep"]),
     ("commands", ["l1fmu.cli", "l1fmu.watchdog"]),
 ]
