@@ -1,4 +1,5 @@
-"""Instantiation of every l1fmu FMU in a fresh process, warm and cold, in a native and a Python host.
+"""Instantiation of every l1fmu FMU in a fresh process, warm and cold, in a native and a Python
+host.
 
 * native host: the plain C host ``tests/fixtures/fmi_host.c`` with ``PATH=/usr/bin:/bin`` (and
   this process's XDG_CACHE_HOME): ``instantiate`` is its fmi2Instantiate alone, ``process`` the

@@ -65,7 +65,8 @@ def main() -> None:
             for mode in modes:
                 print(f"  {mode:11s} {med[mode]:7.3f} s  (runs: "
                       f"{', '.join(f'{t:.3f}' for t in times[mode])})")
-            print(f"  streaming cost: streamed / at the end = {med['streamed'] / med['at the end']:.3f}"
+            print(f"  streaming cost: streamed / at the end = "
+                  f"{med['streamed'] / med['at the end']:.3f}"
                   f" ({100 * (med['streamed'] / med['at the end'] - 1):+.1f} %; target < +2 %)")
             print(f"  text output: at the end / memory = {med['at the end'] / med['memory']:.2f}")
 

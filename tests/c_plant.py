@@ -2,7 +2,8 @@
 
 The FMU contains no Python: ``modelDescription.xml`` and one shared library compiled from
 ``plant.c`` with the system C compiler against fmpy's FMI 2.0 headers. Used by
-tests/test_third_party.py and tests/test_steploop.py, which share ``stage_scenario``; runnable by hand too::
+tests/test_third_party.py and tests/test_steploop.py, which share ``stage_scenario``; runnable by
+hand too::
 
     python tests/c_plant.py /tmp/out      # writes /tmp/out/rotary_stage.fmu
 """

@@ -82,7 +82,8 @@ def set_parameters(fmu: FMU2Slave, cls, parameters: dict) -> None:
         elif kind == "Boolean":
             fmu.setBoolean(vrs, [bool(value)] * len(vrs))
         else:
-            fmu.setReal(vrs, list(np.broadcast_to(np.asarray(value, float).ravel(), (len(elements),))))
+            fmu.setReal(vrs, list(np.broadcast_to(np.asarray(value, float).ravel(),
+                                                  (len(elements),))))
 
 
 def run_fmu(fmu: FMU2Slave, cls, steps: int, parameters: dict | None = None) -> np.ndarray:

@@ -16,7 +16,8 @@ from l1fmu.interrupts import Interrupted
 
 
 class Mock(Slave):
-    """A scalar block: ``mode="integrator"`` (y = x, x' = u, exact) or ``"gain"`` (y = g u, held)."""
+    """A scalar block: ``mode="integrator"`` (y = x, x' = u, exact) or ``"gain"`` (y = g u,
+    held)."""
 
     def __init__(self, name, mode, gain=1.0, x0=0.0, fail_at=None):
         self.name, self.mode, self.gain, self.x0, self.fail_at = name, mode, gain, x0, fail_at

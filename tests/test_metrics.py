@@ -42,7 +42,8 @@ def test_rmse_of_a_sine():
 
 def _second_order_step(t, zeta, wn):
     wd = wn * math.sqrt(1.0 - zeta ** 2)
-    return 1.0 - np.exp(-zeta * wn * t) / math.sqrt(1.0 - zeta ** 2) * np.sin(wd * t + math.acos(zeta))
+    return 1.0 - (np.exp(-zeta * wn * t) / math.sqrt(1.0 - zeta ** 2)
+                  * np.sin(wd * t + math.acos(zeta)))
 
 
 @pytest.mark.parametrize("zeta", [0.2, 0.5, 0.7])

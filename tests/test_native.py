@@ -424,7 +424,8 @@ def test_a_hundred_native_host_processes_all_exit_cleanly(native_host, fmu_file,
     with ThreadPoolExecutor(os.cpu_count() or 2) as pool:
         outcomes = list(pool.map(lambda _: _host(native_host, *args), range(100)))
     codes = [p.returncode for p in outcomes]
-    assert codes == [0] * 100, f"exit codes {sorted(set(codes))}: {outcomes[codes.index(max(codes, key=abs))].stderr[-500:]}"
+    worst = outcomes[codes.index(max(codes, key=abs))]
+    assert codes == [0] * 100, f"exit codes {sorted(set(codes))}: {worst.stderr[-500:]}"
     assert len({p.stdout for p in outcomes}) == 1
 
 
@@ -438,7 +439,8 @@ def test_two_exports_into_one_folder_at_once_both_succeed_with_identical_fmus(tm
     exe = str(Path(sys.executable).with_name("l1fmu"))
     names = ["reference_6", "rov", "blf_6dof"]
     alone = tmp_path / "alone"
-    assert _parallel([[exe, "export", *names, "--out", str(alone)]], dict(os.environ))[0].returncode == 0
+    export = [exe, "export", *names, "--out", str(alone)]
+    assert _parallel([export], dict(os.environ))[0].returncode == 0
     for k in range(3):
         folder = tmp_path / f"fmus{k}"
         procs = _parallel([[exe, "export", *names, "--out", str(folder)]] * 2, dict(os.environ))
@@ -446,7 +448,8 @@ def test_two_exports_into_one_folder_at_once_both_succeed_with_identical_fmus(tm
         assert sorted(p.name for p in folder.iterdir()) == sorted(
             [".l1fmu-export.lock", *(f"l1fmu_{n}.fmu" for n in names)])
         for n in names:
-            assert (folder / f"l1fmu_{n}.fmu").read_bytes() == (alone / f"l1fmu_{n}.fmu").read_bytes()
+            fmu = f"l1fmu_{n}.fmu"
+            assert (folder / fmu).read_bytes() == (alone / fmu).read_bytes()
 
 
 def test_two_runs_at_once_on_a_fresh_fmu_folder_both_succeed_or_one_is_refused(tmp_path):
@@ -467,7 +470,7 @@ def test_two_runs_at_once_on_a_fresh_fmu_folder_both_succeed_or_one_is_refused(t
         assert not list(fmus.glob("*.tmp"))
     shared = tmp_path / "shared"
     refused = 0
-    for k in range(5):
+    for _ in range(5):
         procs = _parallel([[exe, "run", str(scenario), "--out", str(shared), "--fmu-dir",
                             str(tmp_path / "fmus0"), "--quiet"]] * 2, dict(os.environ))
         codes = sorted(p.returncode for p in procs)

@@ -27,4 +27,5 @@ def test_a_changed_report_changes_the_tables():
     doc["tables"]["effort"]["rows"][0]["peak"][0] *= 2.0
     after = render(doc)
     assert after["l1-configurations"] != before["l1-configurations"]
-    assert after["l1-measured"] != before["l1-measured"] or after["blf-measured"] != before["blf-measured"]
+    assert (after["l1-measured"] != before["l1-measured"]
+            or after["blf-measured"] != before["blf-measured"])

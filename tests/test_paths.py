@@ -70,7 +70,8 @@ def test_a_path_mistake_is_an_input_error_with_one_line(case, a_file, tmp_path):
 
 def test_a_scenario_that_is_not_utf8_is_an_input_error_with_its_line(tmp_path):
     path = tmp_path / "latin1.toml"
-    text = SCENARIO.read_text().replace('title = "ROV free decay', 'title = "Véhicule: ROV free decay')
+    text = SCENARIO.read_text().replace('title = "ROV free decay',
+                                        'title = "Véhicule: ROV free decay')
     path.write_bytes(text.encode("latin-1"))
     proc = _l1fmu("run", str(path), "--out", str(tmp_path / "out"), cwd=tmp_path)
     assert proc.returncode == 2, proc.stderr

@@ -73,7 +73,8 @@ def test_a_second_run_into_a_folder_in_use_is_refused_at_once(tmp_path):
     with RunFolder(out, scenario, engine="direct"):
         record = json.loads((out / "run.json").read_text())
         assert record["status"] == "running" and record["pid"] > 0
-        with pytest.raises(FolderInUse, match=rf"in use by another l1fmu run \(pid {record['pid']}"):
+        with pytest.raises(FolderInUse,
+                           match=rf"in use by another l1fmu run \(pid {record['pid']}"):
             RunFolder(out, scenario).__enter__()
         other = subprocess.run([sys.executable, "-m", "l1fmu.cli", "run", str(scenario), "--out",
                                 str(out), "--engine", "direct"], capture_output=True, text=True)
@@ -146,7 +147,8 @@ def test_recover_keeps_the_complete_rows_of_a_killed_run(tmp_path, cut):
     assert np.array_equal(np.array(rows[1:], dtype=float),
                           np.column_stack([result.time, result.data])[:kept])
     record = json.loads((tmp_path / "run.json").read_text())
-    assert (record["status"], record["reason"], record["rows"]) == ("interrupted", KILLED_REASON, kept)
+    assert (record["status"], record["reason"], record["rows"]) == (
+        "interrupted", KILLED_REASON, kept)
     assert record["last_time_s"] == result.time[kept - 1]
     assert json.loads((tmp_path / "metrics.json").read_text()) == {}
     assert not recover(tmp_path)  # once only: the run is no longer "running"

@@ -96,9 +96,10 @@ def test_each_mistake_has_its_own_message_and_place(edit, place, message, line_o
     text = GOOD.replace(old, new, 1)
     lines = text.splitlines()
     if line_of is None:
-        line = max(i for i, l in enumerate(lines, 1) if "ctrl.tau -> rov.tau" in l)
+        line = max(i for i, text_line in enumerate(lines, 1)
+                   if "ctrl.tau -> rov.tau" in text_line)
     else:
-        line = next(i for i, l in enumerate(lines, 1) if line_of in l)
+        line = next(i for i, text_line in enumerate(lines, 1) if line_of in text_line)
     found = problems_of(text)
     assert len(found) == 1, found
     assert found[0].startswith(f"{place} (line {line}): ") and message in found[0], found

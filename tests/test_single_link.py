@@ -70,7 +70,8 @@ def test_constant_mode_is_time_invariant():
     late = _simulate(SingleLinkPlant(**params), 7.3, 0.01, 300, u=0.2)
     np.testing.assert_allclose(early, late, rtol=0.0, atol=1e-12)
     plant = SingleLinkPlant(**params)
-    np.testing.assert_array_equal(early[:, _column(plant, "theta_true")], np.tile([0.3, -0.5], (301, 1)))
+    np.testing.assert_array_equal(early[:, _column(plant, "theta_true")],
+                                  np.tile([0.3, -0.5], (301, 1)))
     np.testing.assert_array_equal(early[:, _column(plant, "sigma_true")], 0.7)
 
 

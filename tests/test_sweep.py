@@ -134,7 +134,8 @@ def test_a_grid_value_that_fails_a_parameter_check_is_found_before_running(scena
     text = str(info.value)
     assert "2 problem(s)" in text
     assert "--vary ctrl.e_x0[1]: value 2.0" in text and "|e_x0[1]| = 2 must be below" in text
-    assert "--vary ctrl.mu_bounds[1]: value 5.0" in text and "'mu_bounds' must be increasing" in text
+    assert ("--vary ctrl.mu_bounds[1]: value 5.0" in text
+            and "'mu_bounds' must be increasing" in text)
 
 
 def test_apply_parameters_element_and_base(scenario):

@@ -319,7 +319,8 @@ def test_a_changed_layer_or_loader_makes_a_new_build_and_run_reexports_stale_fmu
     ensure_fmus(["reference_1", "reference_6"], folder)
     err = capsys.readouterr().err
     assert f"exporting {fmu_path('reference_1', folder)} (stale: its code or native layer" in err
-    assert f"exporting {fmu_path('reference_6', folder)} (stale: exported by an earlier l1fmu" in err
+    assert (f"exporting {fmu_path('reference_6', folder)} "
+            "(stale: exported by an earlier l1fmu") in err
     for name in ("reference_1", "reference_6"):
         assert fmu_path(name, folder).read_bytes() == fmu_file(name).read_bytes()
     ensure_fmus(["reference_1", "reference_6"], folder)

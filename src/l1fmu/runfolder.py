@@ -167,7 +167,8 @@ class RunFolder:
             self._started = time.perf_counter()
             self.record = {"status": "running", "reason": None, "exit_code": None,
                            "scenario": str(self.scenario.resolve()),
-                           "scenario_sha256": hashlib.sha256(self.scenario.read_bytes()).hexdigest(),
+                           "scenario_sha256":
+                               hashlib.sha256(self.scenario.read_bytes()).hexdigest(),
                            **self.info, "pid": os.getpid(), "host": socket.gethostname(),
                            "started": _now(), "ended": None, "wall_time_s": None,
                            "rows": None, "last_time_s": None, "versions": _versions()}

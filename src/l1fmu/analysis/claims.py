@@ -41,7 +41,8 @@ def claims(tables: dict) -> list[dict]:
 
     sb, sl = one("settling_time", "BLF"), one("settling_time", "L1")
     similar = sb is not None and sl is not None and abs(sb - sl) <= 0.15 * max(sb, sl)
-    add(f"Case I: both controllers settle in similar times (paper {num(paper('settling_time', 'BLF'))} s "
+    add(f"Case I: both controllers settle in similar times "
+        f"(paper {num(paper('settling_time', 'BLF'))} s "
         f"vs {num(paper('settling_time', 'L1'))} s).",
         "holds" if similar else "does not hold",
         f"BLF {num(sb, column='settling')} s, L1 {num(sl, column='settling')} s.",
@@ -104,7 +105,8 @@ def claims(tables: dict) -> list[dict]:
         + " (matched starts)",
         f"Matched starts: Σ IAE BLF {num(s3['Σ IAE BLF'])} vs L1 {num(s3['Σ IAE L1'])} "
         f"({_pct(s3['Σ IAE BLF vs L1 %'])}; paper {_pct(s3['Σ IAE BLF vs L1 % (paper)'])}); BLF "
-        f"lower on {s3['number of axes BLF lower']} axes ({', '.join(s3['axes BLF lower']) or 'none'}). "
+        f"lower on {s3['number of axes BLF lower']} axes "
+        f"({', '.join(s3['axes BLF lower']) or 'none'}). "
         f"Asymmetric start of Table 2 (BLF with e_x(0), L1 from rest): BLF "
         f"{num(s3a['Σ IAE BLF'])} vs {num(s3a['Σ IAE L1'])} ({_pct(s3a['Σ IAE BLF vs L1 %'])}). "
         f"Standard L1 as the paper configures it: Σ IAE {num(lit['Σ IAE'], 3)} (Q = I, "
@@ -182,12 +184,14 @@ def claims(tables: dict) -> list[dict]:
     quiet = [r for r in ch if r["peak above 50 Hz"] < 0.1 * ref_step["peak above 50 Hz"]]
     stops = max(quiet, key=lambda r: r["step ms"]) if quiet else None
     at_half = min(ch, key=lambda r: abs(r["step ms"] - 0.5))
-    add("The BLF control signals are smooth and well-behaved, without drastic changes (Figs. 8, 11).",
+    add("The BLF control signals are smooth and well-behaved, without drastic changes "
+        "(Figs. 8, 11).",
         "does not hold with Table 2's Γ",
         "Ringing of the BLF's τ in the first seconds (spectral peak per channel): " + "; ".join(
             f"{labels[n]}: forces {band(n, 'force')}, moments {band(n, 'moment')}"
             for n in ring_names) +
-        f". Share of τ_X's energy above the high-pass corner: {num(g_t2['τ_X energy > 2 Hz %'], 3)} % "
+        f". Share of τ_X's energy above the high-pass corner: "
+        f"{num(g_t2['τ_X energy > 2 Hz %'], 3)} % "
         f"at Γ = {sci(g_t2['Γ'])}, {num(g_low['τ_X energy > 2 Hz %'], 2)} % at Γ = "
         f"{sci(g_low['Γ'])} (peak force {num(g_t2['peak force'])} vs {num(g_low['peak force'])} N, "
         f"set-point IAE x {num(g_t2['IAE x'])} vs {num(g_low['IAE x'])}). The standard L1 is not "

@@ -3,9 +3,9 @@
 A *job* is a scenario file of ``scenario_dir`` with optional component-parameter overrides and
 an optional communication step or stop time. ``jobs(scenario_dir)`` lists every run of the
 report: the paper's scenarios (``EXPERIMENTS``; the BLF ones compared with an L1 run from a
-matched start, ``MATCHED``), Table 2's asymmetric BLF start beside them, the paper's literal L1 configurations beside the tuned one, the Γ sweep and the
-step-size study of the L1 controller. ``COMPARISONS`` lists the BLF/L1 pairs the report
-compares.
+matched start, ``MATCHED``), Table 2's asymmetric BLF start beside them, the paper's literal L1
+configurations beside the tuned one, the Γ sweep and the step-size study of the L1 controller.
+``COMPARISONS`` lists the BLF/L1 pairs the report compares.
 """
 
 from __future__ import annotations
@@ -31,8 +31,10 @@ Progress = Callable[[float], None]
 #: The paper's experiments: scenario file stems in ``scenario_dir``.
 EXPERIMENTS = (
     "single_link_blf", "single_link_l1",
-    "rov_position_blf", "rov_position_blf_disturbed", "rov_position_l1", "rov_position_l1_disturbed",
-    "rov_velocity_blf", "rov_velocity_blf_disturbed", "rov_velocity_l1", "rov_velocity_l1_disturbed",
+    "rov_position_blf", "rov_position_blf_disturbed",
+    "rov_position_l1", "rov_position_l1_disturbed",
+    "rov_velocity_blf", "rov_velocity_blf_disturbed",
+    "rov_velocity_l1", "rov_velocity_l1_disturbed",
     "rov_xy_sequence_blf",
 )
 

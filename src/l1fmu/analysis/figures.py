@@ -124,7 +124,8 @@ def fig_single_link(runs, out):
 def fig_single_link_control(runs, out):
     plt = _plt()
     fig, axs = plt.subplots(2, 1, figsize=SIZE, sharex=True)
-    for ax, name, label in ((axs[0], "single_link_blf", "BLF"), (axs[1], "single_link_l1", "standard L1")):
+    for ax, name, label in ((axs[0], "single_link_blf", "BLF"),
+                            (axs[1], "single_link_l1", "standard L1")):
         run = runs[name]
         _plot(ax, run, f"{run.ctrl}.tau[1]", full=True, color="C3", label=f"u ({label})")
         ax.set_ylabel("u [N m]")
@@ -167,10 +168,9 @@ def fig_coefficient(runs, out):
     axs[1].grid(False)
     fig.tight_layout()
     return _save(fig, out, "fig04_position_error_coefficient.png"), (
-        "Fig. 4 analog: the position error coefficient S_x/S_v = sec²(Λe_x²)/sec²(Fe_v²), ROV "
-        "position task with the BLF controller from Table 2's e_x(0): over time (left) and over the "
-        "normalised errors "
-        "with the run's trajectories (right)")
+        "Fig. 4 analog: the position error coefficient S_x/S_v = sec²(Λe_x²)/sec²(Fe_v²), "
+        "ROV position task with the BLF controller from Table 2's e_x(0): over time (left) and "
+        "over the normalised errors with the run's trajectories (right)")
 
 
 def fig_disturbance(runs, out):
@@ -295,7 +295,8 @@ def fig_xy_sequence(runs, out):
     fig, axs = plt.subplots(2, 1, figsize=SIZE, sharex=True)
     for ax, i, lab in ((axs[0], 1, "x"), (axs[1], 2, "y")):
         _plot(ax, run, f"{r}.r[{i}]", color="k", ls="--", lw=0.9, label=f"{lab} set-point")
-        _plot(ax, run, f"{run.ctrl}.x_ref[{i}]", color="C1", ls=":", lw=1.8, label=f"{lab} ref. model")
+        _plot(ax, run, f"{run.ctrl}.x_ref[{i}]", color="C1", ls=":", lw=1.8,
+              label=f"{lab} ref. model")
         _plot(ax, run, f"{run.plant}.eta[{i}]", color="C0", label=f"{lab} measured")
         ax.set_ylabel(f"{lab} [m]")
         _legend(ax, ncol=1, loc="upper left", fontsize=7)

@@ -211,8 +211,10 @@ def _table_constraints(runs: dict[str, Run]) -> dict:
         if not run.is_blf or "@gamma" in name:
             continue
         n = 6 if run.scenario.components[run.ctrl].type == "blf_6dof" else 1
-        ux = [run.extra.get(f"report barrier e_x[{i}]", {}).get("barrier_usage") for i in range(1, n + 1)]
-        uv = [run.extra.get(f"report barrier e_v[{i}]", {}).get("barrier_usage") for i in range(1, n + 1)]
+        ux = [run.extra.get(f"report barrier e_x[{i}]", {}).get("barrier_usage")
+              for i in range(1, n + 1)]
+        uv = [run.extra.get(f"report barrier e_v[{i}]", {}).get("barrier_usage")
+              for i in range(1, n + 1)]
         viol = run.extra.get("report violation", {}).get("peak_abs")
         row = {"scenario": name}
         for i in range(n):
@@ -261,7 +263,8 @@ def _table_energy_pairs(runs: dict[str, Run]) -> dict:
         one = len(eb["energy"]) == 1
         rows.append({"comparison": label, "start": "matched" if matched else "asymmetric",
                      "BLF run": blf, "L1 run": l1,
-                     "energy BLF / L1 (forces)": None if one else eb["energy force"] / el["energy force"],
+                     "energy BLF / L1 (forces)":
+                         None if one else eb["energy force"] / el["energy force"],
                      "energy BLF / L1 (moments)": eb["energy moment"] / el["energy moment"],
                      "peak BLF / L1": max(eb["peak"]) / max(el["peak"]),
                      "BLF uses less energy": bool(sum(eb["energy"]) < sum(el["energy"]))})
@@ -364,7 +367,8 @@ def _table_ringing(runs: dict[str, Run]) -> dict:
             row[f"{part} ringing peak {unit}"] = amp
         row.update({f"τ_{TAU6[i]} Hz": r.frequency for i, r in enumerate(rings)})
         rows.append(row)
-    return {"title": f"Ringing of τ (above {CUTOFF_HZ:g} Hz, {RING_WINDOW[0]:g}-{RING_WINDOW[1]:g} s): "
+    return {"title": f"Ringing of τ (above {CUTOFF_HZ:g} Hz, "
+                     f"{RING_WINDOW[0]:g}-{RING_WINDOW[1]:g} s): "
                      "spectral peak per channel, band over the channels that ring",
             "columns": ["run", "force band low Hz", "force band high Hz", "force ringing peak N",
                         "moment band low Hz", "moment band high Hz", "moment ringing peak N m"],
@@ -410,7 +414,8 @@ def _table_gamma(gamma_runs: dict[float, Run]) -> dict:
                      "max e_v usage": max(run.extra[f"report barrier e_v[{i}]"]["barrier_usage"]
                                           for i in range(1, 7))})
     cols = list(rows[0]) if rows else []
-    return {"title": "Γ sensitivity (beyond the paper): ROV position task, BLF, Γ_θ = Γ_σ = Γ_μ = Γ",
+    return {"title": "Γ sensitivity (beyond the paper): ROV position task, BLF, "
+                     "Γ_θ = Γ_σ = Γ_μ = Γ",
             "columns": cols, "rows": rows}
 
 
@@ -419,8 +424,9 @@ ASSUMPTIONS = {
     "table1": [
         "Plant: eq. 54-55 with the two print errors corrected (b = [0, 1], D(t)φ); "
         "θ(t), σ(t), ω = 1.5 as printed. Unit step r = 1 rad at t = 0 from rest, 30 s, 1 ms steps.",
-        "BLF gains are not in the paper: k_x = 1, k_v = 10, Δe_x = 0.5, Δe_v = 1.5, Γ = 1e4; the "
-        "reference model is the paper's A_m (ζ = 0.7). L1: Γ = 1e4, k = 60, Q = I, regressor φ = x.",
+        "BLF gains are not in the paper: k_x = 1, k_v = 10, Δe_x = 0.5, Δe_v = 1.5, Γ = 1e4; "
+        "the reference model is the paper's A_m (ζ = 0.7). L1: Γ = 1e4, k = 60, Q = I, "
+        "regressor φ = x.",
         "Errors against the step r = 1; TR = trapezoid of |e| (the paper's IETR), IAE = ∫|e| dt "
         "(exact for piecewise-linear e), RMSE over the uniform samples, overshoot relative to "
         "the step, settling to the 2 % band.",
@@ -428,8 +434,9 @@ ASSUMPTIONS = {
         "the directions, not the digits.",
     ],
     "table3": [
-        "Minerva ROV (docs/paper-notes.md), Table 2 gains; velocity step r_v = [1, 1, 0.5, 0.2, 0.1, "
-        "1] at t = 0, 10 s (sustained p, q turn the vehicle towards θ = ±90°), 0.5 ms steps.",
+        "Minerva ROV (docs/paper-notes.md), Table 2 gains; velocity step "
+        "r_v = [1, 1, 0.5, 0.2, 0.1, 1] at t = 0, 10 s (sustained p, q turn the vehicle towards "
+        "θ = ±90°), 0.5 ms steps.",
         "Error e = ν − r_v against the step (not the BLF's internal e_v = ν_d − ν). Overshoot "
         "relative to each step size; settling to the 2 % band of each step.",
         "Matched starts: both controllers from rest at the origin, the BLF with e_x(0) = 0, so "
@@ -594,7 +601,8 @@ def write_report(runs: dict[str, Run], out: Path, engine: str, horizon_scale: fl
     doc = {
         "meta": {"engine": engine, "horizon_scale": horizon_scale, "wall_time_s": wall,
                  "simulation_time_s": sim_time, "gammas": list(GAMMAS)},
-        "runs": {n: {"scenario": r.scenario.source, "stop": r.scenario.stop, "step": r.scenario.step,
+        "runs": {n: {"scenario": r.scenario.source, "stop": r.scenario.stop,
+                     "step": r.scenario.step,
                      "overrides": r.overrides, "conditions": r.conditions(),
                      "controller": {"type": r.scenario.components[r.ctrl].type,
                                     "parameters": effective_parameters(r.scenario, r.ctrl)},

@@ -2,8 +2,9 @@
 
 ``ringing(t, u)`` removes the slow part of ``u`` (a zero-phase Butterworth high-pass), takes
 the amplitude spectrum of what is left over a time window (rectangular window, so that a
-transient at the window's start keeps its weight; zero-padded FFT) and returns the frequency of its largest peak (refined by a parabola through the three bins around
-it), with the peak amplitude of the high-passed signal in that window.
+transient at the window's start keeps its weight; zero-padded FFT) and returns the frequency
+of its largest peak (refined by a parabola through the three bins around it), with the peak
+amplitude of the high-passed signal in that window.
 """
 
 from __future__ import annotations

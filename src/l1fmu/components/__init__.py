@@ -35,8 +35,8 @@ def get(name: str) -> type[Component]:
         raise KeyError(f"unknown component type '{name}' (known: {', '.join(_REGISTRY)})") from None
     path = f"{__name__}.{module}"
     if path not in sys.modules:
-        with announce_if_slow(f"compiling the kernels of {name} (numba, once per copy of this code: "
-                              "later runs load them from its cache) ..."):
+        with announce_if_slow(f"compiling the kernels of {name} (numba, once per copy of this "
+                              "code: later runs load them from its cache) ..."):
             import_module(path)
     return getattr(sys.modules[path], cls)
 

@@ -182,7 +182,8 @@ class Component:
     Subclasses set ``type_name``, ``summary`` and ``VARIABLES`` (and implement what the last
     paragraph lists); ``initial_feedthrough`` says whether outputs at the start time depend on the
     inputs (a controller's first command does; a plant's initial state does not). Outputs never
-    depend directly on inputs between steps: they are states or values held from the last step. All Real variables live in one float64 array ``values`` (views by name through
+    depend directly on inputs between steps: they are states or values held from the last step.
+    All Real variables live in one float64 array ``values`` (views by name through
     ``v(name)``), Integer/Boolean/String parameters in ``options``, and all internal numeric state
     (integrator states, estimates, filters, flags) in ``x``. That is the whole state: copying
     ``values``, ``options``, ``x`` and the time is an exact snapshot. Everything else (the
@@ -358,12 +359,13 @@ class Component:
         if var.causality != "parameter":
             raise ParameterError(f"'{name}' is an {var.causality}, not a parameter")
         if self.initialized and var.variability == "fixed":
-            raise ParameterError(f"'{name}' is a fixed parameter and cannot change after initialisation")
+            raise ParameterError(f"'{name}' is a fixed parameter and cannot change after "
+                                 "initialisation")
         if var.type == "Real":
             arr = _reals(value)
             if arr is None:
-                raise ParameterError(f"'{name}' expects a number or a list of {len(elements)} numbers, "
-                                     f"got {value!r}")
+                raise ParameterError(f"'{name}' expects a number or a list of {len(elements)} "
+                                     f"numbers, got {value!r}")
             table = len(var.shape) == 2 and len(elements) == var.size
             if arr.ndim == 2 and not (table and arr.shape == var.shape):
                 expected = (f"{var.shape[0]} rows of {var.shape[1]} values" if table
@@ -437,7 +439,8 @@ class Component:
             self._dirty = True
 
     def get_values(self, offsets: np.ndarray) -> np.ndarray:
-        """Real values by position; during initialisation the outputs are brought up to date first."""
+        """Real values by position; during initialisation the outputs are brought up to date
+        first."""
         if self._dirty:
             self.initialize(self.time)
             self._dirty = False
@@ -539,7 +542,8 @@ def _build_layout(variables: tuple[Variable, ...]) -> _Layout:
             offset += var.size
     by_name = {s.name: s for s in scalars}
     inputs: np.ndarray | slice = np.array(
-        [s.offset for s in scalars if s.variable.causality == "input" and s.offset >= 0], dtype=np.intp)
+        [s.offset for s in scalars if s.variable.causality == "input" and s.offset >= 0],
+        dtype=np.intp)
     if not len(inputs):
         inputs = slice(0, 0)
     elif np.array_equal(inputs, np.arange(inputs[0], inputs[0] + len(inputs))):

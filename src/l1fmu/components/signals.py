@@ -82,7 +82,8 @@ def native_disturbance_kernel(t, h, values, n_values, x, n_x, p, n_p):
 
 
 class ReferenceGenerator(Component):
-    """Per-channel reference ``r_i(t) = offset_i + step_i(t) + amplitude_i sin(frequency_i t + phase_i)``.
+    """Per-channel reference
+    ``r_i(t) = offset_i + step_i(t) + amplitude_i sin(frequency_i t + phase_i)``.
 
     ``step_i(t)`` is the value ``step_values[i, j]`` of the last table entry ``j`` whose time
     ``step_times[j] <= t`` (entries beyond ``step_count`` are ignored), zero before the first.

@@ -85,7 +85,8 @@ class ComponentSlave(Fmi2Slave):
         scalars = cls.scalar_variables()
         self._offsets = np.array([s.offset for s in scalars], dtype=np.intp)
         self._names = [s.name for s in scalars]
-        self._option_of = {s.value_reference: s.variable for s in scalars if s.variable.type != "Real"}
+        self._option_of = {s.value_reference: s.variable for s in scalars
+                           if s.variable.type != "Real"}
         self._outputs = frozenset(s.value_reference for s in scalars
                                   if s.variable.causality == "output")
         self._fixed = frozenset(s.value_reference for s in scalars

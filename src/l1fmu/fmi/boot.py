@@ -203,7 +203,8 @@ def load(entry: str, model_identifier: str, package: str):
         try:
             info = json.loads((resources / BUILD_INFO).read_text())
         except (OSError, ValueError) as exc:
-            _refuse(resources, model_identifier, f"l1fmu: cannot read {resources / BUILD_INFO}: {exc}")
+            _refuse(resources, model_identifier,
+                    f"l1fmu: cannot read {resources / BUILD_INFO}: {exc}")
         problem = requirement_problem(info)
         if problem is not None:
             _refuse(resources, model_identifier, f"l1fmu: {problem}")

@@ -204,7 +204,8 @@ def build_digest(root: Path = _PACKAGE) -> str:
     the same and is not rebuilt."""
     files = carried_files(root)
     return _digest(code_package(files).encode(), *(
-        (root / rel).read_bytes() for rel in ("fmi/boot.py", "fmi/native/layer.c", "fmi/export.py")),
+        (root / rel).read_bytes()
+        for rel in ("fmi/boot.py", "fmi/native/layer.c", "fmi/export.py")),
         importlib.metadata.version("pythonfmu").encode(), ("%d.%d" % sys.version_info[:2]).encode())
 
 

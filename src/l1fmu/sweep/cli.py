@@ -63,7 +63,8 @@ def run(args: argparse.Namespace) -> int:
     from .runner import run_sweep
 
     report = run_sweep(args.scenario, args.vary, samples=args.samples, seed=args.seed,
-                       out=output_folder(args.out, "--out"), workers=args.workers, scheduler=args.scheduler,
+                       out=output_folder(args.out, "--out"), workers=args.workers,
+                       scheduler=args.scheduler,
                        timeout=args.timeout, engine=args.engine, fmu_dir=Path(args.fmu_dir),
                        progress=_progress(), retry_failed=not args.no_retry_failed,
                        plots=not args.no_plots)
