@@ -96,8 +96,9 @@ def handle_signal(signum: int, frame=None) -> None:
 
 def check_signals() -> None:
     """Raise ``Interrupted`` for a signal noted inside a region (a safe point)."""
-    if SIGNALS.pending is not None:
-        raise Interrupted(SIGNALS.take())
+    signum = SIGNALS.take()
+    if signum is not None:
+        raise Interrupted(signum)
 
 
 class deferred_signals:

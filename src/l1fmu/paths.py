@@ -84,7 +84,7 @@ def temporary_sibling(path: str | Path, suffix: str = ".tmp") -> Path:
     return path.with_name(f"{path.stem}.{os.getpid()}.{secrets.token_hex(4)}{suffix}")
 
 
-def write_atomically(path: str | Path, write: Callable[[Path], None], suffix: str = ".tmp",
+def write_atomically(path: str | Path, write: Callable[[Path], object], suffix: str = ".tmp",
                      mode: int = 0o644) -> Path:
     """``write(tmp)`` under a ``temporary_sibling`` name, then give it ``mode`` and rename it to
     ``path``: ``path`` is never half-written, whoever else writes it at the same time, and a

@@ -34,7 +34,7 @@ import subprocess
 import sys
 import time
 from pathlib import Path
-from typing import Any
+from typing import Any, TextIO
 
 from . import tempdirs
 from .interrupts import Interrupted
@@ -77,7 +77,7 @@ class ResultsStream:
         self.interval_s = interval_s
         self.rows = 0
         self.last_time: float | None = None
-        self._file = None
+        self._file: TextIO | None = None
         self._flushed = time.monotonic()
 
     def update(self, result, force: bool = False) -> None:
@@ -101,6 +101,7 @@ class ResultsStream:
         """Write the remaining rows of ``result`` and rename the complete file to
         ``results.csv``."""
         self.update(result, force=True)
+        assert self._file is not None, "a forced update opens the file"
         self._file.close()
         self.partial.replace(self.final)
         return self.final
@@ -204,6 +205,7 @@ class RunFolder:
 
     def _release(self) -> None:
         if self._watchdog is not None:
+            assert self._watchdog.stdin is not None, "the watchdog starts with stdin=PIPE"
             self._watchdog.stdin.close()  # the run ended: the watchdog finds run.json final
             try:
                 self._watchdog.wait(timeout=10)

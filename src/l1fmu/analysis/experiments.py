@@ -140,8 +140,15 @@ class Run:
         return self.component("blf_1dof", "blf_6dof", "l1_1dof", "l1_6dof") or "ctrl"
 
     @property
+    def ctrl_type(self) -> str:
+        """The controller's component type (the report's controllers are built-in types)."""
+        kind = self.scenario.components[self.ctrl].type
+        assert kind is not None, f"{self.name}: the controller is an FMU file"
+        return kind
+
+    @property
     def is_blf(self) -> bool:
-        return self.scenario.components[self.ctrl].type.startswith("blf")
+        return self.ctrl_type.startswith("blf")
 
     def value(self, signal: str, metric: str) -> float | None:
         """A declared metric of ``signal`` (the first target that computes it)."""
@@ -182,6 +189,7 @@ class Run:
 def controller_instance(scenario: Scenario, name: str):
     """A fresh in-process instance of component ``name`` with the scenario's parameters."""
     spec = scenario.components[name]
+    assert spec.type is not None, f"{name} is an FMU file, not a built-in component"
     return components.create(spec.type, **spec.parameters)
 
 

@@ -11,6 +11,7 @@ wide measured curve.
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -59,8 +60,8 @@ def _plot(ax, run, name, full=False, **kw):
 
 
 WIDTHS = (3.2, 2.0, 1.0)   # measured curves of one panel, widest first
-MEASURED = {"alpha": 0.55, "solid_capstyle": "butt"}
-ESTIMATE = {"ls": (0, (1.2, 1.2)), "lw": 1.6, "zorder": 4}
+MEASURED: dict[str, Any] = {"alpha": 0.55, "solid_capstyle": "butt"}
+ESTIMATE: dict[str, Any] = {"ls": (0, (1.2, 1.2)), "lw": 1.6, "zorder": 4}
 
 
 def _tracking(ax, run, measured, axes, labels, ref=None, estimate=None):

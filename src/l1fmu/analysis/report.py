@@ -29,6 +29,7 @@ import json
 import math
 import time
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -117,7 +118,7 @@ def _table3(runs: dict[str, Run], blf: str, l1: str, title: str, paper: bool) ->
     rows = []
     ours: dict[str, dict[str, list]] = {c: {m: [] for m in T3_METRICS} for c in pair}
     for i, axis in enumerate(AXES6, 1):
-        row = {"axis": f"e_v {axis}"}
+        row: dict[str, Any] = {"axis": f"e_v {axis}"}
         for c, run in pair.items():
             for j, m in enumerate(T3_METRICS):
                 v = run.value(f"{run.plant}.nu[{i}]", m)
@@ -127,7 +128,7 @@ def _table3(runs: dict[str, Run], blf: str, l1: str, title: str, paper: bool) ->
                     row[key + " (paper)"] = PAPER_TABLE3[c][axis][j]
                 row[key] = v
         rows.append(row)
-    total = {"axis": "total (Σ, as the paper)"}
+    total: dict[str, Any] = {"axis": "total (Σ, as the paper)"}
     for c in pair:
         for j, m in enumerate(T3_METRICS):
             key = f"{T3_CONTROLLERS[c]} {T3_LABELS[m]}"
@@ -210,13 +211,13 @@ def _table_constraints(runs: dict[str, Run]) -> dict:
     for name, run in runs.items():
         if not run.is_blf or "@gamma" in name:
             continue
-        n = 6 if run.scenario.components[run.ctrl].type == "blf_6dof" else 1
+        n = 6 if run.ctrl_type == "blf_6dof" else 1
         ux = [run.extra.get(f"report barrier e_x[{i}]", {}).get("barrier_usage")
               for i in range(1, n + 1)]
         uv = [run.extra.get(f"report barrier e_v[{i}]", {}).get("barrier_usage")
               for i in range(1, n + 1)]
         viol = run.extra.get("report violation", {}).get("peak_abs")
-        row = {"scenario": name}
+        row: dict[str, Any] = {"scenario": name}
         for i in range(n):
             row[f"e_x[{i + 1}]"] = ux[i]
             row[f"e_v[{i + 1}]"] = uv[i]
@@ -232,7 +233,7 @@ def _table_constraints(runs: dict[str, Run]) -> dict:
 
 
 def _effort(run: Run) -> dict:
-    n = 6 if run.scenario.components[run.ctrl].type.endswith("6dof") else 1
+    n = 6 if run.ctrl_type.endswith("6dof") else 1
     peak = [run.extra[f"report {run.ctrl}.tau[{i}]"]["peak_abs"] for i in range(1, n + 1)]
     energy = [run.extra[f"report {run.ctrl}.tau[{i}]"]["energy"] for i in range(1, n + 1)]
     if n == 1:

@@ -14,16 +14,21 @@ from __future__ import annotations
 import difflib
 import math
 from dataclasses import dataclass
-from typing import ClassVar, Literal
+from typing import TYPE_CHECKING, ClassVar, Literal, TypeGuard, cast
 
 import numpy as np
 
 from ..errors import ParameterError
-from .kernel import KernelFailure
+from .kernel import Kernel, KernelFailure
+
+if TYPE_CHECKING:
+    from numba.core.ccallback import CFunc
 
 Causality = Literal["parameter", "input", "output"]
 Variability = Literal["fixed", "tunable", "continuous", "discrete"]
 VarType = Literal["Real", "Integer", "Boolean", "String"]
+Option = bool | int | str
+"""Value of an Integer, Boolean or String parameter."""
 
 
 @dataclass(frozen=True)
@@ -214,14 +219,14 @@ class Component:
     VARIABLES: ClassVar[tuple[Variable, ...]] = ()
     default_step: ClassVar[float] = 1e-3
     initial_feedthrough: ClassVar[bool] = False
-    kernel: ClassVar = None
-    native_kernel: ClassVar = None
+    kernel: ClassVar[Kernel]
+    native_kernel: ClassVar[CFunc | None] = None
     _layouts: ClassVar[dict[type, _Layout]] = {}
 
     def __init__(self, **parameters: object) -> None:
         self._layout = self._get_layout()
         self.values = np.zeros(self._layout.n_real)
-        self.options: dict[str, object] = {}
+        self.options: dict[str, Option] = {}
         self.x = np.zeros(0)
         self.p = np.zeros(0)
         self.clock = np.zeros(1)
@@ -310,7 +315,9 @@ class Component:
             name of its first). An inconsistency that involves a refused parameter is left
             out: it was checked with the old value.
         """
-        problems, given, refused = [], {}, set()
+        problems: list[tuple[str, str]] = []
+        given: dict[str, str] = {}
+        refused: set[str] = set()
         for name, value in parameters.items():
             base = name.split("[", 1)[0]
             given.setdefault(base, name)
@@ -339,8 +346,9 @@ class Component:
         problems = []
         for k in np.flatnonzero(bad):
             s = layout.scalars[layout.param_scalars[k]]
-            problems.append(Inconsistency((s.variable.name,), _bound_problem(s.name, s.variable,
-                                                                             float(vals[k]))))
+            problem = _bound_problem(s.name, s.variable, float(vals[k]))
+            assert problem is not None, "param_min/param_max are the variables' own bounds"
+            problems.append(Inconsistency((s.variable.name,), problem))
         return problems
 
     def require_valid_parameters(self) -> None:
@@ -397,7 +405,7 @@ class Component:
             if var.type == "Real":
                 self.values[self._layout.slices[var.name]] = var.start_values()
             else:
-                self.options[var.name] = var.start
+                self.options[var.name] = cast(Option, var.start)  # declared as an option value
 
     # ---- life cycle -------------------------------------------------------------------------
     def initialize(self, t0: float) -> None:
@@ -541,13 +549,15 @@ def _build_layout(variables: tuple[Variable, ...]) -> _Layout:
         if var.type == "Real":
             offset += var.size
     by_name = {s.name: s for s in scalars}
-    inputs: np.ndarray | slice = np.array(
+    positions = np.array(
         [s.offset for s in scalars if s.variable.causality == "input" and s.offset >= 0],
         dtype=np.intp)
-    if not len(inputs):
+    n_in = len(positions)
+    inputs: np.ndarray | slice = positions
+    if not n_in:
         inputs = slice(0, 0)
-    elif np.array_equal(inputs, np.arange(inputs[0], inputs[0] + len(inputs))):
-        inputs = slice(int(inputs[0]), int(inputs[0]) + len(inputs))
+    elif np.array_equal(positions, np.arange(positions[0], positions[0] + n_in)):
+        inputs = slice(int(positions[0]), int(positions[0]) + n_in)
     offsets = np.array([s.offset for s in scalars], dtype=np.intp)
     params = [s for s in scalars if s.variable.causality == "parameter" and s.offset >= 0]
     return _Layout(by_var, slices, scalars, by_name, offset, inputs, offsets,
@@ -592,19 +602,23 @@ def _bound_problem(name: str, var: Variable, value: float) -> str | None:
     return var.out_of_bounds(name, value)
 
 
-def _coerce_option(name: str, var: Variable, value: object) -> object:
+def _is_integer(value: object) -> TypeGuard[int | np.integer]:
+    """Whether ``value`` is a Python or NumPy integer (bools are not)."""
+    return isinstance(value, (int, np.integer)) and not isinstance(value, (bool, np.bool_))
+
+
+def _coerce_option(name: str, var: Variable, value: object) -> Option:
     if var.type == "String":
         if not isinstance(value, str):
             raise ParameterError(f"'{name}' expects a string, got {value!r}")
         if var.choices and value not in var.choices:
             raise ParameterError(f"'{name}' = {value!r} is not one of {', '.join(var.choices)}")
         return value
-    integer = isinstance(value, (int, np.integer)) and not isinstance(value, (bool, np.bool_))
     if var.type == "Boolean":
-        if not (isinstance(value, (bool, np.bool_)) or (integer and value in (0, 1))):
+        if not (isinstance(value, (bool, np.bool_)) or (_is_integer(value) and value in (0, 1))):
             raise ParameterError(f"'{name}' expects true or false, got {value!r}")
         return bool(value)
-    if not integer:
+    if not _is_integer(value):
         raise ParameterError(f"'{name}' expects an integer, got {value!r}")
     problem = _bound_problem(name, var, float(value))
     if problem is not None:

@@ -15,10 +15,20 @@ Each component module also compiles its kernel as a C callback (``native_kernel`
 from __future__ import annotations
 
 import math
+from typing import Literal, Protocol, TypedDict
 
+import numpy as np
 from numba import types
 
 from ..math.jit import jit
+
+
+class Kernel(Protocol):
+    """A compiled step ``kernel(t, h, values, x, p) -> status`` (t, h in s; status 0 is OK)."""
+
+    def __call__(self, t: float, h: float, values: np.ndarray, x: np.ndarray, p: np.ndarray,
+                 /) -> int: ...
+
 
 KERNEL_SIGNATURE = types.int32(
     types.float64, types.float64,
@@ -27,7 +37,15 @@ KERNEL_SIGNATURE = types.int32(
     types.CPointer(types.float64), types.int64)
 """C signature ``int32 kernel(t, h, values, n_values, x, n_x, p, n_p)`` of a native kernel."""
 
-KERNEL_OPTIONS = {"cache": True, "error_model": "numpy"}
+
+class CFuncOptions(TypedDict):
+    """Keyword options of ``numba.cfunc`` that the native kernels set."""
+
+    cache: bool
+    error_model: Literal["python", "numpy"]
+
+
+KERNEL_OPTIONS: CFuncOptions = {"cache": True, "error_model": "numpy"}
 """numba ``cfunc`` options of every native kernel."""
 
 STATUS_OK = 0

@@ -188,7 +188,8 @@ class DisturbanceGenerator(Component):
         disturbance_kernel(t0, 0.0, self.values, self.x, self.p)
 
 
-def _variant(base: type[Component], name: str, channels: int, size: int) -> type[Component]:
+def _variant(base: type[ReferenceGenerator | DisturbanceGenerator], name: str, channels: int,
+             size: int) -> type[Component]:
     return type(f"{base.__name__}{channels}", (base,), {
         "type_name": name, "channels": channels,
         "VARIABLES": base.declare(channels, size),

@@ -129,7 +129,7 @@ class SingleLinkPlant(Component):
     native_kernel = native_kernel
 
     def _prepare(self) -> np.ndarray:
-        return np.array([_MODES[self.options["uncertainty"]], *(self.offset(name) for name in (
+        return np.array([_MODES[str(self.options["uncertainty"])], *(self.offset(name) for name in (
             "omega", "theta_const", "sigma_const", "rk4_step", "tau", "eta"))], dtype=float)
 
     def _initialize(self, t0: float) -> None:

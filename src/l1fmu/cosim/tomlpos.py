@@ -89,8 +89,10 @@ class _Scanner:
         start = self.newlines[line - 1] + 1 if line else 0
         return Position(line + 1, offset - start + 1)
 
-    def skip(self, pattern: re.Pattern) -> None:
-        self.i = pattern.match(self.text, self.i).end()
+    def skip(self, pattern: re.Pattern[str]) -> None:
+        match = pattern.match(self.text, self.i)
+        assert match is not None, "the text is valid TOML (the precondition of positions)"
+        self.i = match.end()
 
     def run(self) -> dict[KeyPath, Entry]:
         table: KeyPath = ()
@@ -196,4 +198,6 @@ class _Scanner:
         elif text[start] == "'":
             self.skip(_LITERAL_STRING)
         else:
-            self.i = _SCALAR_END.search(text, start).start()
+            end = _SCALAR_END.search(text, start)
+            assert end is not None, "the pattern matches at the end of the text"
+            self.i = end.start()

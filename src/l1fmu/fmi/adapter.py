@@ -156,7 +156,7 @@ class ComponentSlave(Fmi2Slave):
     def _activate(self) -> None:
         """Hand the data plane to the native layer (after initialisation or a state restore)."""
         comp = self.component
-        if not self._plane.register(comp.values, comp.x, comp.p, type(comp).native_kernel) \
+        if not self._plane.register((comp.values, comp.x, comp.p), type(comp).native_kernel) \
                 and self._plane.linked:
             self._warn("the native layer refused the data plane: every call runs through Python")
         self._ctl[CTL_FAST] = 1.0 if self._failed() is None else 0.0
@@ -276,7 +276,7 @@ class ComponentSlave(Fmi2Slave):
                                         protocol=pickle.HIGHEST_PROTOCOL))
 
     def _set_fmu_state(self, state):
-        guid, payload = state if isinstance(state, tuple) and len(state) == 2 else (None, None)
+        guid, payload = state if isinstance(state, tuple) and len(state) == 2 else (None, b"")
         if guid != self.guid:
             self._refuse_call("setFMUstate refused: the state was not saved by this FMU "
                               f"({self.modelName}, interface {self.guid})"

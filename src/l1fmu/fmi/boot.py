@@ -176,6 +176,7 @@ def import_carried(package: str, folder: Path):
     return its ``fmi.adapter``; on failure nothing of it stays in ``sys.modules``."""
     spec = importlib.util.spec_from_file_location(package, folder / "__init__.py",
                                                   submodule_search_locations=[str(folder)])
+    assert spec is not None and spec.loader is not None, "a .py file has a source loader"
     module = importlib.util.module_from_spec(spec)
     sys.modules[package] = module
     try:

@@ -131,12 +131,13 @@ def _imports(rel: str, source: bytes) -> tuple[set[str], set[str]]:
     """Modules of the package that the module ``rel`` imports relatively (as relative paths of
     their files, where they exist), and the top-level names it imports absolutely."""
     package = rel.split("/")[:-1]
-    relative, absolute = set(), set()
+    relative: set[str] = set()
+    absolute: set[str] = set()
     for node in _statements(ast.parse(source).body):
         if isinstance(node, ast.Import):
             absolute.update(alias.name.split(".")[0] for alias in node.names)
         elif isinstance(node, ast.ImportFrom) and node.level == 0:
-            absolute.add(node.module.split(".")[0])
+            absolute.add((node.module or "").split(".")[0])  # always named at level 0
         elif isinstance(node, ast.ImportFrom):
             base = [part for part in package[:len(package) - node.level + 1]
                     + (node.module or "").split(".") if part]
@@ -248,7 +249,7 @@ def export(names: list[str] | None = None, out: Path = DEFAULT_FOLDER) -> list[E
         raise L1fmuError(f"unknown component type(s) {', '.join(unknown)} "
                          f"(known: {', '.join(components.names())})")
     out = Path(out)
-    results = []
+    results: list[ExportedFmu] = []
     with folder_lock(out):
         tmp = tempdirs.make("export")
         try:

@@ -134,7 +134,7 @@ def per_run(records: list[dict], group: dict, kind: str,
     """Per ok run, the kind's aggregate over ``pairs`` (default: every target of the kind):
     IAE summed over targets, the others' maximum."""
     pairs = _kind_targets(group, kind) if pairs is None else pairs
-    out = []
+    out: list[tuple[float, dict]] = []
     if not pairs:
         return out
     for rec in records:

@@ -163,9 +163,10 @@ def parse_vary(spec: str) -> Vary:
         if func not in known:
             raise VaryError(text, f"unknown function '{func}' (known: {', '.join(known)}, "
                             "or a comma-separated grid)")
-        nums = [_number(a) for a in args]
-        if any(n is None for n in nums):
-            bad = [a for a, n in zip(args, nums) if n is None]
+        parsed = [_number(a) for a in args]
+        nums = [n for n in parsed if n is not None]
+        if len(nums) != len(parsed):
+            bad = [a for a, n in zip(args, parsed) if n is None]
             raise VaryError(text, f"{func}() takes numbers, got {', '.join(map(repr, bad))}")
         if func in GRID_FUNCTIONS:
             return Vary(name, "grid", _grid_function(text, func, nums), (), text)
@@ -200,6 +201,7 @@ def parse_vary(spec: str) -> Vary:
 
 
 def _number(text: str) -> float | int | None:
+    value: float | int
     try:
         value = int(text)
     except ValueError:
@@ -251,7 +253,7 @@ def _check(scenario, varies: Sequence[Vary], data: dict, text: str, source: str,
 
     problems: list[Problem] = []
     out: list[Vary] = []
-    seen: dict[tuple[str, str], str] = {}
+    seen: dict[tuple[str, tuple[str, ...]], str] = {}  # (component, elements) -> --vary name
     for v in varies:
         place = f"--vary {v.name}"
         if v.component not in scenario.components:
@@ -396,7 +398,7 @@ def make_plan(scenario: str | Path, varies: Sequence[Vary | str], samples: int |
         raise ScenarioError(str(path), problems + found)
     grid = [v for v in checked if not v.random]
     n_grid = math.prod(len(v.values) for v in grid)
-    n_samples = samples if rand else 1
+    n_samples = samples if rand and samples is not None else 1  # checked above: rand needs it
     if n_grid * n_samples > _MAX_GRID:
         raise L1fmuError(f"the sweep has {n_grid * n_samples} runs (more than {_MAX_GRID})")
     runs: list[Run] = []

@@ -20,8 +20,12 @@ import subprocess
 import sys
 import sysconfig
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import numpy as np
+
+if TYPE_CHECKING:
+    from numba.core.ccallback import CFunc
 
 WRAPPED_LIBRARY = "l1fmu_pythonfmu.so"
 """File name of pythonfmu's library inside an FMU's ``binaries/linux64``."""
@@ -121,15 +125,15 @@ class Registration:
         self._register = _find_register(resources, model_identifier)
         self._buffers: tuple = ()
         self.linked = self._register is not None
-        self.register(None, None, None, None)
+        self.register(None, None)
 
-    def register(self, values: np.ndarray | None, x: np.ndarray | None, p: np.ndarray | None,
-                 kernel) -> bool:
-        """Tell the layer where the buffers are and which kernel steps them.
+    def register(self, buffers: tuple[np.ndarray, np.ndarray, np.ndarray] | None,
+                 kernel: CFunc | None) -> bool:
+        """Tell the layer where the buffers ``(values, x, p)`` are and which kernel steps them.
 
         Called during a forwarded FMI call (the layer ties it to the calling instance); with
-        ``kernel`` None, or with the switch set to ``python``, every call goes to Python.
-        Arrays must stay alive and in place until the next registration.
+        ``buffers`` or ``kernel`` None, or with the switch set to ``python``, every call goes to
+        Python. Arrays must stay alive and in place until the next registration.
 
         Returns
         -------
@@ -144,12 +148,13 @@ class Registration:
                       inputs=_int64s(inputs), n_inputs=len(inputs),
                       outputs=_int64s(outputs), n_outputs=len(outputs),
                       messages=self._messages, n_messages=len(self._messages))
-        if kernel is not None and native_data_plane():
+        if buffers is not None and kernel is not None and native_data_plane():
+            values, x, p = buffers
             plane.values, plane.n_values = _doubles(values), len(values)
             plane.x, plane.n_x = _doubles(x), len(x)
             plane.p, plane.n_p = _doubles(p), len(p)
             plane.kernel = kernel.address
-            self._buffers = (values, x, p)
+            self._buffers = buffers
         else:
             self._buffers = ()
         return self._register(ctypes.byref(plane)) == 0
@@ -219,7 +224,7 @@ def build_layer(target: Path, fmi_headers: Path) -> Path:
         missing.append(f"Python's headers ({include}/Python.h)")
     if cc is None:
         missing.append("a C compiler (cc or gcc)")
-    if missing:
+    if missing or cc is None:  # cc is None only with "a C compiler" missing
         raise BuildError(f"the FMUs' native layer needs {', '.join(missing)}")
     cmd = [cc, "-shared", "-fPIC", "-O2", "-std=gnu11", "-Wall", "-Wextra", "-Werror",
            "-fvisibility=hidden", "-Wl,-Bsymbolic", "-Wl,-z,defs", f"-I{include}",
