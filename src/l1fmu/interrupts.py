@@ -16,6 +16,8 @@ import threading
 from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:
+    from pathlib import Path
+
     from .cosim.master import Result
 
 
@@ -42,7 +44,7 @@ class Interrupted(KeyboardInterrupt):
         self.signum = int(signum)
         self.result = result
         self.t = t
-        self.saved = None
+        self.saved: Path | None = None
         self.note: str | None = None
 
     @property
