@@ -463,7 +463,9 @@ def test_two_runs_at_once_on_a_fresh_fmu_folder_both_succeed_or_one_is_refused(t
         procs = _parallel([[exe, "run", str(scenario), "--out", str(tmp_path / f"out{k}_{j}"),
                             "--fmu-dir", str(fmus), "--quiet"] for j in range(2)], dict(os.environ))
         assert [p.returncode for p in procs] == [0, 0], procs[0].stderr + procs[1].stderr
-        exported = [p.stderr.count("exporting ") for p in procs]
+        # lines of their own: the notice of a slow wait says "... finish exporting into ..."
+        exported = [sum(line.startswith("exporting ") for line in p.stderr.splitlines())
+                    for p in procs]
         assert sorted(exported) == [0, 3], exported  # one exports, the other waits and uses them
         first, second = ((tmp_path / f"out{k}_{j}" / "results.csv").read_text() for j in range(2))
         assert first == second and len(first.splitlines()) == 50 // 10 + 2  # header, t = 0
