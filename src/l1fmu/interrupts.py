@@ -16,6 +16,8 @@ import threading
 from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:
+    from pathlib import Path
+
     from .cosim.master import Result
 
 
@@ -42,7 +44,7 @@ class Interrupted(KeyboardInterrupt):
         self.signum = int(signum)
         self.result = result
         self.t = t
-        self.saved = None
+        self.saved: Path | None = None
         self.note: str | None = None
 
     @property
@@ -96,8 +98,9 @@ def handle_signal(signum: int, frame=None) -> None:
 
 def check_signals() -> None:
     """Raise ``Interrupted`` for a signal noted inside a region (a safe point)."""
-    if SIGNALS.pending is not None:
-        raise Interrupted(SIGNALS.take())
+    signum = SIGNALS.take()
+    if signum is not None:
+        raise Interrupted(signum)
 
 
 class deferred_signals:

@@ -14,16 +14,21 @@ from __future__ import annotations
 import difflib
 import math
 from dataclasses import dataclass
-from typing import Callable, ClassVar, Literal
+from typing import TYPE_CHECKING, Callable, ClassVar, Literal, TypeGuard, cast
 
 import numpy as np
 
 from ..errors import ParameterError
-from .kernel import KernelFailure
+from .kernel import Kernel, KernelFailure
+
+if TYPE_CHECKING:
+    from numba.core.ccallback import CFunc
 
 Causality = Literal["parameter", "input", "output"]
 Variability = Literal["fixed", "tunable", "continuous", "discrete"]
 VarType = Literal["Real", "Integer", "Boolean", "String"]
+Option = bool | int | str
+"""Value of an Integer, Boolean or String parameter."""
 
 
 @dataclass(frozen=True)
@@ -182,7 +187,8 @@ class Component:
     Subclasses set ``type_name``, ``summary`` and ``VARIABLES`` (and implement what the last
     paragraph lists); ``initial_feedthrough`` says whether outputs at the start time depend on the
     inputs (a controller's first command does; a plant's initial state does not). Outputs never
-    depend directly on inputs between steps: they are states or values held from the last step. All Real variables live in one float64 array ``values`` (views by name through
+    depend directly on inputs between steps: they are states or values held from the last step.
+    All Real variables live in one float64 array ``values`` (views by name through
     ``v(name)``), Integer/Boolean/String parameters in ``options``, and all internal numeric state
     (integrator states, estimates, filters, flags) in ``x``. That is the whole state: copying
     ``values``, ``options``, ``x`` and the time is an exact snapshot. Everything else (the
@@ -215,14 +221,14 @@ class Component:
     initial_feedthrough: ClassVar[bool] = False
     violation_outputs: ClassVar[tuple[str, ...]] = ()
     """Outputs that record violated bounds (count first), recorded at every point of a run."""
-    kernel: ClassVar = None
-    native_kernel: ClassVar = None
+    kernel: ClassVar[Kernel]
+    native_kernel: ClassVar[CFunc | None] = None
     _layouts: ClassVar[dict[type, _Layout]] = {}
 
     def __init__(self, **parameters: object) -> None:
         self._layout = self._get_layout()
         self.values = np.zeros(self._layout.n_real)
-        self.options: dict[str, object] = {}
+        self.options: dict[str, Option] = {}
         self.x = np.zeros(0)
         self.p = np.zeros(0)
         self.clock = np.zeros(1)
@@ -314,7 +320,9 @@ class Component:
             name of its first). An inconsistency that involves a refused parameter is left
             out: it was checked with the old value.
         """
-        problems, given, refused = [], {}, set()
+        problems: list[tuple[str, str]] = []
+        given: dict[str, str] = {}
+        refused: set[str] = set()
         for name, value in parameters.items():
             base = name.split("[", 1)[0]
             given.setdefault(base, name)
@@ -343,8 +351,9 @@ class Component:
         problems = []
         for k in np.flatnonzero(bad):
             s = layout.scalars[layout.param_scalars[k]]
-            problems.append(Inconsistency((s.variable.name,), _bound_problem(s.name, s.variable,
-                                                                             float(vals[k]))))
+            problem = _bound_problem(s.name, s.variable, float(vals[k]))
+            assert problem is not None, "param_min/param_max are the variables' own bounds"
+            problems.append(Inconsistency((s.variable.name,), problem))
         return problems
 
     def require_valid_parameters(self) -> None:
@@ -363,12 +372,13 @@ class Component:
         if var.causality != "parameter":
             raise ParameterError(f"'{name}' is an {var.causality}, not a parameter")
         if self.initialized and var.variability == "fixed":
-            raise ParameterError(f"'{name}' is a fixed parameter and cannot change after initialisation")
+            raise ParameterError(f"'{name}' is a fixed parameter and cannot change after "
+                                 "initialisation")
         if var.type == "Real":
             arr = _reals(value)
             if arr is None:
-                raise ParameterError(f"'{name}' expects a number or a list of {len(elements)} numbers, "
-                                     f"got {value!r}")
+                raise ParameterError(f"'{name}' expects a number or a list of {len(elements)} "
+                                     f"numbers, got {value!r}")
             table = len(var.shape) == 2 and len(elements) == var.size
             if arr.ndim == 2 and not (table and arr.shape == var.shape):
                 expected = (f"{var.shape[0]} rows of {var.shape[1]} values" if table
@@ -400,7 +410,7 @@ class Component:
             if var.type == "Real":
                 self.values[self._layout.slices[var.name]] = var.start_values()
             else:
-                self.options[var.name] = var.start
+                self.options[var.name] = cast(Option, var.start)  # declared as an option value
 
     # ---- life cycle -------------------------------------------------------------------------
     def initialize(self, t0: float) -> None:
@@ -442,7 +452,8 @@ class Component:
             self._dirty = True
 
     def get_values(self, offsets: np.ndarray) -> np.ndarray:
-        """Real values by position; during initialisation the outputs are brought up to date first."""
+        """Real values by position; during initialisation the outputs are brought up to date
+        first."""
         if self._dirty:
             self.initialize(self.time)
             self._dirty = False
@@ -543,12 +554,15 @@ def _build_layout(variables: tuple[Variable, ...]) -> _Layout:
         if var.type == "Real":
             offset += var.size
     by_name = {s.name: s for s in scalars}
-    inputs: np.ndarray | slice = np.array(
-        [s.offset for s in scalars if s.variable.causality == "input" and s.offset >= 0], dtype=np.intp)
-    if not len(inputs):
+    positions = np.array(
+        [s.offset for s in scalars if s.variable.causality == "input" and s.offset >= 0],
+        dtype=np.intp)
+    n_in = len(positions)
+    inputs: np.ndarray | slice = positions
+    if not n_in:
         inputs = slice(0, 0)
-    elif np.array_equal(inputs, np.arange(inputs[0], inputs[0] + len(inputs))):
-        inputs = slice(int(inputs[0]), int(inputs[0]) + len(inputs))
+    elif np.array_equal(positions, np.arange(positions[0], positions[0] + n_in)):
+        inputs = slice(int(positions[0]), int(positions[0]) + n_in)
     offsets = np.array([s.offset for s in scalars], dtype=np.intp)
     params = [s for s in scalars if s.variable.causality == "parameter" and s.offset >= 0]
     return _Layout(by_var, slices, scalars, by_name, offset, inputs, offsets,
@@ -593,19 +607,23 @@ def _bound_problem(name: str, var: Variable, value: float) -> str | None:
     return var.out_of_bounds(name, value)
 
 
-def _coerce_option(name: str, var: Variable, value: object) -> object:
+def _is_integer(value: object) -> TypeGuard[int | np.integer]:
+    """Whether ``value`` is a Python or NumPy integer (bools are not)."""
+    return isinstance(value, (int, np.integer)) and not isinstance(value, (bool, np.bool_))
+
+
+def _coerce_option(name: str, var: Variable, value: object) -> Option:
     if var.type == "String":
         if not isinstance(value, str):
             raise ParameterError(f"'{name}' expects a string, got {value!r}")
         if var.choices and value not in var.choices:
             raise ParameterError(f"'{name}' = {value!r} is not one of {', '.join(var.choices)}")
         return value
-    integer = isinstance(value, (int, np.integer)) and not isinstance(value, (bool, np.bool_))
     if var.type == "Boolean":
-        if not (isinstance(value, (bool, np.bool_)) or (integer and value in (0, 1))):
+        if not (isinstance(value, (bool, np.bool_)) or (_is_integer(value) and value in (0, 1))):
             raise ParameterError(f"'{name}' expects true or false, got {value!r}")
         return bool(value)
-    if not integer:
+    if not _is_integer(value):
         raise ParameterError(f"'{name}' expects an integer, got {value!r}")
     problem = _bound_problem(name, var, float(value))
     if problem is not None:

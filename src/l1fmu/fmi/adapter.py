@@ -86,7 +86,8 @@ class ComponentSlave(Fmi2Slave):
         scalars = cls.scalar_variables()
         self._offsets = np.array([s.offset for s in scalars], dtype=np.intp)
         self._names = [s.name for s in scalars]
-        self._option_of = {s.value_reference: s.variable for s in scalars if s.variable.type != "Real"}
+        self._option_of = {s.value_reference: s.variable for s in scalars
+                           if s.variable.type != "Real"}
         self._outputs = frozenset(s.value_reference for s in scalars
                                   if s.variable.causality == "output")
         self._fixed = frozenset(s.value_reference for s in scalars
@@ -160,7 +161,7 @@ class ComponentSlave(Fmi2Slave):
     def _activate(self) -> None:
         """Hand the data plane to the native layer (after initialisation or a state restore)."""
         comp = self.component
-        if not self._plane.register(comp.values, comp.x, comp.p, type(comp).native_kernel) \
+        if not self._plane.register((comp.values, comp.x, comp.p), type(comp).native_kernel) \
                 and self._plane.linked:
             self._warn("the native layer refused the data plane: every call runs through Python")
         self._ctl[CTL_FAST] = 1.0 if self._failed() is None else 0.0
@@ -280,7 +281,7 @@ class ComponentSlave(Fmi2Slave):
                                         protocol=pickle.HIGHEST_PROTOCOL))
 
     def _set_fmu_state(self, state):
-        guid, payload = state if isinstance(state, tuple) and len(state) == 2 else (None, None)
+        guid, payload = state if isinstance(state, tuple) and len(state) == 2 else (None, b"")
         if guid != self.guid:
             self._refuse_call("setFMUstate refused: the state was not saved by this FMU "
                               f"({self.modelName}, interface {self.guid})"
