@@ -94,8 +94,10 @@ def _single_link_V(res):
     lam, F = math.pi / (2 * 0.5 ** 2), math.pi / (2 * 1.5 ** 2)
     ex, ev = res["ctrl.e_x[1]"], res["ctrl.e_v[1]"]
     blf = np.tan(lam * ex ** 2) / (2 * lam) + mu * np.tan(F * ev ** 2) / (2 * F)
-    adapt = ((res["ctrl.theta_hat[1]"] - theta[0]) ** 2 + (res["ctrl.theta_hat[2]"] - theta[1]) ** 2
-             + (res["ctrl.sigma_hat[1]"] - sigma) ** 2 + (res["ctrl.mu_hat[1]"] - mu) ** 2) / (2 * gamma)
+    adapt = ((res["ctrl.theta_hat[1]"] - theta[0]) ** 2
+             + (res["ctrl.theta_hat[2]"] - theta[1]) ** 2
+             + (res["ctrl.sigma_hat[1]"] - sigma) ** 2
+             + (res["ctrl.mu_hat[1]"] - mu) ** 2) / (2 * gamma)
     return blf + adapt
 
 
@@ -119,12 +121,14 @@ def test_single_link_constant_uncertainty_V_never_increases():
     # exactly −k_x S_x e_x² − k_v S_v e_v²: check the integrated identity to 0.5 %
     lam, F = math.pi / (2 * 0.5 ** 2), math.pi / (2 * 1.5 ** 2)
     ex, ev = res["ctrl.e_x[1]"], res["ctrl.e_v[1]"]
-    diss = 1.0 * (1 + np.tan(lam * ex ** 2) ** 2) * ex ** 2 + 10.0 * (1 + np.tan(F * ev ** 2) ** 2) * ev ** 2
+    diss = (1.0 * (1 + np.tan(lam * ex ** 2) ** 2) * ex ** 2
+            + 10.0 * (1 + np.tan(F * ev ** 2) ** 2) * ev ** 2)
     i = np.searchsorted(res.time, 0.5)
     dissipated = np.sum(0.5 * (diss[i + 1:] + diss[i:-1]) * np.diff(res.time[i:]))
     assert V[-1] - V[i] == pytest.approx(-dissipated, rel=5e-3)
     # the controller's own barrier part uses μ̂ for μ: check the output against its definition
-    v_blf = np.tan(lam * ex ** 2) / (2 * lam) + res["ctrl.mu_hat[1]"] * np.tan(F * ev ** 2) / (2 * F)
+    v_blf = (np.tan(lam * ex ** 2) / (2 * lam)
+             + res["ctrl.mu_hat[1]"] * np.tan(F * ev ** 2) / (2 * F))
     np.testing.assert_allclose(res["ctrl.V_blf"], v_blf, rtol=1e-12, atol=1e-15)
     coef = (1 + np.tan(lam * ex ** 2) ** 2) / (1 + np.tan(F * ev ** 2) ** 2)
     np.testing.assert_allclose(res["ctrl.position_error_coefficient[1]"], coef, rtol=1e-12)
@@ -348,7 +352,8 @@ def test_kinematics_derivative_of_J_inverse_matches_finite_differences():
         np.testing.assert_allclose(Ji @ J, np.eye(6), atol=1e-10)
         eps = 1e-6
         etadot = Jzyx(eta) @ nu
-        num = (np.linalg.inv(Jzyx(eta + eps * etadot)) - np.linalg.inv(Jzyx(eta - eps * etadot))) / (2 * eps)
+        num = (np.linalg.inv(Jzyx(eta + eps * etadot))
+               - np.linalg.inv(Jzyx(eta - eps * etadot))) / (2 * eps)
         np.testing.assert_allclose(dJi, num, atol=1e-7)
 
 
@@ -378,7 +383,9 @@ def test_analytic_desired_velocity_rate_matches_finite_differences(task):
     etadot = Jzyx(u[:6]) @ u[6:12]
     eps = 1e-6
     du = np.r_[etadot, np.zeros(12)]
-    vd = lambda s: evaluate(x + s * dx, u + s * du)[1][sl["v_d"].start - off:sl["v_d"].stop - off]
+
+    def vd(s):
+        return evaluate(x + s * dx, u + s * du)[1][sl["v_d"].start - off:sl["v_d"].stop - off]
     np.testing.assert_allclose(v_d_dot, (vd(eps) - vd(-eps)) / (2 * eps), rtol=1e-6, atol=1e-7)
 
 
@@ -420,7 +427,8 @@ def test_control_and_adaptation_laws_match_an_independent_evaluation(task):
     sl, off = ctrl._layout.slices, ctrl._layout.slices["tau"].start
     dx, out = np.empty(x.size), np.empty(sl["violation_limit"].stop - off)
     _evaluate(x, u, ctrl._p, dx, out)
-    get = lambda name: out[sl[name].start - off:sl[name].stop - off]
+    def get(name):
+        return out[sl[name].start - off:sl[name].stop - off]
 
     c = ctrl.model_constants()
     wbar, am, kv = 1.1, -2.0, 850.0

@@ -127,8 +127,8 @@ def test_through_fmus_the_fmu_logs_the_violation_with_status_error(fmu_dir):
     t_first, bound, error = _first_from_signals(rows)
     assert err.component == "ctrl" and err.call == "fmi2DoStep" and err.status == "fmi2Error"
     assert err.time == pytest.approx(t_first)
-    assert (f"[Error] logStatusError: blf_6dof: barrier constraint violated at t = {t_first:.9g} s: "
-            f"|e_v[1]| = {error:.6g} >= delta_ev[1] = 0.9") in err.detail
+    assert (f"[Error] logStatusError: blf_6dof: barrier constraint violated at "
+            f"t = {t_first:.9g} s: |e_v[1]| = {error:.6g} >= delta_ev[1] = 0.9") in err.detail
 
 
 def test_a_violating_sweep_run_is_a_failed_run_with_its_reason(tmp_path):

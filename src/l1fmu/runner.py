@@ -5,7 +5,7 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Callable
+from collections.abc import Callable
 
 from .cosim.master import Result, SimulationFailed
 from .cosim.scenario import Scenario, build_master, load_scenario
@@ -110,8 +110,8 @@ def load(path: str | Path) -> Scenario:
 
 def run_to_folder(path: str | Path, out: Path, engine: str = "direct", fmu_dir: Path | None = None,
                   progress: Callable[[float], None] | None = None) -> RunReport:
-    """Load a scenario (or an SSP package, ``load``), simulate it and write ``results.csv``, ``metrics.json`` and
-    ``run.json`` into ``out`` (see ``l1fmu.runfolder``).
+    """Load a scenario (or an SSP package, ``load``), simulate it and write ``results.csv``,
+    ``metrics.json`` and ``run.json`` into ``out`` (see ``l1fmu.runfolder``).
 
     The run holds ``out`` for its whole life (a second run into it is refused), streams
     ``results.csv`` as it goes (a kill keeps every row up to the last flush) and records how it
@@ -158,12 +158,13 @@ def run_to_folder(path: str | Path, out: Path, engine: str = "direct", fmu_dir: 
                 interrupted, result = exc, exc.result
             wall = time.perf_counter() - t0
             stream.close(result)
-            metrics = evaluate(scenario.metrics, result) if failure is None and interrupted is None \
-                else {}
+            cut = failure is not None or interrupted is not None
+            metrics = {} if cut else evaluate(scenario.metrics, result)
             found = violations(scenario, result)
             write_json(out / METRICS, {**metrics, "violations": found} if found else metrics)
-            if interrupted is None and failure is None and SIGNALS.pending is not None:
-                interrupted = Interrupted(SIGNALS.take(), result, scenario.stop)  # after the last step
+            noted = SIGNALS.take() if interrupted is None and failure is None else None
+            if noted is not None:  # after the last step
+                interrupted = Interrupted(noted, result, scenario.stop)
             if interrupted is not None:
                 folder.finish("interrupted", interrupted.exit_code, str(interrupted), stream)
                 interrupted.saved = stream.final

@@ -49,7 +49,7 @@ def violations(scenario, result: Result) -> dict[str, dict[str, Any]]:
         out[name] = {
             "count": int(last["violation"]), "on_violation": policy,
             "first": {"time": last["violation_time"],
-                      "bound": f"e_{'x' if k < cls.n else 'v'}[{k % cls.n + 1}]",
+                      "bound": cls.bound_name(k),
                       "error": last["violation_error"], "limit": last["violation_limit"],
                       "text": cls.bound_text(k, last["violation_error"],
                                              last["violation_limit"])}}

@@ -14,7 +14,8 @@ from __future__ import annotations
 import difflib
 import math
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Callable, ClassVar, Literal, TypeGuard, cast
+from typing import TYPE_CHECKING, ClassVar, Literal, TypeGuard, cast
+from collections.abc import Callable
 
 import numpy as np
 
@@ -53,8 +54,9 @@ class Variable:
     description : str
         One line for the FMU's modelDescription and the documentation.
     variability : {"fixed", "tunable", "continuous", "discrete"}, optional
-        Defaults to ``fixed`` for parameters and ``continuous`` otherwise. Tunable parameters may
-        change between steps (timed events); fixed ones only before initialisation.
+        Default ``continuous``, which a parameter cannot be (FMI 2.0): a parameter is ``fixed``
+        unless declared ``tunable``. Tunable parameters may change between steps (timed events);
+        fixed ones only before initialisation.
     choices : tuple of str
         Allowed values of a String parameter.
     min, max : float, optional
@@ -71,16 +73,15 @@ class Variable:
     shape: tuple[int, ...] = ()
     type: VarType = "Real"
     description: str = ""
-    variability: Variability | None = None
+    variability: Variability = "continuous"
     choices: tuple[str, ...] = ()
     min: float | None = None
     max: float | None = None
     optional: bool = False
 
     def __post_init__(self) -> None:
-        if self.variability is None:
-            object.__setattr__(self, "variability",
-                               "fixed" if self.causality == "parameter" else "continuous")
+        if self.causality == "parameter" and self.variability == "continuous":
+            object.__setattr__(self, "variability", "fixed")
         if self.type != "Real" and self.shape:
             raise TypeError(f"{self.name}: only Real variables may be arrays")
 
@@ -220,7 +221,8 @@ class Component:
     default_step: ClassVar[float] = 1e-3
     initial_feedthrough: ClassVar[bool] = False
     violation_outputs: ClassVar[tuple[str, ...]] = ()
-    """Outputs that record violated bounds (count first), recorded at every point of a run."""
+    """Outputs that record violated bounds (count first), recorded at every point of a run;
+    a component that has them names its bounds (``bound_name``, ``bound_text``)."""
     kernel: ClassVar[Kernel]
     native_kernel: ClassVar[CFunc | None] = None
     _layouts: ClassVar[dict[type, _Layout]] = {}
@@ -249,6 +251,18 @@ class Component:
             layout = _build_layout(cls.VARIABLES)
             Component._layouts[cls] = layout
         return layout
+
+    @classmethod
+    def bound_name(cls, k: int) -> str:
+        """The name of guarded bound ``k`` (0-based), for a component with
+        ``violation_outputs``."""
+        raise NotImplementedError(f"{cls.__name__} guards no bounds")
+
+    @classmethod
+    def bound_text(cls, k: int, error: float, limit: float) -> str:
+        """Bound ``k`` broken: ``|e| = error >= limit`` in words, for a component with
+        ``violation_outputs``."""
+        raise NotImplementedError(f"{cls.__name__} guards no bounds")
 
     @property
     def time(self) -> float:

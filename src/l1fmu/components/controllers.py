@@ -113,20 +113,20 @@ def scenario_parameters(type_name: str, table: dict[str, Any], others: bool = Tr
         params.pop(key, None)    # a shared entry is applied last: it wins
         params[key], places[key] = value, (key,)
     if NOMINAL in params:
-        where = places.pop(NOMINAL)
+        at = places.pop(NOMINAL)
         choice = params.pop(NOMINAL)
         if not (_knows(cls, NOMINAL_MASS.name) and getattr(cls, "n", 0) == 6):
-            problems.append((where, f"'{NOMINAL}' names a ROV parameter set: only 6-DOF "
+            problems.append((at, f"'{NOMINAL}' names a ROV parameter set: only 6-DOF "
                                     f"controllers take it, not {type_name}"))
         elif choice not in PARAMETER_SETS:
-            problems.append((where, f"'{NOMINAL}' = {choice!r} is not one of "
+            problems.append((at, f"'{NOMINAL}' = {choice!r} is not one of "
                                     f"{', '.join(PARAMETER_SETS)}"))
         else:  # first, so that elements given explicitly (M_nom[3]) override
             derived = {var.name: value.tolist() for var, value in
                        zip((NOMINAL_MASS, NOMINAL_DAMPING), nominal_model(choice))
                        if var.name not in params}
             params = {**derived, **params}
-            places.update({name: where for name in derived})
+            places.update({name: at for name in derived})
     return params, places, problems
 
 

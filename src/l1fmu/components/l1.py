@@ -697,7 +697,7 @@ class _L1Controller(Component):
         n_x, m = B.shape
         pd = n_x if self.options["regressor"] == "state" else 1
         self._dims = (n_x, m, pd)
-        header = [n_x, m, pd, _REGRESSORS[self.options["regressor"]],
+        header = [n_x, m, pd, _REGRESSORS[str(self.options["regressor"])],
                   self.v("gamma_theta")[0], self.v("gamma_sigma")[0], self.v("gamma_omega")[0],
                   self.v("proj_eps")[0]]
         law = np.concatenate([header, A.ravel(), B.ravel(), (d["P"] @ B).ravel(), d["k"],

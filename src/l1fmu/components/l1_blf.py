@@ -547,7 +547,8 @@ def _declare(n: int, pose_unit, rate_unit, force_unit, mass_unit, defaults: dict
                  description="Initial position error: the reference starts at η(t0) + e_x0"),
         Variable("dv0", "parameter", rate_unit, 0.0, vec,
                  description="Initial reference-velocity offset (η̇_d(0) − η̇(0), or "
-                             "ν_ref(0) − ν(0) in the velocity task); 0 gives e_v(0) = k_x J⁻¹ e_x(0)"),
+                             "ν_ref(0) − ν(0) in the velocity task); 0 gives e_v(0) = "
+                             "k_x J⁻¹ e_x(0)"),
         RK4_STEP,
         Variable("eta", "input", pose_unit, 0.0, vec, description="Measured position/attitude η"),
         Variable("nu", "input", rate_unit, 0.0, vec, description="Measured body velocity ν"),
@@ -562,14 +563,16 @@ def _declare(n: int, pose_unit, rate_unit, force_unit, mass_unit, defaults: dict
                  description="Estimate θ̂ (per axis; single link: [θ̂_φ, θ̂_φ̇])"),
         Variable("sigma_hat", "output", force_unit, 0.0, vec, description="Estimate σ̂"),
         Variable("mu_hat", "output", mass_unit, 0.0, vec, description="Estimate μ̂ (≈ M/(ω ω̄))"),
-        Variable("x_ref", "output", pose_unit, 0.0, vec, description="Reference-model position η_d"),
+        Variable("x_ref", "output", pose_unit, 0.0, vec,
+                 description="Reference-model position η_d"),
         Variable("v_ref", "output", rate_unit, 0.0, vec,
                  description="Reference-model velocity in body axes (J⁻¹η̇_d or ν_ref)"),
         Variable("v_d", "output", rate_unit, 0.0, vec,
                  description="Desired (virtual) velocity ν_d = J⁻¹(η̇_d + k_x e_x)"),
         Variable("u_ad", "output", force_unit, 0.0, vec, description="Adaptive control part u_ad"),
         Variable("v_d_dot", "output", _ACC if n > 1 else "rad/s2",
-                 0.0, vec, description="Analytic dν_d/dt (includes d/dt J⁻¹); ξ_a = v_d_dot − A'_m ν"),
+                 0.0, vec,
+                 description="Analytic dν_d/dt (includes d/dt J⁻¹); ξ_a = v_d_dot − A'_m ν"),
         Variable("position_error_coefficient", "output", "", 1.0, vec,
                  description="The paper's Fig. 4 coefficient S_x/S_v = sec²(Λe_x²)/sec²(Fe_v²) of "
                              "e_x in u_ad, per axis"),
@@ -656,19 +659,21 @@ class _BlfController(Component):
             "k_x": v("k_x"), "k_v": v("k_v"), "A_m": am, "K_p": v("K_p"),
             "Lam": math.pi / (2.0 * v("delta_ex") ** 2), "F": math.pi / (2.0 * v("delta_ev") ** 2),
             "K_m": k_m, "K_g": k_g, "sig_max": v("sigma_max"),
-            "mu_lo": lo * mu_nom, "mu_hi": hi * mu_nom, "d_ex": v("delta_ex"), "d_ev": v("delta_ev"),
+            "mu_lo": lo * mu_nom, "mu_hi": hi * mu_nom,
+            "d_ex": v("delta_ex"), "d_ev": v("delta_ev"),
             "th_max": v("theta_max"),
         }
         p = np.zeros(P_ARR + len(_ARRAYS) * n)
         p[P_N], p[P_M], p[P_KIN] = n, m, self.kinematics
-        p[P_TASK] = _TASKS[self.options["task"]]
-        p[P_REG] = _REGRESSORS[self.options["regressor"]]
+        p[P_TASK] = _TASKS[str(self.options["task"])]
+        p[P_REG] = _REGRESSORS[str(self.options["regressor"])]
         p[P_KG] = 1.0 if self.options["use_kg_r"] else 0.0
         p[P_WBAR] = wbar
         p[P_GTH], p[P_GSI], p[P_GMU] = (float(v(g)[0]) for g in
                                          ("gamma_theta", "gamma_sigma", "gamma_mu"))
         p[P_EPS] = float(v("proj_eps")[0])
-        p[P_RK4], p[P_IN], p[P_OUT] = self.offset("rk4_step"), self.offset("eta"), self.offset("tau")
+        p[P_RK4], p[P_IN] = self.offset("rk4_step"), self.offset("eta")
+        p[P_OUT] = self.offset("tau")
         p[P_STOP] = 1.0 if self.options["on_violation"] == "stop" else 0.0
         for k, name in enumerate(_ARRAYS):
             p[P_ARR + k * n:P_ARR + (k + 1) * n] = arrays[name]
@@ -749,18 +754,22 @@ class _BlfController(Component):
         if fresh.size and self.log is not None:
             out = self.values[self._out_slice]         # e_x is out[n:2n], e_v out[2n:3n]
             deltas = np.concatenate([self.v("delta_ex"), self.v("delta_ev")])
-            for k in fresh:
+            for k in map(int, fresh):
                 error, delta = abs(out[self.n + k]), deltas[k]
                 self.log(f"{self.type_name}: barrier constraint violated at t = {self.time:.9g} s: "
                          f"{self.bound_text(k, error, delta)} (the first violation of this bound; "
                          f"on_violation = \"{self.options['on_violation']}\")")
 
     @classmethod
-    def bound_text(cls, k: int, error: float, delta: float) -> str:
-        """``|e_x[i]| = error >= delta_ex[i] = delta`` for bound ``k`` (0-based: e_x[1..n],
-        then e_v[1..n])."""
-        i, which = k % cls.n, "x" if k < cls.n else "v"
-        return f"|e_{which}[{i + 1}]| = {error:.6g} >= delta_e{which}[{i + 1}] = {delta:.6g}"
+    def bound_name(cls, k: int) -> str:
+        """``e_x[i]`` or ``e_v[i]`` for bound ``k`` (0-based: e_x[1..n], then e_v[1..n])."""
+        return f"e_{'x' if k < cls.n else 'v'}[{k % cls.n + 1}]"
+
+    @classmethod
+    def bound_text(cls, k: int, error: float, limit: float) -> str:
+        """``|e_x[i]| = error >= delta_ex[i] = limit`` for bound ``k``."""
+        name = cls.bound_name(k)
+        return f"|{name}| = {error:.6g} >= delta_{name.replace('_', '')} = {limit:.6g}"
 
     def _kernel_failed(self, status: int, t: float) -> None:
         if status != STATUS_BARRIER:

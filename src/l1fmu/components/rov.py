@@ -247,7 +247,8 @@ class RovPlant(Component):
         Variable("input_gain", "parameter", "", 1.0,
                  description="Input-gain factor omega on tau (actuator effectiveness)"),
         Variable("eta0", "parameter", _POSE, 0.0, (6,),
-                 description="Initial NED position and zyx Euler angles [x, y, z, phi, theta, psi]"),
+                 description="Initial NED position and zyx Euler angles "
+                             "[x, y, z, phi, theta, psi]"),
         Variable("nu0", "parameter", _RATE, 0.0, (6,),
                  description="Initial body velocity [u, v, w, p, q, r]"),
         RK4_STEP,

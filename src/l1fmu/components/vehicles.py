@@ -111,7 +111,8 @@ def vehicle(parameter_set: str) -> RovModel:
             np.array([13.7, 0.0, 33.0, 0.0, 0.8, 0.0]),
             np.array([141.0, 217.0, 190.0, 1.19, 0.47, 1.5]),
             np.zeros(3), np.array([0.0, 0.0, -0.01]))
-    raise KeyError(f"unknown ROV parameter set '{parameter_set}' (known: {', '.join(PARAMETER_SETS)})")
+    raise KeyError(f"unknown ROV parameter set '{parameter_set}' "
+                   f"(known: {', '.join(PARAMETER_SETS)})")
 
 
 def nominal_model(parameter_set: str) -> tuple[np.ndarray, np.ndarray]:

@@ -228,7 +228,7 @@ def write_ssp(scenario: Scenario, path: str | Path, fmu_dir: Path | None = None)
     sources: dict[str, Path] = {}       # component name -> FMU file
     resources: dict[Path, str] = {}     # FMU file -> name inside resources/
     for name, spec in scenario.components.items():
-        fmu = (Path(spec.fmu) if spec.fmu is not None else exported[spec.type]).resolve()
+        fmu = (Path(spec.fmu) if spec.fmu is not None else exported[str(spec.type)]).resolve()
         sources[name] = fmu
         if fmu not in resources:
             entry = fmu.name

@@ -28,14 +28,20 @@ import xml.etree.ElementTree as ET
 import zipfile
 from pathlib import Path
 from typing import Any
+from collections.abc import Callable
 
 from .. import tempdirs
 from ..errors import Problem, ScenarioError
 from .scenario import Scenario, parse_scenario
 from .ssp import L1FMU_ANNOTATION, NS, OSP_ANNOTATION, SSD_NAME
 
-_TYPES = {"Real": float, "Integer": int, "String": str,
-          "Boolean": lambda text: text.strip().lower() in ("true", "1")}
+def _boolean(text: str) -> bool:
+    return text.strip().lower() in ("true", "1")
+
+
+_TYPES: dict[str, Callable[[str], Any]] = {"Real": float, "Integer": int, "String": str,
+                                           "Boolean": _boolean}
+"""How a parameter value written as ``ssv:<type> value="..."`` is read."""
 
 
 def read_ssp(path: str | Path) -> Scenario:
@@ -130,16 +136,16 @@ def _experiment(root: ET.Element, problems: list[Problem]) -> tuple[dict, dict]:
     annotation = experiment.find(f"ssd:Annotations/ssc:Annotation[@type='{OSP_ANNOTATION}']", NS)
     fixed = None if annotation is None else annotation.find(
         "osp:Algorithm/osp:FixedStepAlgorithm", NS)
-    if fixed is None or fixed.get("baseStepSize") is None:
+    step = None if fixed is None else fixed.get("baseStepSize")
+    if step is None:
         problems.append(Problem(place, "the package gives no communication step: SSP 1.0 has "
                                        "none; l1fmu reads the OSP annotation's "
                                        "FixedStepAlgorithm baseStepSize (as libcosim does)"))
     else:
         try:
-            out["step"] = float(fixed.get("baseStepSize"))
+            out["step"] = float(step)
         except ValueError:
-            problems.append(Problem(place, "baseStepSize is not a number: "
-                                           f"{fixed.get('baseStepSize')!r}"))
+            problems.append(Problem(place, f"baseStepSize is not a number: {step!r}"))
     return out, {"kind": "jacobi"}
 
 

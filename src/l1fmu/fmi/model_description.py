@@ -13,6 +13,7 @@ import json
 import re
 import uuid
 import xml.etree.ElementTree as ET
+from typing import Any
 
 from .. import __version__
 from ..components import Component, Variable
@@ -59,7 +60,7 @@ def base_units(unit: str) -> dict[str, int]:
 
 def interface_guid(model_identifier: str, component: type[Component]) -> str:
     """Stable GUID of a component's FMU interface, as ``{xxxxxxxx-...}``."""
-    items = [model_identifier]
+    items: list[object] = [model_identifier]
     for var in component.variables():
         items.append([var.name, var.type, var.causality, var.variability, var.unit,
                       var.start_values(), list(var.shape), var.min, var.max, list(var.choices)])
@@ -67,7 +68,7 @@ def interface_guid(model_identifier: str, component: type[Component]) -> str:
     return "{" + str(uuid.uuid5(uuid.NAMESPACE_URL, f"l1fmu:{digest}")) + "}"
 
 
-def _fmt(value: float) -> str:
+def _fmt(value: Any) -> str:
     return repr(float(value))
 
 

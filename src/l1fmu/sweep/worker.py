@@ -2,10 +2,10 @@
 
 ``execute(task)`` never raises for a failing run: it returns a record with status ``ok``,
 ``failed`` (SimulationFailed, BarrierViolation: a controller violated a barrier, whether its
-``on_violation`` stopped the run or not; ScenarioError, any other error) or ``timeout``. The timeout is
-checked by the master's progress callback (every 1000 communication steps) against the run's
-wall time; it raises inside the run, the master closes its slaves, and the worker stays alive
-for the next run. A single step that never returns is not interrupted (documented).
+``on_violation`` stopped the run or not; ScenarioError, any other error) or ``timeout``. The
+timeout is checked by the master's progress callback (every 1000 communication steps) against
+the run's wall time; it raises inside the run, the master closes its slaves, and the worker
+stays alive for the next run. A single step that never returns is not interrupted (documented).
 
 FMU instances are reused across the runs of a worker: after a run that ended without a slave
 failure (ok or timeout) every instance is terminated and reset (``fmi2Reset``: pythonfmu
@@ -208,7 +208,7 @@ def execute(task: dict[str, Any]) -> dict[str, Any]:
                               "cpu_time": None, "sim_time": None, "worker": _worker_name(),
                               "fmu_instances": None}
 
-    token = task.get("sweep")
+    token: str = task.get("sweep") or ""
 
     def progress(fraction: float) -> None:
         if token in _stopped:
