@@ -11,9 +11,12 @@ from __future__ import annotations
 import json
 import math
 import os
+import re
+import shutil
 import subprocess
 import sys
 import zipfile
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import numpy as np
@@ -29,10 +32,23 @@ from l1fmu.errors import ScenarioError
 from l1fmu.fmi.check import check_fmu
 from l1fmu.runner import simulate
 
+PYTHONFMU_PLANT = Path(__file__).parent / "fixtures" / "pythonfmu_plant" / "lag_stage.py"
+
+
 @pytest.fixture(scope="session")
 def c_plant(tmp_path_factory) -> Path:
     """The rotary-stage FMU compiled from C, once per session."""
     return build_c_plant(tmp_path_factory.mktemp("c_plant"))
+
+
+@pytest.fixture(scope="session")
+def pythonfmu_plant(tmp_path_factory) -> Path:
+    """A pythonfmu FMU that is not ours (tests/fixtures/pythonfmu_plant), built by
+    ``pythonfmu build``: pythonfmu's own binary, no l1fmu layer."""
+    out = tmp_path_factory.mktemp("pythonfmu_plant")
+    subprocess.run([sys.executable, "-m", "pythonfmu", "build", "-f", str(PYTHONFMU_PLANT),
+                    "-d", str(out)], check=True, capture_output=True, timeout=120)
+    return out / "LagStage.fmu"
 
 
 def _track_slaves(monkeypatch) -> tuple[list[FmuSlave], list[str]]:
@@ -215,3 +231,74 @@ def test_wiring_mistakes_with_an_fmu_are_all_reported_with_their_place(c_plant, 
     for problem, (place, _), text in zip(problems, expected, data["connections"][4:]):
         assert problem.place.startswith(place + " (line ")
         assert text in lines[int(problem.place.split("line ")[1].rstrip(")")) - 1]
+
+
+# ---- someone else's pythonfmu FMU: no crash at exit -------------------------------------------
+def _lag_stage_scenario(plant: Path, folder: Path) -> Path:
+    """ref (in-process with --engine direct) drives the pythonfmu plant with 1 N.m for 0.05 s."""
+    path = folder / "lag.toml"
+    path.write_text(to_toml({
+        "title": "third-party pythonfmu plant", "connections": ["ref.r[1] -> plant.torque"],
+        "experiment": {"start": 0.0, "stop": 0.05, "step": 0.01},
+        "components": {"ref": {"type": "reference_1", "parameters": {"offset": [1.0]}},
+                       "plant": {"fmu": str(plant), "parameters": {"J": 2.0, "b": 0.8}}},
+        "record": {"variables": ["plant.angle", "plant.rate"]}}))
+    return path
+
+
+def test_forty_runs_with_a_third_party_pythonfmu_plant_never_abort_at_exit(pythonfmu_plant,
+                                                                           tmp_path):
+    """Before the exit fix was armed for pythonfmu FMUs that are not ours, such runs aborted at
+    exit ("corrupted double-linked list", rc 134) in 2 of 22 runs."""
+    scenario = _lag_stage_scenario(pythonfmu_plant, tmp_path)
+
+    def run(i: int) -> subprocess.CompletedProcess:
+        return subprocess.run([sys.executable, "-m", "l1fmu.cli", "run", str(scenario), "--out",
+                               str(tmp_path / f"out{i}"), "--engine", "direct", "--quiet"],
+                              capture_output=True, text=True, timeout=300)
+
+    with ThreadPoolExecutor(2) as pool:
+        procs = list(pool.map(run, range(40)))
+    assert [p.returncode for p in procs] == [0] * 40, [p.stderr for p in procs if p.returncode]
+    assert not [p.stderr for p in procs if "corrupted" in p.stderr or "free()" in p.stderr]
+    # what ran is the plant: explicit Euler of J w' = 1 - b w, angle' = w from rest
+    angle = rate = 0.0
+    expected = [(0.0, 0.0)]
+    for _ in range(5):
+        angle, rate = angle + 0.01 * rate, rate + 0.01 * (1.0 - 0.8 * rate) / 2.0
+        expected.append((angle, rate))
+    for i in (0, 39):
+        data = np.loadtxt(tmp_path / f"out{i}" / "results.csv", delimiter=",", skiprows=1)
+        np.testing.assert_allclose(data[:, 1:], expected, rtol=1e-15, atol=0)
+
+
+_EXIT_PROBE = """
+import sys
+from pathlib import Path
+import l1fmu.cosim.fmu as fmu
+if sys.argv[2] == "unarmed":
+    fmu.arm_pythonfmu_exit_fix = lambda library: False
+slave = fmu.FmuSlave("plant", Path(sys.argv[1]))
+slave.enter_initialization(0.0, 1.0)
+slave.exit_initialization()
+slave.do_step(0.0, 0.01)
+slave.close()
+"""
+
+
+@pytest.mark.skipif(shutil.which("valgrind") is None, reason="needs valgrind")
+def test_the_exit_fix_removes_pythonfmus_use_after_free_at_exit(pythonfmu_plant, tmp_path):
+    """Under valgrind, a process that ran a pythonfmu FMU reads freed memory at exit in
+    pythonfmu's ``finalizePythonInterpreter`` (the second release) unless the fix is armed."""
+    probe = tmp_path / "probe.py"
+    probe.write_text(_EXIT_PROBE)
+
+    def invalid_accesses(mode: str) -> str:
+        proc = subprocess.run(["valgrind", "-q", sys.executable, str(probe), str(pythonfmu_plant),
+                               mode], capture_output=True, text=True, timeout=600)
+        assert proc.returncode == 0, proc.stderr[-2000:]
+        blocks = re.split(r"^==\d+==\s*$", proc.stderr, flags=re.M)   # one per error
+        return "".join(b for b in blocks if "finalizePythonInterpreter" in b)
+
+    assert "Invalid" in invalid_accesses("unarmed"), "the probe must see the bug without the fix"
+    assert invalid_accesses("armed") == ""

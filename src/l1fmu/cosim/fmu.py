@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import ctypes
 import itertools
+import os
 import re
 import sys
 from pathlib import Path
@@ -52,6 +53,44 @@ def _install_logger_proxy(callbacks: fmi2CallbackFunctions) -> None:
     addLoggerProxy(ctypes.byref(callbacks))
 _ELEMENT = re.compile(r"^(.*)\[(\d+)(?:,(\d+))?\]$")
 _MAX_LOG_LINES = 200
+_PINNED: list[ctypes.CDLL] = []
+"""pythonfmu libraries whose exit fix is armed: kept loaded until the process exits."""
+
+
+def arm_pythonfmu_exit_fix(library: ctypes.CDLL) -> bool:
+    """Arm the exit fix for pythonfmu's double release in a loaded FMU library built by
+    pythonfmu (any pythonfmu FMU, ours or not); do nothing for other libraries.
+
+    pythonfmu 0.7.0's library releases its interpreter state twice at process exit: its static
+    destructor (an exit handler registered when the library was loaded) frees the state, then
+    its ELF finalizer ``finalizePythonInterpreter`` releases it again, a write into freed memory
+    that corrupts the heap ("corrupted double-linked list", rc 134, in some runs). This
+    registers ``finalizePythonInterpreter`` as an exit handler of its own, which runs before the
+    static destructor (exit handlers run in reverse order), so the state is released once and
+    both later releases find it empty. The library is pinned (``RTLD_NODELETE``) so that the
+    handler stays valid until exit. l1fmu's own FMUs do the same in their native layer.
+
+    Parameters
+    ----------
+    library : ctypes.CDLL
+        The FMU's shared library, loaded (``FMU2Slave.dll``).
+
+    Returns
+    -------
+    bool
+        Whether the library is pythonfmu's (it exports ``finalizePythonInterpreter``).
+    """
+    try:
+        finalize = ctypes.cast(library.finalizePythonInterpreter, ctypes.c_void_p)
+    except AttributeError:
+        return False
+    pinned = ctypes.CDLL(library._name, mode=os.RTLD_NOLOAD | os.RTLD_NODELETE | os.RTLD_NOW)
+    _PINNED.append(pinned)
+    libc = ctypes.CDLL(None)
+    libc.__cxa_atexit.argtypes = (ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p)
+    if libc.__cxa_atexit(finalize, None, None) != 0:
+        raise L1fmuError("cannot register the exit handler of a pythonfmu FMU")
+    return True
 EXTRACT_PREFIX = f"{tempdirs.PREFIX}fmu-"
 """Prefix of the temporary folders FMUs are extracted to (``l1fmu.tempdirs.make``)."""
 
@@ -135,6 +174,7 @@ class FmuSlave(Slave):
         self._fmu = FMU2Slave(guid=self.md.guid, unzipDirectory=self._unzipped,
                               modelIdentifier=self.md.coSimulation.modelIdentifier,
                               instanceName=name)
+        arm_pythonfmu_exit_fix(self._fmu.dll)
         self._callbacks = self._make_callbacks()
         f = self._fmu._functions
         self._component = f["fmi2Instantiate"](
