@@ -79,7 +79,8 @@ def _assert_all_closed(slaves: list[FmuSlave], folders: list[str]) -> None:
 
 # ---- the FMU itself ---------------------------------------------------------------------------
 def test_c_plant_is_conformant_and_contains_no_python(c_plant):
-    assert check_fmu(c_plant) == []
+    found = check_fmu(c_plant)
+    assert (found.problems, found.warnings, found.notes) == ([], [], [])
     with zipfile.ZipFile(c_plant) as zf:
         names = zf.namelist()
         library = zf.read("binaries/linux64/rotary_stage.so")
@@ -270,6 +271,20 @@ def test_forty_runs_with_a_third_party_pythonfmu_plant_never_abort_at_exit(pytho
     for i in (0, 39):
         data = np.loadtxt(tmp_path / f"out{i}" / "results.csv", delimiter=",", skiprows=1)
         np.testing.assert_allclose(data[:, 1:], expected, rtol=1e-15, atol=0)
+
+
+def test_check_gives_a_pythonfmu_fmu_the_verdict_of_the_standard(pythonfmu_plant):
+    """pythonfmu 0.7.0 lists no initial unknowns, although its outputs are initial="calculated"
+    by default (FMI 2.0: they must be listed); descriptions, a DefaultExperiment and
+    externalDependencies are only recommended."""
+    found = check_fmu(pythonfmu_plant)
+    assert found.problems == ["angle is missing from the ModelStructure initial unknowns",
+                              "rate is missing from the ModelStructure initial unknowns"]
+    assert found.warnings == [
+        "no DefaultExperiment", "5 variable(s) without a description: torque, angle, rate, J, b",
+        "needsExecutionTool is true but documentation/externalDependencies.txt (or .html) is "
+        "missing: nothing says what the FMU needs to run"]
+    assert found.notes == ["binaries for win64 are not loaded on this machine"]
 
 
 _EXIT_PROBE = """

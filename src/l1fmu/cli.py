@@ -121,11 +121,13 @@ def _cmd_check(args: argparse.Namespace) -> int:
 
     failed = 0
     for path in args.fmus:
-        problems = check_fmu(path)
-        print(f"{path}: {'ok' if not problems else f'{len(problems)} problem(s)'}")
-        for problem in problems:
-            print(f"  {problem}")
-        failed += bool(problems)
+        found = check_fmu(path)
+        print(f"{path}: {found.summary()}")
+        for kind, messages in (("problem", found.problems), ("warning", found.warnings),
+                               ("note", found.notes)):
+            for message in messages:
+                print(f"  {kind}: {message}")
+        failed += bool(found.problems)
     return 1 if failed else 0
 
 
@@ -198,7 +200,8 @@ def build_parser() -> argparse.ArgumentParser:
     exp.add_argument("--out", default="fmus", help="destination folder (default: fmus)")
     exp.set_defaults(func=_cmd_export)
 
-    chk = sub.add_parser("check", help="run conformance checks on FMU files (any FMI 2.0 FMU)")
+    chk = sub.add_parser("check", help="check FMU files (FMI 2.0 or 3.0) against their "
+                         "standard: problems, warnings, notes")
     chk.add_argument("fmus", nargs="+", help="FMU files")
     chk.set_defaults(func=_cmd_check)
 

@@ -1,0 +1,78 @@
+"""Small third-party FMUs for ``l1fmu check`` and for FMU failures in scenarios, each built
+from C with the system compiler:
+
+* FMI 2.0: the rotary stage of tests/fixtures/c_plant (``c_plant.build_c_plant``), repackaged
+  with an edited ``modelDescription.xml`` or a replaced binary;
+* FMI 3.0: the gain FMU of tests/fixtures/gain3 (``y = k u``, with an FMI 3 ``<Alias>``).
+"""
+
+from __future__ import annotations
+
+import re
+import subprocess
+import tempfile
+import zipfile
+from pathlib import Path
+from typing import Callable
+
+import fmpy
+
+from c_plant import _ZIP_TIME, _compiler, build_c_plant
+
+GAIN3_DIR = Path(__file__).resolve().parent / "fixtures" / "gain3"
+HEADERS = Path(fmpy.__file__).parent / "c-code"
+
+
+def write_fmu(path: Path, files: dict[str, bytes]) -> Path:
+    """A zip archive of ``files`` (archive name -> content) with fixed timestamps."""
+    with zipfile.ZipFile(path, "w", zipfile.ZIP_DEFLATED) as zf:
+        for arcname, data in files.items():
+            info = zipfile.ZipInfo(arcname, _ZIP_TIME)
+            info.compress_type = zipfile.ZIP_DEFLATED
+            info.external_attr = 0o644 << 16
+            zf.writestr(info, data)
+    return path
+
+
+def compile_library(sources: list[Path]) -> bytes:
+    """A shared library compiled with warnings as errors against fmpy's FMI headers."""
+    with tempfile.TemporaryDirectory() as tmp:
+        lib = Path(tmp) / "lib.so"
+        subprocess.run([_compiler(), "-shared", "-fPIC", "-O2", "-std=c99", "-Wall", "-Wextra",
+                        "-Werror", f"-I{HEADERS}", "-o", str(lib), *map(str, sources), "-lm"],
+                       check=True, capture_output=True, text=True)
+        return lib.read_bytes()
+
+
+def stage_files(folder: Path) -> dict[str, bytes]:
+    """The archive members of the rotary-stage FMU (FMI 2.0), built into ``folder``."""
+    with zipfile.ZipFile(build_c_plant(folder)) as zf:
+        return {n: zf.read(n) for n in zf.namelist()}
+
+
+def gain3_files() -> dict[str, bytes]:
+    """The archive members of the gain FMU (FMI 3.0)."""
+    library = compile_library([GAIN3_DIR / "gain.c", GAIN3_DIR / "stubs.c"])
+    return {"modelDescription.xml": (GAIN3_DIR / "modelDescription.xml").read_bytes(),
+            "binaries/x86_64-linux/gain.so": library}
+
+
+def variant(files: dict[str, bytes], path: Path, edit: Callable[[str], str] | None = None,
+            members: dict[str, bytes | None] | None = None) -> Path:
+    """``files`` written to ``path`` with ``edit`` applied to modelDescription.xml and each of
+    ``members`` (archive name -> content) replaced, or removed when None."""
+    out = dict(files)
+    if edit is not None:
+        out["modelDescription.xml"] = edit(out["modelDescription.xml"].decode()).encode()
+    for name, data in (members or {}).items():
+        if data is None:
+            out.pop(name)
+        else:
+            out[name] = data
+    return write_fmu(path, out)
+
+
+def without_descriptions(text: str) -> str:
+    """A model description whose variables have no description (the FMU keeps its own)."""
+    head, sep, tail = text.partition("<ModelVariables>")
+    return head + sep + re.sub(r'\s+description="[^"]*"', "", tail)
