@@ -25,6 +25,8 @@ import pytest
 import l1fmu.cosim.fmu as fmu_module
 from c_plant import (DELTA_EV, DELTA_EX, FAIL_AT, FAILURES, STEP, H, build_c_plant,
                      stage_scenario)
+from check_fmus import GAIN3_DIR, compile_library, stage_files, variant
+from l1fmu.cli import main
 from l1fmu.cosim.fmu import FmuSlave
 from l1fmu.cosim.master import SimulationFailed
 from l1fmu.cosim.scenario import load_scenario, parse_scenario, to_toml
@@ -232,6 +234,47 @@ def test_wiring_mistakes_with_an_fmu_are_all_reported_with_their_place(c_plant, 
     for problem, (place, _), text in zip(problems, expected, data["connections"][4:]):
         assert problem.place.startswith(place + " (line ")
         assert text in lines[int(problem.place.split("line ")[1].rstrip(")")) - 1]
+
+
+# ---- plant binaries -----------------------------------------------------------------------------
+LIBRARY = "binaries/linux64/rotary_stage.so"
+
+
+def test_a_plant_without_a_linux_binary_is_an_input_error_naming_the_component(tmp_path, capsys):
+    files = stage_files(tmp_path)
+    plant = variant(files, tmp_path / "win.fmu",
+                    members={LIBRARY: None, "binaries/win64/rotary_stage.dll": b"MZ"})
+    path = tmp_path / "win.toml"
+    path.write_text(to_toml(stage_scenario(plant, stop=0.01)))
+    assert main(["run", str(path), "--engine", "direct", "--out", str(tmp_path / "out"),
+                 "--quiet"]) == 2
+    err = capsys.readouterr().err
+    line = next(i for i, text in enumerate(path.read_text().splitlines(), 1)
+                if text.startswith("fmu = "))
+    assert err == (f"error: {path}: 1 problem(s)\n  components.plant.fmu (line {line}): {plant} "
+                   f"has no binary for this platform ({LIBRARY}; it has binaries for win64)\n")
+
+
+@pytest.mark.parametrize("binary, reason", [
+    (b"\x7fELF, truncated", "file too short"),
+    ("the FMI 3.0 gain's library", "undefined symbol: fmi2"),
+])
+def test_a_plant_with_a_broken_binary_stops_the_run_before_it_starts(tmp_path, capsys, binary,
+                                                                     reason):
+    if isinstance(binary, str):
+        binary = compile_library([GAIN3_DIR / "gain.c", GAIN3_DIR / "stubs.c"])
+    plant = variant(stage_files(tmp_path), tmp_path / "broken.fmu", members={LIBRARY: binary})
+    path = tmp_path / "broken.toml"
+    path.write_text(to_toml(stage_scenario(plant, stop=0.01)))
+    cwd = os.getcwd()
+    out = tmp_path / "out"
+    assert main(["run", str(path), "--engine", "direct", "--out", str(out), "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith(f"error: component 'plant': {LIBRARY} of {plant} cannot be loaded: "
+                          f"{reason}") and err.count("\n") == 1, err
+    assert os.getcwd() == cwd, "fmpy's failed load leaves the working directory unchanged"
+    assert not (out / "results.csv").exists()
+    assert json.loads((out / "run.json").read_text())["status"] == "failed"
 
 
 # ---- someone else's pythonfmu FMU: no crash at exit -------------------------------------------

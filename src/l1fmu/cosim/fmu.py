@@ -14,6 +14,7 @@ import itertools
 import os
 import re
 import sys
+import zipfile
 from pathlib import Path
 
 import numpy as np
@@ -115,7 +116,20 @@ def _read_description(path: Path):
     if md.fmiVersion != "2.0" or md.coSimulation is None:
         raise L1fmuError(f"{path} is not an FMI 2.0 co-simulation FMU "
                          f"(fmiVersion {md.fmiVersion})")
+    member = binary_member(md)
+    with zipfile.ZipFile(path) as zf:
+        names = zf.namelist()
+    if member not in names:
+        others = sorted({n.split("/")[1] for n in names
+                         if n.startswith("binaries/") and n.count("/") >= 2})
+        has = f"it has binaries for {', '.join(others)}" if others else "it has no binaries"
+        raise L1fmuError(f"{path} has no binary for this platform ({member}; {has})")
     return md
+
+
+def binary_member(md) -> str:
+    """The archive member of an FMI 2.0 co-simulation FMU's binary for this platform."""
+    return f"binaries/linux64/{md.coSimulation.modelIdentifier}.so"
 
 
 def _ports(md) -> tuple[dict[str, Port], dict[str, list[str]]]:
@@ -171,9 +185,19 @@ class FmuSlave(Slave):
 
     def _instantiate(self) -> None:
         name = self.name
-        self._fmu = FMU2Slave(guid=self.md.guid, unzipDirectory=self._unzipped,
-                              modelIdentifier=self.md.coSimulation.modelIdentifier,
-                              instanceName=name)
+        library = Path(self._unzipped, binary_member(self.md))
+        cwd = os.getcwd()   # fmpy changes into the binary's folder and stays there if loading fails
+        try:
+            self._fmu = FMU2Slave(guid=self.md.guid, unzipDirectory=self._unzipped,
+                                  modelIdentifier=self.md.coSimulation.modelIdentifier,
+                                  instanceName=name)
+        except Exception as exc:  # not loadable, or a function missing (fmpy binds them all)
+            cause = exc.__context__ if isinstance(exc.__context__, OSError) else exc
+            reason = str(cause).replace(f"{library}: ", "").replace(str(library), library.name)
+            raise L1fmuError(f"component '{name}': {binary_member(self.md)} of {self.path} "
+                             f"cannot be loaded: {reason} (`l1fmu check` tells more)") from None
+        finally:
+            os.chdir(cwd)
         arm_pythonfmu_exit_fix(self._fmu.dll)
         self._callbacks = self._make_callbacks()
         f = self._fmu._functions
