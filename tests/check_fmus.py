@@ -76,3 +76,34 @@ def without_descriptions(text: str) -> str:
     """A model description whose variables have no description (the FMU keeps its own)."""
     head, sep, tail = text.partition("<ModelVariables>")
     return head + sep + re.sub(r'\s+description="[^"]*"', "", tail)
+
+
+TYPED_VARIABLES = """
+    <ScalarVariable name="verbose" valueReference="0" causality="parameter" variability="fixed"
+                    initial="exact" description="Boolean parameter (declared only)">
+      <Boolean start="false"/>
+    </ScalarVariable>
+    <ScalarVariable name="label" valueReference="0" causality="parameter" variability="fixed"
+                    initial="exact" description="String parameter (declared only)">
+      <String start="stage"/>
+    </ScalarVariable>
+    <ScalarVariable name="mode" valueReference="1" causality="parameter" variability="fixed"
+                    initial="exact" description="Enumeration parameter (declared only)">
+      <Enumeration declaredType="Mode" start="1"/>
+    </ScalarVariable>
+  </ModelVariables>"""
+MODE_TYPE = """<TypeDefinitions>
+    <SimpleType name="Mode"><Enumeration><Item name="hold" value="1"/><Item name="track" value="2"/>
+    </Enumeration></SimpleType>
+  </TypeDefinitions>
+
+  <LogCategories>"""
+
+
+def with_typed_variables(text: str) -> str:
+    """The rotary stage's model description with a Boolean, a String and an Enumeration
+    parameter declared (the binary has no such variables: for scenario validation only) and a
+    maximum of 10 N.m on the torque input."""
+    text = text.replace("  </ModelVariables>", TYPED_VARIABLES, 1)
+    text = text.replace("  <LogCategories>", MODE_TYPE, 1)
+    return text.replace('<Real unit="N.m" start="0.0"/>', '<Real unit="N.m" start="0.0" max="10"/>')

@@ -25,7 +25,7 @@ import pytest
 import l1fmu.cosim.fmu as fmu_module
 from c_plant import (DELTA_EV, DELTA_EX, FAIL_AT, FAILURES, STEP, H, build_c_plant,
                      stage_scenario)
-from check_fmus import GAIN3_DIR, compile_library, stage_files, variant
+from check_fmus import GAIN3_DIR, compile_library, stage_files, variant, with_typed_variables
 from l1fmu.cli import main
 from l1fmu.cosim.fmu import FmuSlave
 from l1fmu.cosim.master import SimulationFailed
@@ -234,6 +234,86 @@ def test_wiring_mistakes_with_an_fmu_are_all_reported_with_their_place(c_plant, 
     for problem, (place, _), text in zip(problems, expected, data["connections"][4:]):
         assert problem.place.startswith(place + " (line ")
         assert text in lines[int(problem.place.split("line ")[1].rstrip(")")) - 1]
+
+
+# ---- typed values of FMU variables -------------------------------------------------------------
+@pytest.fixture(scope="module")
+def typed_plant(tmp_path_factory) -> Path:
+    """The rotary stage declaring a Boolean, a String and an Enumeration parameter too."""
+    folder = tmp_path_factory.mktemp("typed")
+    return variant(stage_files(folder), folder / "typed.fmu", with_typed_variables)
+
+
+TYPE_MISTAKES = {  # parameter: (value, message)
+    "fail_mode": ("abc", "fail_mode is an Integer: it needs an integer, got 'abc'"),
+    "J": ("heavy", "J is a Real: it needs a finite number, got 'heavy'"),
+    "b": (-0.5, "b = -0.5 is below its minimum 0"),
+    "verbose": (3, "verbose is a Boolean: it needs true or false, got 3"),
+    "label": (5, "label is a String: it needs a string, got 5"),
+    "mode": ("fast", "mode is an Enumeration (Mode): 'fast' is none of its items (1 hold, 2 track)"),
+}
+
+
+def test_every_type_mistake_in_fmu_parameters_is_reported_with_its_place(typed_plant, tmp_path):
+    """Before: 'abc' for an Integer ended in a traceback, a string for a Real went through."""
+    data = stage_scenario(typed_plant, stop=1.0,
+                          plant_parameters={k: v for k, (v, _) in TYPE_MISTAKES.items()})
+    data["events"] = [{"time": 0.5, "variable": "plant.torque", "action": "override",
+                       "value": 50.0}]
+    path = tmp_path / "typed.toml"
+    path.write_text(to_toml(data))
+    with pytest.raises(ScenarioError) as info:
+        load_scenario(path)
+    lines = path.read_text().splitlines()
+    got = {}
+    for problem in info.value.problems:
+        place, line = problem.place.split(" (line ")
+        got[place] = problem.message
+        key = place.rsplit(".", 1)[1]
+        assert lines[int(line.rstrip(")")) - 1].startswith(f"{key} = ")
+    assert got == {**{f"components.plant.parameters.{k}": m for k, (_, m) in TYPE_MISTAKES.items()},
+                   "events[1].value": "torque = 50.0 is above its maximum 10"}
+
+
+@pytest.mark.parametrize("value, message", [
+    (2.7, "fail_mode is an Integer: it needs an integer, got 2.7"),
+    (7, "fail_mode = 7 is above its maximum 4"),
+    (True, "fail_mode is an Integer: it needs an integer, got True"),
+    (2**31, "fail_mode is an Integer: 2147483648 is outside the 32-bit range"),
+    ([1, 2], "fail_mode is an Integer: it needs an integer, got [1, 2]"),
+])
+def test_no_integer_is_truncated_or_taken_from_another_type(typed_plant, value, message):
+    data = stage_scenario(typed_plant, stop=1.0, plant_parameters={"fail_mode": value})
+    with pytest.raises(ScenarioError) as info:
+        parse_scenario(data)
+    assert [(p.place, p.message) for p in info.value.problems] == [
+        ("components.plant.parameters.fail_mode", message)]
+
+
+def test_enumeration_items_are_accepted_by_name_and_by_value(typed_plant):
+    for value in ("track", 2, 1.0):
+        parse_scenario(stage_scenario(typed_plant, stop=1.0, plant_parameters={"mode": value}))
+    with pytest.raises(ScenarioError, match=r"mode is an Enumeration \(Mode\): 3 is none"):
+        parse_scenario(stage_scenario(typed_plant, stop=1.0, plant_parameters={"mode": 3}))
+
+
+def test_an_integral_float_for_an_integer_reaches_the_fmu_exactly(c_plant):
+    """fail_mode = 2.0 is 2 (fmi2Error at the failure), not refused and not truncated."""
+    scenario = parse_scenario(stage_scenario(c_plant, stop=1.0, plant_parameters={
+        "fail_at": FAIL_AT, "fail_mode": 2.0}))
+    with pytest.raises(SimulationFailed) as info:
+        simulate(scenario, engine="direct")
+    assert info.value.error.status == "fmi2Error"
+
+
+def test_the_cli_reports_a_type_mistake_without_a_traceback(c_plant, tmp_path, capsys):
+    path = tmp_path / "abc.toml"
+    path.write_text(to_toml(stage_scenario(c_plant, stop=0.01, plant_parameters={
+        "fail_mode": "abc"})))
+    assert main(["run", str(path), "--engine", "direct", "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err
+    assert err.startswith(f"error: {path}: 1 problem(s)\n  components.plant.parameters.fail_mode "
+                          "(line ") and "it needs an integer, got 'abc'" in err, err
 
 
 # ---- plant binaries -----------------------------------------------------------------------------

@@ -11,10 +11,12 @@ from __future__ import annotations
 
 import ctypes
 import itertools
+import math
 import os
 import re
 import sys
 import zipfile
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -132,13 +134,98 @@ def binary_member(md) -> str:
     return f"binaries/linux64/{md.coSimulation.modelIdentifier}.so"
 
 
+@dataclass(frozen=True)
+class FmuPort(Port):
+    """A port of an FMU variable, with what its model description declares about its values.
+
+    Attributes
+    ----------
+    min, max : float or None
+        Declared bounds (of the variable, else of its declared type).
+    items : tuple of (str, int)
+        Enumeration items: name and value.
+    type_name : str
+        Name of the declared type, if any.
+    """
+
+    min: float | None = None
+    max: float | None = None
+    items: tuple[tuple[str, int], ...] = ()
+    type_name: str = ""
+
+
+INT32 = (-2**31, 2**31 - 1)
+
+
+def value_problem(port: Port, value: object) -> str | None:
+    """Why ``value`` cannot be set to an FMU variable of ``port``'s declared type and bounds, or
+    None. No value is truncated or converted to another type: an Integer takes an integer (or a
+    float with an integral value), a Boolean ``true``/``false``, a String a string, a Real a
+    finite number, an Enumeration one of its items, by name or value."""
+    kind = port.type
+    if kind == "Real":
+        ok = isinstance(value, (int, float)) and not isinstance(value, bool) and \
+            math.isfinite(value)
+        if not ok:
+            return f"{port.name} is a Real: it needs a finite number, got {value!r}"
+    elif kind in ("Integer", "Enumeration"):
+        if kind == "Enumeration" and isinstance(value, str):
+            names = [name for name, _ in port.items]
+            if value in names:
+                return None
+            return (f"{port.name} is an Enumeration ({port.type_name}): {value!r} is none of "
+                    f"its items ({_items(port)})")
+        whole = isinstance(value, int) or (isinstance(value, float) and value.is_integer())
+        if isinstance(value, bool) or not whole:
+            what = "an integer" if kind == "Integer" else "the name or value of an item"
+            return f"{port.name} is an {kind}: it needs {what}, got {value!r}"
+        if kind == "Enumeration" and int(value) not in [v for _, v in port.items]:
+            return (f"{port.name} is an Enumeration ({port.type_name}): {int(value)} is none of "
+                    f"its items ({_items(port)})")
+        if not INT32[0] <= value <= INT32[1]:
+            return f"{port.name} is an {kind}: {int(value)} is outside the 32-bit range"
+    elif kind == "Boolean":
+        if not isinstance(value, bool):
+            return f"{port.name} is a Boolean: it needs true or false, got {value!r}"
+        return None
+    elif kind == "String":
+        if not isinstance(value, str):
+            return f"{port.name} is a String: it needs a string, got {value!r}"
+        return None
+    else:
+        return f"{port.name} is of type {kind}, which l1fmu cannot set"
+    low, high = getattr(port, "min", None), getattr(port, "max", None)
+    number = value if kind == "Real" else dict(port.items).get(value, value)
+    if low is not None and number < low:
+        return f"{port.name} = {value!r} is below its minimum {low:g}"
+    if high is not None and number > high:
+        return f"{port.name} = {value!r} is above its maximum {high:g}"
+    return None
+
+
+def _items(port: Port) -> str:
+    return ", ".join(f"{value} {name}" for name, value in port.items)
+
+
+def _bound(text: str | None, kind: str) -> float | None:
+    if text is None:
+        return None
+    return float(text) if kind == "Real" else int(text)
+
+
 def _ports(md) -> tuple[dict[str, Port], dict[str, list[str]]]:
     ports: dict[str, Port] = {}
     members: dict[str, list[tuple[tuple[int, int], str]]] = {}
     for v in md.modelVariables:
-        unit = v.unit or (v.declaredType.unit if v.declaredType is not None else None) or ""
-        ports[v.name] = Port(v.name, v.valueReference, v.type, v.causality,
-                             v.variability or "continuous", unit, v.start)
+        declared = v.declaredType
+        unit = v.unit or (declared.unit if declared is not None else None) or ""
+        low = v.min if v.min is not None else getattr(declared, "min", None)
+        high = v.max if v.max is not None else getattr(declared, "max", None)
+        items = tuple((i.name, int(i.value)) for i in declared.items) if declared else ()
+        ports[v.name] = FmuPort(v.name, v.valueReference, v.type, v.causality,
+                                v.variability or "continuous", unit, v.start,
+                                min=_bound(low, v.type), max=_bound(high, v.type), items=items,
+                                type_name=declared.name if declared is not None else "")
         match = _ELEMENT.match(v.name)
         if match:
             key = (int(match.group(2)), int(match.group(3) or 0))
@@ -240,17 +327,21 @@ class FmuSlave(Slave):
 
     # ---- calls ----------------------------------------------------------------------------
     def set_start(self, values: dict[str, object]) -> None:
+        """Set parameters and start values by name: a value, or one per element of a group,
+        each already checked by ``value_problem`` (scenario validation)."""
         f = self._fmu._functions
         for name, value in values.items():
             ports = self.resolve(name)
-            arr = np.broadcast_to(np.asarray(value, dtype=object).ravel(), (len(ports),)) \
-                if ports[0].type != "String" else [value] * len(ports)
-            for port, v in zip(ports, arr):
+            given = list(np.ravel(np.asarray(value, dtype=object))) \
+                if isinstance(value, (list, tuple, np.ndarray)) else [value]
+            for port, v in zip(ports, given * len(ports) if len(given) == 1 else given):
                 vr = (ctypes.c_uint * 1)(port.value_reference)
                 if port.type == "Real":
                     status = f["fmi2SetReal"](self._component, vr, 1, (ctypes.c_double * 1)(float(v)))
                 elif port.type in ("Integer", "Enumeration"):
-                    status = f["fmi2SetInteger"](self._component, vr, 1, (ctypes.c_int * 1)(int(v)))
+                    number = dict(getattr(port, "items", ())).get(v, v)   # an item's name
+                    status = f["fmi2SetInteger"](self._component, vr, 1,
+                                                 (ctypes.c_int * 1)(int(number)))
                 elif port.type == "Boolean":
                     status = f["fmi2SetBoolean"](self._component, vr, 1, (ctypes.c_int * 1)(int(bool(v))))
                 else:

@@ -351,7 +351,31 @@ class _Validator:
             if any(p.causality not in ("parameter", "input") for p in found):
                 self.problem(path + ("parameters", pname),
                              f"'{pname}' is an {found[0].causality}, not a parameter or input")
+                continue
+            self._fmu_values(found, params[pname], path + ("parameters", pname))
         return None, fmu, ports, groups
+
+    def _fmu_values(self, ports: list[Port], value: Any, path: KeyPath) -> None:
+        """One problem per value that an FMU's declared type or bounds refuse:
+        a list gives one value per element (each placed at its own element), a single value
+        is set to every element."""
+        from .fmu import value_problem
+
+        if isinstance(value, list) and len(ports) > 1:
+            if len(value) != len(ports):
+                self.problem(path, f"needs one value or {len(ports)} (one per element), got "
+                             f"{len(value)}")
+                return
+            for i, (port, v) in enumerate(zip(ports, value)):
+                message = value_problem(port, v)
+                if message:
+                    self.problem(path + (i,), message)
+            return
+        for port in ports:
+            message = value_problem(port, value)
+            if message:
+                self.problem(path, message)
+                return
 
     def _algorithm(self, alg: Any):
         if not isinstance(alg, dict):
@@ -510,11 +534,23 @@ class _Validator:
                                  f"needs 1 or {len(ports)} number(s), got {value!r}")
                 elif arr is None:
                     self.problem(path + ("value",), f"needs numbers, got {value!r}")
+                elif ports and action == "override":
+                    self._event_bounds(ports, arr, path + ("value",))
             if found is not None and len(self.problems) == n_problems:
                 out.append({"time": float(t), "component": found[0], "variable": target.strip(),
                             "ports": ports, "action": action,
                             "values": np.broadcast_to(arr, (len(ports),)).copy()})
         return out
+
+    def _event_bounds(self, ports: list[Port], values: np.ndarray, path: KeyPath) -> None:
+        """A problem for the first override value outside the bounds an FMU declares."""
+        from .fmu import FmuPort, value_problem
+
+        for port, v in zip(ports, np.broadcast_to(values, (len(ports),))):
+            message = value_problem(port, float(v)) if isinstance(port, FmuPort) else None
+            if message:
+                self.problem(path, message)
+                return
 
     def _record(self, rec: Any, comps) -> tuple[list[str], int]:
         if not isinstance(rec, dict):
