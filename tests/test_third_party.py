@@ -358,16 +358,31 @@ def test_a_plant_with_a_broken_binary_stops_the_run_before_it_starts(tmp_path, c
 
 
 # ---- someone else's pythonfmu FMU: no crash at exit -------------------------------------------
-def _lag_stage_scenario(plant: Path, folder: Path) -> Path:
+def _lag_stage_data(plant: Path) -> dict:
     """ref (in-process with --engine direct) drives the pythonfmu plant with 1 N.m for 0.05 s."""
-    path = folder / "lag.toml"
-    path.write_text(to_toml({
+    return {
         "title": "third-party pythonfmu plant", "connections": ["ref.r[1] -> plant.torque"],
         "experiment": {"start": 0.0, "stop": 0.05, "step": 0.01},
         "components": {"ref": {"type": "reference_1", "parameters": {"offset": [1.0]}},
                        "plant": {"fmu": str(plant), "parameters": {"J": 2.0, "b": 0.8}}},
-        "record": {"variables": ["plant.angle", "plant.rate"]}}))
+        "record": {"variables": ["plant.angle", "plant.rate", "plant.steps", "plant.moving"]}}
+
+
+def _lag_stage_scenario(plant: Path, folder: Path) -> Path:
+    path = folder / "lag.toml"
+    path.write_text(to_toml(_lag_stage_data(plant)))
     return path
+
+
+def _lag_stage_expected() -> np.ndarray:
+    """angle, rate, steps and moving of the pythonfmu plant at 0, 0.01, ..., 0.05 s under
+    1 N.m: explicit Euler of J w' = 1 - b w, angle' = w from rest (J = 2, b = 0.8)."""
+    angle = rate = 0.0
+    rows = [(0.0, 0.0, 0, False)]
+    for k in range(1, 6):
+        angle, rate = angle + 0.01 * rate, rate + 0.01 * (1.0 - 0.8 * rate) / 2.0
+        rows.append((angle, rate, k, rate > 0.01))
+    return np.array(rows, dtype=float)
 
 
 def test_forty_runs_with_a_third_party_pythonfmu_plant_never_abort_at_exit(pythonfmu_plant,
@@ -385,15 +400,37 @@ def test_forty_runs_with_a_third_party_pythonfmu_plant_never_abort_at_exit(pytho
         procs = list(pool.map(run, range(40)))
     assert [p.returncode for p in procs] == [0] * 40, [p.stderr for p in procs if p.returncode]
     assert not [p.stderr for p in procs if "corrupted" in p.stderr or "free()" in p.stderr]
-    # what ran is the plant: explicit Euler of J w' = 1 - b w, angle' = w from rest
-    angle = rate = 0.0
-    expected = [(0.0, 0.0)]
-    for _ in range(5):
-        angle, rate = angle + 0.01 * rate, rate + 0.01 * (1.0 - 0.8 * rate) / 2.0
-        expected.append((angle, rate))
-    for i in (0, 39):
+    for i in (0, 39):   # what ran is the plant, its Integer and Boolean outputs recorded
+        with open(tmp_path / f"out{i}" / "results.csv") as fh:
+            assert fh.readline().strip() == "time,plant.angle,plant.rate,plant.steps,plant.moving"
         data = np.loadtxt(tmp_path / f"out{i}" / "results.csv", delimiter=",", skiprows=1)
-        np.testing.assert_allclose(data[:, 1:], expected, rtol=1e-15, atol=0)
+        np.testing.assert_allclose(data[:, 1:], _lag_stage_expected(), rtol=1e-15, atol=0)
+
+
+@pytest.mark.parametrize("engine", ["direct", "fmi"])
+def test_non_real_outputs_are_recorded_by_default_and_on_request(pythonfmu_plant, fmu_dir, engine):
+    """Before, [record] dropped Integer and Boolean variables without a word. (With every
+    component an FMU, the master steps in Python to read them.)"""
+    data = _lag_stage_data(pythonfmu_plant)
+    del data["record"]
+    result = simulate(parse_scenario(data), engine=engine, fmu_dir=fmu_dir)
+    assert result.columns == ["ref.r[1]", "plant.angle", "plant.rate", "plant.steps",
+                              "plant.moving"]
+    np.testing.assert_allclose(result.data[:, 1:], _lag_stage_expected(), rtol=1e-15, atol=0)
+    data["record"] = {"variables": ["plant.moving", "plant.rate"]}
+    result = simulate(parse_scenario(data), engine=engine, fmu_dir=fmu_dir)
+    assert result.columns == ["plant.rate", "plant.moving"]
+    np.testing.assert_array_equal(result["plant.moving"], _lag_stage_expected()[:, 3])
+
+
+def test_a_string_variable_cannot_be_recorded(typed_plant):
+    data = stage_scenario(typed_plant, stop=1.0)
+    data["record"] = {"variables": ["plant.angle", "plant.label", "plant.mode"]}
+    with pytest.raises(ScenarioError) as info:
+        parse_scenario(data)
+    assert [(p.place, p.message) for p in info.value.problems] == [
+        ("record.variables[2]", "plant.label is a String: only numbers (Real, Integer, Boolean, "
+                                "Enumeration) can be recorded")]
 
 
 def test_check_gives_a_pythonfmu_fmu_the_verdict_of_the_standard(pythonfmu_plant):
@@ -401,10 +438,11 @@ def test_check_gives_a_pythonfmu_fmu_the_verdict_of_the_standard(pythonfmu_plant
     by default (FMI 2.0: they must be listed); descriptions, a DefaultExperiment and
     externalDependencies are only recommended."""
     found = check_fmu(pythonfmu_plant)
-    assert found.problems == ["angle is missing from the ModelStructure initial unknowns",
-                              "rate is missing from the ModelStructure initial unknowns"]
+    assert found.problems == [f"{name} is missing from the ModelStructure initial unknowns"
+                              for name in ("angle", "moving", "rate", "steps")]
     assert found.warnings == [
-        "no DefaultExperiment", "5 variable(s) without a description: torque, angle, rate, J, b",
+        "no DefaultExperiment",
+        "7 variable(s) without a description: torque, angle, rate, steps, moving, J, b",
         "needsExecutionTool is true but documentation/externalDependencies.txt (or .html) is "
         "missing: nothing says what the FMU needs to run"]
     assert found.notes == ["binaries for win64 are not loaded on this machine"]

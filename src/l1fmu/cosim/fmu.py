@@ -395,6 +395,16 @@ class FmuSlave(Slave):
                              f"{self._log_text()}")
         return buf
 
+    def get_typed(self, kind: str, vrs: np.ndarray) -> np.ndarray:
+        """Integer or Enumeration (``fmi2GetInteger``) or Boolean (``fmi2GetBoolean``) values,
+        as numbers (Boolean: 0 or 1)."""
+        call = "fmi2GetBoolean" if kind == "Boolean" else "fmi2GetInteger"
+        vr_c = (ctypes.c_uint * len(vrs))(*(int(v) for v in vrs))
+        values = (ctypes.c_int * len(vrs))()
+        self._check(self._fmu._functions[call](self._component, vr_c, len(vrs), values), call)
+        return np.array(values[:], dtype=float) if kind != "Boolean" else \
+            np.array([float(v != 0) for v in values])
+
     def do_step(self, t: float, h: float) -> None:
         self._time = t
         status = self._do_step_c(self._component, t, h, 1)

@@ -124,12 +124,17 @@ class Result:
 class Recording:
     """What to record: per slave, value references and the column names they fill, every
     ``decimation``-th communication point; ``full_rate`` names (a subset, e.g. the signals of
-    metrics) are also kept at every point."""
+    metrics) are also kept at every point.
+
+    ``typed`` lists non-Real variables as (slave index, FMI type, value references); their
+    columns come last in ``names``, are read at recorded points only (``Slave.get_typed``,
+    as numbers) and make the master step in Python."""
 
     vrs: dict[int, np.ndarray] = field(default_factory=dict)
     names: list[str] = field(default_factory=list)
     decimation: int = 1
     full_rate: list[str] = field(default_factory=list)
+    typed: list[tuple[int, str, np.ndarray]] = field(default_factory=list)
 
 
 class Interrupted(KeyboardInterrupt):
@@ -420,7 +425,7 @@ class Master:
 
         try:
             self._initialize()
-            self._record(row_values)
+            self._record(row_values, typed=True)
             data[0], full[0] = row_values, row_values[full_cols]
             row = done = 1
             ev = 0
@@ -463,7 +468,7 @@ class Master:
                             self._step_slave(i, t)
                         if (k + 1) % self.multiples[i] == 0:
                             self._refresh(i, record_step or self.multiples[i] > 1)
-                self._record(row_values)
+                self._record(row_values, typed=record_step)
                 full[k + 1] = row_values[full_cols]
                 done = k + 2
                 if record_step:
@@ -525,7 +530,8 @@ class Master:
     def _native_loop(self, full: np.ndarray, data: np.ndarray, full_cols: np.ndarray):
         """The compiled loop for this run, or None: where a slave has no C calls to give
         (in-process components) or the loop cannot be built (see ``steploop``)."""
-        if not self.compiled_loop or not all(hasattr(s, "native_calls") for s in self.slaves):
+        if not self.compiled_loop or self.recording.typed or \
+                not all(hasattr(s, "native_calls") for s in self.slaves):
             return None
         steps = steploop.library()
         return None if steps is None else steploop.NativeLoop(self, full, data, full_cols, steps)
@@ -574,11 +580,15 @@ class Master:
         self.slaves[i].do_step(t, self.multiples[i] * self.h)
         self.timing.do_step += _time.perf_counter() - t0
 
-    def _record(self, row: np.ndarray) -> None:
+    def _record(self, row: np.ndarray, typed: bool = False) -> None:
         col = 0
         for i, slots in self._record_plan:
             row[col:col + len(slots)] = self._out_buf[i][slots]
             col += len(slots)
+        if typed:
+            for i, kind, vrs in self.recording.typed:
+                row[col:col + len(vrs)] = self.slaves[i].get_typed(kind, vrs)
+                col += len(vrs)
 
     def _apply_event(self, e: Event) -> None:
         if e.is_input:

@@ -68,6 +68,8 @@ TOP_KEYS = {"title", "description", "connections", "experiment", "algorithm", "c
 COMPONENT_KEYS = {"type", "fmu", "parameters", "step_multiple"}
 EVENT_ACTIONS = ("override", "bias", "reset")
 ALGORITHMS = ("gauss-seidel", "jacobi")
+RECORDABLE = ("Real", "Integer", "Boolean", "Enumeration")
+"""Types of the variables ``[record]`` takes (results.csv holds numbers: Boolean as 0 or 1)."""
 
 
 @dataclass
@@ -567,15 +569,21 @@ class _Validator:
         if requested is None:
             for cname, spec in comps.items():
                 names += [f"{cname}.{p.name}" for p in spec.ports.values()
-                          if p.causality == "output" and p.type == "Real"]
+                          if p.causality == "output" and p.type in RECORDABLE]
             return names, decimation
         if not isinstance(requested, list):
             self.problem(("record", "variables"), "must be a list of variable names")
             return names, decimation
         for i, text in enumerate(requested):
             found = self._endpoint(str(text), comps, ("record", "variables", i))
-            if found is not None:
-                names += [f"{found[0]}.{p.name}" for p in found[2] if p.type == "Real"]
+            if found is None:
+                continue
+            if any(p.type not in RECORDABLE for p in found[2]):
+                self.problem(("record", "variables", i), f"{str(text).strip()} is a "
+                             f"{found[2][0].type}: only numbers ({', '.join(RECORDABLE)}) can "
+                             "be recorded")
+                continue
+            names += [f"{found[0]}.{p.name}" for p in found[2]]
         return list(dict.fromkeys(names)), decimation
 
     def _metrics(self, metrics: Any, comps, record: list[str]) -> list[MetricSpec]:
@@ -774,12 +782,22 @@ def build_master(scenario: Scenario, engine: str = "direct", fmu_dir: Path | Non
         recording = Recording(decimation=scenario.decimation,
                               full_rate=list(dict.fromkeys(metric_signals)))
         by_comp: dict[int, list[str]] = {}
+        typed: dict[tuple[int, str], list[str]] = {}   # non-Real: recorded after the Real ones
         for full in scenario.record:
             comp, _, var = full.partition(".")
-            by_comp.setdefault(index[comp], []).append(var)
+            kind = scenario.components[comp].ports[var].type
+            if kind == "Real":
+                by_comp.setdefault(index[comp], []).append(var)
+            else:
+                typed.setdefault((index[comp], kind), []).append(var)
         for i, variables in by_comp.items():
             ports = scenario.components[names[i]].ports
             recording.vrs[i] = np.array([ports[v].value_reference for v in variables], dtype=np.intp)
+            recording.names += [f"{names[i]}.{v}" for v in variables]
+        for (i, kind), variables in typed.items():
+            ports = scenario.components[names[i]].ports
+            recording.typed.append((i, kind, np.array([ports[v].value_reference
+                                                       for v in variables], dtype=np.intp)))
             recording.names += [f"{names[i]}.{v}" for v in variables]
         order = [index[n] for n in scenario.order] if scenario.order else None
         return Master(slaves, conns, scenario.start, scenario.stop, scenario.step,

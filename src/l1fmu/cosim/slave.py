@@ -89,6 +89,11 @@ class Slave(ABC):
     def do_step(self, t: float, h: float) -> None:
         """Advance from ``t`` by ``h`` seconds."""
 
+    def get_typed(self, kind: str, vrs: np.ndarray) -> np.ndarray:
+        """Values of Integer, Enumeration or Boolean variables (``kind``) as numbers, for
+        recording."""
+        raise NotImplementedError(f"{type(self).__name__} records Real variables only")
+
     @abstractmethod
     def get_state(self) -> object:
         """Opaque snapshot of the whole slave state."""
@@ -182,6 +187,11 @@ class DirectSlave(Slave):
             self.component.step(t, h)
         except Exception as exc:
             raise self._fail("doStep", exc) from exc
+
+    def get_typed(self, kind: str, vrs: np.ndarray) -> np.ndarray:
+        """The component's Integer or Boolean parameters (its options) as numbers."""
+        names = {p.value_reference: p.name for p in self.ports.values() if p.type == kind}
+        return np.array([float(self.component.options[names[int(vr)]]) for vr in vrs])
 
     def get_state(self) -> object:
         return self.component.get_state()
