@@ -45,6 +45,28 @@ def _compiler() -> str:
     return cc
 
 
+def compile_library(sources: list[Path]) -> bytes:
+    """A shared library compiled with warnings as errors against fmpy's FMI headers."""
+    headers = Path(fmpy.__file__).parent / "c-code"
+    with tempfile.TemporaryDirectory() as tmp:
+        lib = Path(tmp) / "lib.so"
+        subprocess.run([_compiler(), "-shared", "-fPIC", "-O2", "-std=c99", "-Wall", "-Wextra",
+                        "-Werror", f"-I{headers}", "-o", str(lib), *map(str, sources), "-lm"],
+                       check=True, capture_output=True, text=True)
+        return lib.read_bytes()
+
+
+def write_fmu(path: Path, files: dict[str, bytes]) -> Path:
+    """A zip archive of ``files`` (archive name -> content) with fixed timestamps."""
+    with zipfile.ZipFile(path, "w", zipfile.ZIP_DEFLATED) as zf:
+        for arcname, data in files.items():
+            info = zipfile.ZipInfo(arcname, _ZIP_TIME)
+            info.compress_type = zipfile.ZIP_DEFLATED
+            info.external_attr = 0o644 << 16
+            zf.writestr(info, data)
+    return path
+
+
 def build_c_plant(dest_dir: str | Path) -> Path:
     """Compile ``plant.c`` and zip ``dest_dir/rotary_stage.fmu``; return its path.
 
@@ -53,21 +75,9 @@ def build_c_plant(dest_dir: str | Path) -> Path:
     """
     dest_dir = Path(dest_dir)
     dest_dir.mkdir(parents=True, exist_ok=True)
-    headers = Path(fmpy.__file__).parent / "c-code"
-    with tempfile.TemporaryDirectory() as tmp:
-        lib = Path(tmp) / f"{MODEL_IDENTIFIER}.so"
-        subprocess.run([_compiler(), "-shared", "-fPIC", "-O2", "-std=c99", "-Wall", "-Wextra",
-                        "-Werror", f"-I{headers}", "-o", str(lib), str(SOURCE_DIR / "plant.c"),
-                        "-lm"], check=True, capture_output=True, text=True)
-        fmu = dest_dir / f"{MODEL_IDENTIFIER}.fmu"
-        with zipfile.ZipFile(fmu, "w", zipfile.ZIP_DEFLATED) as zf:
-            for arcname, path in (("modelDescription.xml", SOURCE_DIR / "modelDescription.xml"),
-                                  (f"binaries/linux64/{MODEL_IDENTIFIER}.so", lib)):
-                info = zipfile.ZipInfo(arcname, _ZIP_TIME)
-                info.compress_type = zipfile.ZIP_DEFLATED
-                info.external_attr = 0o644 << 16
-                zf.writestr(info, path.read_bytes())
-    return fmu
+    return write_fmu(dest_dir / f"{MODEL_IDENTIFIER}.fmu", {
+        "modelDescription.xml": (SOURCE_DIR / "modelDescription.xml").read_bytes(),
+        f"binaries/linux64/{MODEL_IDENTIFIER}.so": compile_library([SOURCE_DIR / "plant.c"])})
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -9,39 +9,13 @@ from C with the system compiler:
 from __future__ import annotations
 
 import re
-import subprocess
-import tempfile
 import zipfile
 from pathlib import Path
 from typing import Callable
 
-import fmpy
-
-from c_plant import _ZIP_TIME, _compiler, build_c_plant
+from c_plant import build_c_plant, compile_library, write_fmu
 
 GAIN3_DIR = Path(__file__).resolve().parent / "fixtures" / "gain3"
-HEADERS = Path(fmpy.__file__).parent / "c-code"
-
-
-def write_fmu(path: Path, files: dict[str, bytes]) -> Path:
-    """A zip archive of ``files`` (archive name -> content) with fixed timestamps."""
-    with zipfile.ZipFile(path, "w", zipfile.ZIP_DEFLATED) as zf:
-        for arcname, data in files.items():
-            info = zipfile.ZipInfo(arcname, _ZIP_TIME)
-            info.compress_type = zipfile.ZIP_DEFLATED
-            info.external_attr = 0o644 << 16
-            zf.writestr(info, data)
-    return path
-
-
-def compile_library(sources: list[Path]) -> bytes:
-    """A shared library compiled with warnings as errors against fmpy's FMI headers."""
-    with tempfile.TemporaryDirectory() as tmp:
-        lib = Path(tmp) / "lib.so"
-        subprocess.run([_compiler(), "-shared", "-fPIC", "-O2", "-std=c99", "-Wall", "-Wextra",
-                        "-Werror", f"-I{HEADERS}", "-o", str(lib), *map(str, sources), "-lm"],
-                       check=True, capture_output=True, text=True)
-        return lib.read_bytes()
 
 
 def stage_files(folder: Path) -> dict[str, bytes]:
@@ -50,11 +24,15 @@ def stage_files(folder: Path) -> dict[str, bytes]:
         return {n: zf.read(n) for n in zf.namelist()}
 
 
+def gain3_library() -> bytes:
+    """The shared library of the gain FMU (FMI 3.0 functions only)."""
+    return compile_library([GAIN3_DIR / "gain.c", GAIN3_DIR / "stubs.c"])
+
+
 def gain3_files() -> dict[str, bytes]:
     """The archive members of the gain FMU (FMI 3.0)."""
-    library = compile_library([GAIN3_DIR / "gain.c", GAIN3_DIR / "stubs.c"])
     return {"modelDescription.xml": (GAIN3_DIR / "modelDescription.xml").read_bytes(),
-            "binaries/x86_64-linux/gain.so": library}
+            "binaries/x86_64-linux/gain.so": gain3_library()}
 
 
 def variant(files: dict[str, bytes], path: Path, edit: Callable[[str], str] | None = None,

@@ -11,8 +11,7 @@ from __future__ import annotations
 import pytest
 from fmpy.validation import validate_fmu
 
-from check_fmus import GAIN3_DIR, compile_library, gain3_files, stage_files, variant, \
-    without_descriptions
+from check_fmus import gain3_files, gain3_library, stage_files, variant, without_descriptions
 from l1fmu.cli import main
 from l1fmu.fmi.check import check_fmu
 
@@ -80,7 +79,7 @@ def test_a_binary_that_is_no_shared_library_is_a_problem(stage, tmp_path):
 
 def test_a_binary_without_the_fmi2_functions_is_a_problem(stage, tmp_path):
     """A valid library (the FMI 3.0 gain's) in the place of the FMI 2.0 binary."""
-    library = compile_library([GAIN3_DIR / "gain.c", GAIN3_DIR / "stubs.c"])
+    library = gain3_library()
     path = variant(stage, tmp_path / "wrong.fmu", members={LIB: library})
     assert _verdict(path) == ([
         "binaries/linux64/rotary_stage.so: does not export fmi2GetTypesPlatform, fmi2GetVersion, "

@@ -25,7 +25,7 @@ import pytest
 import l1fmu.cosim.fmu as fmu_module
 from c_plant import (DELTA_EV, DELTA_EX, FAIL_AT, FAILURES, STEP, H, build_c_plant,
                      stage_scenario)
-from check_fmus import GAIN3_DIR, compile_library, stage_files, variant, with_typed_variables
+from check_fmus import gain3_library, stage_files, variant, with_typed_variables
 from l1fmu.cli import main
 from l1fmu.cosim.fmu import FmuSlave
 from l1fmu.cosim.master import SimulationFailed
@@ -342,7 +342,7 @@ def test_a_plant_without_a_linux_binary_is_an_input_error_naming_the_component(t
 def test_a_plant_with_a_broken_binary_stops_the_run_before_it_starts(tmp_path, capsys, binary,
                                                                      reason):
     if isinstance(binary, str):
-        binary = compile_library([GAIN3_DIR / "gain.c", GAIN3_DIR / "stubs.c"])
+        binary = gain3_library()
     plant = variant(stage_files(tmp_path), tmp_path / "broken.fmu", members={LIBRARY: binary})
     path = tmp_path / "broken.toml"
     path.write_text(to_toml(stage_scenario(plant, stop=0.01)))
