@@ -280,14 +280,16 @@ def test_every_type_mistake_in_fmu_parameters_is_reported_with_its_place(typed_p
     (7, "fail_mode = 7 is above its maximum 4"),
     (True, "fail_mode is an Integer: it needs an integer, got True"),
     (2**31, "fail_mode is an Integer: 2147483648 is outside the 32-bit range"),
-    ([1, 2], "fail_mode is an Integer: it needs an integer, got [1, 2]"),
+    ([1, 2], "needs one value or a list of 1 (one per element), got a list of 2"),
+    ([2.5], "fail_mode is an Integer: it needs an integer, got 2.5"),
 ])
 def test_no_integer_is_truncated_or_taken_from_another_type(typed_plant, value, message):
     data = stage_scenario(typed_plant, stop=1.0, plant_parameters={"fail_mode": value})
     with pytest.raises(ScenarioError) as info:
         parse_scenario(data)
+    element = "[1]" if value == [2.5] else ""   # a list's wrong element is placed at itself
     assert [(p.place, p.message) for p in info.value.problems] == [
-        ("components.plant.parameters.fail_mode", message)]
+        (f"components.plant.parameters.fail_mode{element}", message)]
 
 
 def test_enumeration_items_are_accepted_by_name_and_by_value(typed_plant):
@@ -421,6 +423,18 @@ def test_non_real_outputs_are_recorded_by_default_and_on_request(pythonfmu_plant
     result = simulate(parse_scenario(data), engine=engine, fmu_dir=fmu_dir)
     assert result.columns == ["plant.rate", "plant.moving"]
     np.testing.assert_array_equal(result["plant.moving"], _lag_stage_expected()[:, 3])
+
+
+@pytest.mark.parametrize("engine", ["direct", "fmi"])
+def test_an_integer_parameter_of_our_own_component_can_be_recorded(fmu_dir, engine):
+    result = simulate(parse_scenario({
+        "connections": [], "experiment": {"start": 0.0, "stop": 0.003, "step": 0.001},
+        "components": {"ref": {"type": "reference_1", "parameters": {
+            "step_count": 2, "step_times[1]": 0.001, "step_times[2]": 0.002,
+            "step_values[1,1]": 1.0, "step_values[1,2]": 3.0}}},
+        "record": {"variables": ["ref.step_count", "ref.r"]}}), engine=engine, fmu_dir=fmu_dir)
+    assert result.columns == ["ref.r[1]", "ref.step_count"]
+    np.testing.assert_array_equal(result.data, [[0, 2], [1, 2], [3, 2], [3, 2]])
 
 
 def test_a_string_variable_cannot_be_recorded(typed_plant):

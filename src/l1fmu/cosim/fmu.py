@@ -56,6 +56,8 @@ def _install_logger_proxy(callbacks: fmi2CallbackFunctions) -> None:
     addLoggerProxy(ctypes.byref(callbacks))
 _ELEMENT = re.compile(r"^(.*)\[(\d+)(?:,(\d+))?\]$")
 _MAX_LOG_LINES = 200
+EXTRACT_PREFIX = f"{tempdirs.PREFIX}fmu-"
+"""Prefix of the temporary folders FMUs are extracted to (``l1fmu.tempdirs.make``)."""
 _PINNED: list[ctypes.CDLL] = []
 """pythonfmu libraries whose exit fix is armed: kept loaded until the process exits."""
 
@@ -94,8 +96,6 @@ def arm_pythonfmu_exit_fix(library: ctypes.CDLL) -> bool:
     if libc.__cxa_atexit(finalize, None, None) != 0:
         raise L1fmuError("cannot register the exit handler of a pythonfmu FMU")
     return True
-EXTRACT_PREFIX = f"{tempdirs.PREFIX}fmu-"
-"""Prefix of the temporary folders FMUs are extracted to (``l1fmu.tempdirs.make``)."""
 
 
 def read_ports(path: Path) -> tuple[dict[str, Port], dict[str, list[str]]]:
@@ -154,7 +154,7 @@ class FmuPort(Port):
     type_name: str = ""
 
 
-INT32 = (-2**31, 2**31 - 1)
+_INT32 = (-2**31, 2**31 - 1)
 
 
 def value_problem(port: Port, value: object) -> str | None:
@@ -182,7 +182,7 @@ def value_problem(port: Port, value: object) -> str | None:
         if kind == "Enumeration" and int(value) not in [v for _, v in port.items]:
             return (f"{port.name} is an Enumeration ({port.type_name}): {int(value)} is none of "
                     f"its items ({_items(port)})")
-        if not INT32[0] <= value <= INT32[1]:
+        if not _INT32[0] <= value <= _INT32[1]:
             return f"{port.name} is an {kind}: {int(value)} is outside the 32-bit range"
     elif kind == "Boolean":
         if not isinstance(value, bool):

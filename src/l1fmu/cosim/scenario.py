@@ -363,10 +363,10 @@ class _Validator:
         is set to every element."""
         from .fmu import value_problem
 
-        if isinstance(value, list) and len(ports) > 1:
+        if isinstance(value, list):
             if len(value) != len(ports):
-                self.problem(path, f"needs one value or {len(ports)} (one per element), got "
-                             f"{len(value)}")
+                self.problem(path, f"needs one value or a list of {len(ports)} (one per element), "
+                             f"got a list of {len(value)}")
                 return
             for i, (port, v) in enumerate(zip(ports, value)):
                 message = value_problem(port, v)
