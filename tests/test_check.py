@@ -112,6 +112,15 @@ def test_fmi3_model_structure_is_checked_by_fmi3_rules(gain3, tmp_path):
     assert _verdict(path)[0] == ["output y is missing from the ModelStructure outputs"]
 
 
+def test_dependencies_kinds_must_match_the_dependencies(stage, tmp_path):
+    path = variant(stage, tmp_path / "kinds.fmu", lambda text: text.replace(
+        '<Unknown index="2" dependencies="7"/>',
+        '<Unknown index="2" dependencies="7" dependenciesKind="dependent dependent"/>'))
+    problems = _verdict(path)[0]
+    assert len(problems) == 1 and problems[0].startswith("the initial unknown angle (line ")
+    assert problems[0].endswith("dependenciesKind does not match dependencies")
+
+
 def test_an_fmi2_element_in_an_fmi3_fmu_is_a_schema_problem(gain3, tmp_path):
     path = variant(gain3, tmp_path / "mixed.fmu", lambda text: text.replace(
         "</ModelVariables>", '<ScalarVariable name="x" valueReference="9"><Real/>'

@@ -197,8 +197,9 @@ def check_fmu(path: str | Path) -> Findings:
 
 
 def _model_structure(md, found: Findings) -> None:
-    """Outputs and initial unknowns as the standard lists them (FMI 3 aliases are no variables
-    of their own; fmpy 0.3.32 counts them as outputs that must be initial unknowns)."""
+    """Outputs, initial unknowns and their dependencies as the standard lists them (FMI 3
+    aliases are no variables of their own; fmpy 0.3.32 counts them as outputs that must be
+    initial unknowns)."""
     variables = [v for v in md.modelVariables if v.alias is None]
     outputs = {v.name for v in variables if v.causality == "output"}
     listed = [u.variable.name for u in md.outputs]
@@ -213,6 +214,13 @@ def _model_structure(md, found: Findings) -> None:
             if v is not None and v.initial in ("approx", "calculated"):
                 expected.add(v.name)
     initial = {u.variable.name for u in md.initialUnknowns}
+    for kind, unknowns in (("output", md.outputs), ("derivative", md.derivatives),
+                           ("initial unknown", md.initialUnknowns)):
+        for u in unknowns:
+            if u.dependenciesKind is not None and (
+                    u.dependencies is None or len(u.dependencies) != len(u.dependenciesKind)):
+                found.problems.append(f"the {kind} {u.variable.name} (line {u.sourceline}): "
+                                      "dependenciesKind does not match dependencies")
     for name in sorted(expected - initial):
         found.problems.append(f"{name} is missing from the ModelStructure initial unknowns")
     for name in sorted(initial - expected):
