@@ -46,6 +46,30 @@ def _compiler() -> str:
     return cc
 
 
+def compile_library(sources: list[Path]) -> bytes:
+    """A shared library compiled with warnings as errors against fmpy's FMI headers and the
+    headers beside the sources."""
+    headers = [f"-I{Path(fmpy.__file__).parent / 'c-code'}",
+               *(f"-I{folder}" for folder in dict.fromkeys(Path(s).parent for s in sources))]
+    with tempfile.TemporaryDirectory() as tmp:
+        lib = Path(tmp) / "lib.so"
+        subprocess.run([_compiler(), "-shared", "-fPIC", "-O2", "-std=c99", "-Wall", "-Wextra",
+                        "-Werror", *headers, "-o", str(lib), *map(str, sources), "-lm"],
+                       check=True, capture_output=True, text=True)
+        return lib.read_bytes()
+
+
+def write_fmu(path: Path, files: dict[str, bytes]) -> Path:
+    """A zip archive of ``files`` (archive name -> content) with fixed timestamps."""
+    with zipfile.ZipFile(path, "w", zipfile.ZIP_DEFLATED) as zf:
+        for arcname, data in files.items():
+            info = zipfile.ZipInfo(arcname, _ZIP_TIME)
+            info.compress_type = zipfile.ZIP_DEFLATED
+            info.external_attr = 0o644 << 16
+            zf.writestr(info, data)
+    return path
+
+
 def build_c_plant(dest_dir: str | Path) -> Path:
     """Compile ``plant.c`` and zip ``dest_dir/rotary_stage.fmu``; return its path."""
     return build_c_fmu(dest_dir, MODEL_IDENTIFIER, SOURCE_DIR / "plant.c",
@@ -62,21 +86,9 @@ def build_c_fmu(dest_dir: str | Path, model_identifier: str, source: Path,
     """
     dest_dir = Path(dest_dir)
     dest_dir.mkdir(parents=True, exist_ok=True)
-    headers = Path(fmpy.__file__).parent / "c-code"
-    with tempfile.TemporaryDirectory() as tmp:
-        lib = Path(tmp) / f"{model_identifier}.so"
-        subprocess.run([_compiler(), "-shared", "-fPIC", "-O2", "-std=c99", "-Wall", "-Wextra",
-                        "-Werror", f"-I{headers}", f"-I{source.parent}", "-o", str(lib),
-                        str(source), "-lm"], check=True, capture_output=True, text=True)
-        fmu = dest_dir / f"{model_identifier}.fmu"
-        with zipfile.ZipFile(fmu, "w", zipfile.ZIP_DEFLATED) as zf:
-            for arcname, data in (("modelDescription.xml", model_description),
-                                  (f"binaries/linux64/{model_identifier}.so", lib.read_bytes())):
-                info = zipfile.ZipInfo(arcname, _ZIP_TIME)
-                info.compress_type = zipfile.ZIP_DEFLATED
-                info.external_attr = 0o644 << 16
-                zf.writestr(info, data)
-    return fmu
+    return write_fmu(dest_dir / f"{model_identifier}.fmu", {
+        "modelDescription.xml": model_description,
+        f"binaries/linux64/{model_identifier}.so": compile_library([source])})
 
 
 if __name__ == "__main__":  # pragma: no cover

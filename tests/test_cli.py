@@ -156,12 +156,12 @@ def test_export_then_check_passes_and_check_fails_a_damaged_copy(tmp_path, capsy
     guid = ET.fromstring(zipfile.ZipFile(fmu).read("modelDescription.xml")).get("guid")
     assert capsys.readouterr().out.split() == [str(fmu), guid]
     assert cli.main(["check", str(fmu)]) == 0
-    assert capsys.readouterr().out.strip() == f"{fmu}: ok"
+    assert capsys.readouterr().out.strip() == f"{fmu}: ok (FMI 2.0)"  # no warning, no note
     damaged = tmp_path / "damaged.fmu"
     damaged.write_bytes(fmu.read_bytes()[: fmu.stat().st_size // 2])
     assert cli.main(["check", str(fmu), str(damaged)]) == 1
     printed = capsys.readouterr().out
-    assert f"{fmu}: ok" in printed and f"{damaged}: " in printed
+    assert f"{fmu}: ok (FMI 2.0)" in printed and f"{damaged}: " in printed
     assert f"{damaged}: ok" not in printed
 
 

@@ -36,11 +36,13 @@ def late_plant(tmp_path_factory):
     return build_late_init_plant(tmp_path_factory.mktemp("late_init"))
 
 
-def late_scenario(plant, stop: float = STOP, ctrl_first: bool = False, **algorithm):
+def late_scenario(plant, stop: float = STOP, ctrl_first: bool = False,
+                  on_violation: str = "stop", **algorithm):
     """The rotary-stage task of tests/c_plant.py on the late-publishing plant (no ``order``:
     the master derives it), the controller listed first if asked."""
     data = stage_scenario(plant, stop)
     data["components"]["plant"]["parameters"] = {"J": 2.0, "b": 0.8, "angle0": ANGLE0}
+    data["components"]["ctrl"]["parameters"]["on_violation"] = on_violation
     data["algorithm"] = algorithm or {"kind": "gauss-seidel"}
     if ctrl_first:
         comps = data["components"]
@@ -141,7 +143,8 @@ def test_the_ssp_export_names_outputs_that_libcosim_reads_too_early(late_plant, 
     """libcosim makes every FMU leave initialisation mode at once: its controller starts from
     the plant at the origin (e_x = e_x0 - angle0 after the first step, past the barrier), ours
     from angle0 (e_x = e_x0); write_ssp says so, naming both plant outputs and their values."""
-    scenario = late_scenario(late_plant, stop=0.01, kind="jacobi")
+    # libcosim's controller crosses its barrier at once: let it go on, to read that error
+    scenario = late_scenario(late_plant, stop=0.01, on_violation="continue", kind="jacobi")
     lib, ours, said = _first_errors(scenario, fmu_dir, tmp_path)
     assert lib == pytest.approx(E_X0 - ANGLE0, abs=1e-3) and abs(lib) > DELTA_EX
     assert ours == pytest.approx(E_X0, abs=1e-3)

@@ -11,6 +11,10 @@ from __future__ import annotations
 
 import ctypes
 import itertools
+import math
+import os
+import zipfile
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -52,6 +56,44 @@ def _install_logger_proxy(callbacks: fmi2CallbackFunctions) -> None:
 _MAX_LOG_LINES = 200
 EXTRACT_PREFIX = f"{tempdirs.PREFIX}fmu-"
 """Prefix of the temporary folders FMUs are extracted to (``l1fmu.tempdirs.make``)."""
+_PINNED: list[ctypes.CDLL] = []
+"""pythonfmu libraries whose exit fix is armed: kept loaded until the process exits."""
+
+
+def arm_pythonfmu_exit_fix(library: ctypes.CDLL) -> bool:
+    """Arm the exit fix for pythonfmu's double release in a loaded FMU library built by
+    pythonfmu (any pythonfmu FMU, ours or not); do nothing for other libraries.
+
+    pythonfmu 0.7.0's library releases its interpreter state twice at process exit: its static
+    destructor (an exit handler registered when the library was loaded) frees the state, then
+    its ELF finalizer ``finalizePythonInterpreter`` releases it again, a write into freed memory
+    that corrupts the heap ("corrupted double-linked list", rc 134, in some runs). This
+    registers ``finalizePythonInterpreter`` as an exit handler of its own, which runs before the
+    static destructor (exit handlers run in reverse order), so the state is released once and
+    both later releases find it empty. The library is pinned (``RTLD_NODELETE``) so that the
+    handler stays valid until exit. l1fmu's own FMUs do the same in their native layer.
+
+    Parameters
+    ----------
+    library : ctypes.CDLL
+        The FMU's shared library, loaded (``FMU2Slave.dll``).
+
+    Returns
+    -------
+    bool
+        Whether the library is pythonfmu's (it exports ``finalizePythonInterpreter``).
+    """
+    try:
+        finalize = ctypes.cast(library.finalizePythonInterpreter, ctypes.c_void_p)
+    except AttributeError:
+        return False
+    pinned = ctypes.CDLL(library._name, mode=os.RTLD_NOLOAD | os.RTLD_NODELETE | os.RTLD_NOW)
+    _PINNED.append(pinned)
+    libc = ctypes.CDLL(None)
+    libc.__cxa_atexit.argtypes = (ctypes.c_void_p, ctypes.c_void_p, ctypes.c_void_p)
+    if libc.__cxa_atexit(finalize, None, None) != 0:
+        raise L1fmuError("cannot register the exit handler of a pythonfmu FMU")
+    return True
 
 
 def read_ports(path: Path) -> tuple[dict[str, Port], dict[str, list[str]]]:
@@ -74,16 +116,114 @@ def _read_description(path: Path):
     if md.fmiVersion != "2.0" or md.coSimulation is None:
         raise L1fmuError(f"{path} is not an FMI 2.0 co-simulation FMU "
                          f"(fmiVersion {md.fmiVersion})")
+    member = binary_member(md)
+    with zipfile.ZipFile(path) as zf:
+        names = zf.namelist()
+    if member not in names:
+        others = sorted({n.split("/")[1] for n in names
+                         if n.startswith("binaries/") and n.count("/") >= 2})
+        has = f"it has binaries for {', '.join(others)}" if others else "it has no binaries"
+        raise L1fmuError(f"{path} has no binary for this platform ({member}; {has})")
     return md
+
+
+def binary_member(md) -> str:
+    """The archive member of an FMI 2.0 co-simulation FMU's binary for this platform."""
+    return f"binaries/linux64/{md.coSimulation.modelIdentifier}.so"
+
+
+@dataclass(frozen=True)
+class FmuPort(Port):
+    """A port of an FMU variable, with what its model description declares about its values.
+
+    Attributes
+    ----------
+    min, max : float or None
+        Declared bounds (of the variable, else of its declared type).
+    items : tuple of (str, int)
+        Enumeration items: name and value.
+    type_name : str
+        Name of the declared type, if any.
+    """
+
+    min: float | None = None
+    max: float | None = None
+    items: tuple[tuple[str, int], ...] = ()
+    type_name: str = ""
+
+
+_INT32 = (-2**31, 2**31 - 1)
+
+
+def value_problem(port: Port, value: object) -> str | None:
+    """Why ``value`` cannot be set to an FMU variable of ``port``'s declared type and bounds, or
+    None. No value is truncated or converted to another type: an Integer takes an integer (or a
+    float with an integral value), a Boolean ``true``/``false``, a String a string, a Real a
+    finite number, an Enumeration one of its items, by name or value."""
+    kind = port.type
+    if kind == "Real":
+        ok = isinstance(value, (int, float)) and not isinstance(value, bool) and \
+            math.isfinite(value)
+        if not ok:
+            return f"{port.name} is a Real: it needs a finite number, got {value!r}"
+    elif kind in ("Integer", "Enumeration"):
+        if kind == "Enumeration" and isinstance(value, str):
+            names = [name for name, _ in port.items]
+            if value in names:
+                return None
+            return (f"{port.name} is an Enumeration ({port.type_name}): {value!r} is none of "
+                    f"its items ({_items(port)})")
+        whole = isinstance(value, int) or (isinstance(value, float) and value.is_integer())
+        if isinstance(value, bool) or not whole:
+            what = "an integer" if kind == "Integer" else "the name or value of an item"
+            return f"{port.name} is an {kind}: it needs {what}, got {value!r}"
+        if kind == "Enumeration" and int(value) not in [v for _, v in port.items]:
+            return (f"{port.name} is an Enumeration ({port.type_name}): {int(value)} is none of "
+                    f"its items ({_items(port)})")
+        if not _INT32[0] <= value <= _INT32[1]:
+            return f"{port.name} is an {kind}: {int(value)} is outside the 32-bit range"
+    elif kind == "Boolean":
+        if not isinstance(value, bool):
+            return f"{port.name} is a Boolean: it needs true or false, got {value!r}"
+        return None
+    elif kind == "String":
+        if not isinstance(value, str):
+            return f"{port.name} is a String: it needs a string, got {value!r}"
+        return None
+    else:
+        return f"{port.name} is of type {kind}, which l1fmu cannot set"
+    low, high = getattr(port, "min", None), getattr(port, "max", None)
+    number = value if kind == "Real" else dict(port.items).get(value, value)
+    if low is not None and number < low:
+        return f"{port.name} = {value!r} is below its minimum {low:g}"
+    if high is not None and number > high:
+        return f"{port.name} = {value!r} is above its maximum {high:g}"
+    return None
+
+
+def _items(port: Port) -> str:
+    return ", ".join(f"{value} {name}" for name, value in port.items)
+
+
+def _bound(text: str | None, kind: str) -> float | None:
+    if text is None:
+        return None
+    return float(text) if kind == "Real" else int(text)
 
 
 def _ports(md) -> tuple[dict[str, Port], dict[str, list[str]]]:
     ports: dict[str, Port] = {}
-    members: dict[str, list[tuple[tuple[int, int], str]]] = {}
+    members: dict[str, list[tuple[tuple[int, ...], str]]] = {}
     for v in md.modelVariables:
-        unit = v.unit or (v.declaredType.unit if v.declaredType is not None else None) or ""
-        ports[v.name] = Port(v.name, v.valueReference, v.type, v.causality,
-                             v.variability or "continuous", unit, v.start)
+        declared = v.declaredType
+        unit = v.unit or (declared.unit if declared is not None else None) or ""
+        low = v.min if v.min is not None else getattr(declared, "min", None)
+        high = v.max if v.max is not None else getattr(declared, "max", None)
+        items = tuple((i.name, int(i.value)) for i in declared.items) if declared else ()
+        ports[v.name] = FmuPort(v.name, v.valueReference, v.type, v.causality,
+                                v.variability or "continuous", unit, v.start,
+                                min=_bound(low, v.type), max=_bound(high, v.type), items=items,
+                                type_name=declared.name if declared is not None else "")
         element = split_element(v.name)
         if element is not None:
             members.setdefault(element[0], []).append((element[1], v.name))
@@ -129,9 +269,20 @@ class FmuSlave(Slave):
 
     def _instantiate(self) -> None:
         name = self.name
-        self._fmu = FMU2Slave(guid=self.md.guid, unzipDirectory=self._unzipped,
-                              modelIdentifier=self.md.coSimulation.modelIdentifier,
-                              instanceName=name)
+        library = Path(self._unzipped, binary_member(self.md))
+        cwd = os.getcwd()   # fmpy changes into the binary's folder and stays there if loading fails
+        try:
+            self._fmu = FMU2Slave(guid=self.md.guid, unzipDirectory=self._unzipped,
+                                  modelIdentifier=self.md.coSimulation.modelIdentifier,
+                                  instanceName=name)
+        except Exception as exc:  # not loadable, or a function missing (fmpy binds them all)
+            cause = exc.__context__ if isinstance(exc.__context__, OSError) else exc
+            reason = str(cause).replace(f"{library}: ", "").replace(str(library), library.name)
+            raise L1fmuError(f"component '{name}': {binary_member(self.md)} of {self.path} "
+                             f"cannot be loaded: {reason} (`l1fmu check` tells more)") from None
+        finally:
+            os.chdir(cwd)
+        arm_pythonfmu_exit_fix(self._fmu.dll)
         self._callbacks = self._make_callbacks()
         f = self._fmu._functions
         self._component = f["fmi2Instantiate"](
@@ -177,17 +328,21 @@ class FmuSlave(Slave):
 
     # ---- calls ----------------------------------------------------------------------------
     def set_start(self, values: dict[str, object]) -> None:
+        """Set parameters and start values by name: a value, or one per element of a group,
+        each already checked by ``value_problem`` (scenario validation)."""
         f = self._fmu._functions
         for name, value in values.items():
             ports = self.resolve(name)
-            arr = np.broadcast_to(np.asarray(value, dtype=object).ravel(), (len(ports),)) \
-                if ports[0].type != "String" else [value] * len(ports)
-            for port, v in zip(ports, arr):
+            given = list(np.ravel(np.asarray(value, dtype=object))) \
+                if isinstance(value, (list, tuple, np.ndarray)) else [value]
+            for port, v in zip(ports, given * len(ports) if len(given) == 1 else given):
                 vr = (ctypes.c_uint * 1)(port.value_reference)
                 if port.type == "Real":
                     status = f["fmi2SetReal"](self._component, vr, 1, (ctypes.c_double * 1)(float(v)))
                 elif port.type in ("Integer", "Enumeration"):
-                    status = f["fmi2SetInteger"](self._component, vr, 1, (ctypes.c_int * 1)(int(v)))
+                    number = dict(getattr(port, "items", ())).get(v, v)   # an item's name
+                    status = f["fmi2SetInteger"](self._component, vr, 1,
+                                                 (ctypes.c_int * 1)(int(number)))
                 elif port.type == "Boolean":
                     status = f["fmi2SetBoolean"](self._component, vr, 1, (ctypes.c_int * 1)(int(bool(v))))
                 else:
@@ -240,6 +395,16 @@ class FmuSlave(Slave):
                              f"  {shown} {'is' if len(bad) == 1 else 'are'} not finite\n"
                              f"{self._log_text()}")
         return buf
+
+    def get_typed(self, kind: str, vrs: np.ndarray) -> np.ndarray:
+        """Integer or Enumeration (``fmi2GetInteger``) or Boolean (``fmi2GetBoolean``) values,
+        as numbers (Boolean: 0 or 1)."""
+        call = "fmi2GetBoolean" if kind == "Boolean" else "fmi2GetInteger"
+        vr_c = (ctypes.c_uint * len(vrs))(*(int(v) for v in vrs))
+        values = (ctypes.c_int * len(vrs))()
+        self._check(self._fmu._functions[call](self._component, vr_c, len(vrs), values), call)
+        return np.array(values[:], dtype=float) if kind != "Boolean" else \
+            np.array([float(v != 0) for v in values])
 
     def do_step(self, t: float, h: float) -> None:
         self._time = t

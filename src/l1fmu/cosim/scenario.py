@@ -70,6 +70,8 @@ TOP_KEYS = {"title", "description", "connections", "experiment", "algorithm", "c
 COMPONENT_KEYS = {"type", "fmu", "parameters", "step_multiple"}
 EVENT_ACTIONS = ("override", "bias", "reset")
 ALGORITHMS = ("gauss-seidel", "jacobi")
+RECORDABLE = ("Real", "Integer", "Boolean", "Enumeration")
+"""Types of the variables ``[record]`` takes (results.csv holds numbers: Boolean as 0 or 1)."""
 
 
 @dataclass
@@ -348,7 +350,31 @@ class _Validator:
             if any(p.causality not in ("parameter", "input") for p in found):
                 self.problem(path + ("parameters", pname),
                              f"'{pname}' is an {found[0].causality}, not a parameter or input")
+                continue
+            self._fmu_values(found, params[pname], path + ("parameters", pname))
         return None, fmu, ports, groups, params
+
+    def _fmu_values(self, ports: list[Port], value: Any, path: KeyPath) -> None:
+        """One problem per value that an FMU's declared type or bounds refuse:
+        a list gives one value per element (each placed at its own element), a single value
+        is set to every element."""
+        from .fmu import value_problem
+
+        if isinstance(value, list):
+            if len(value) != len(ports):
+                self.problem(path, f"needs one value or a list of {len(ports)} (one per element), "
+                             f"got a list of {len(value)}")
+                return
+            for i, (port, v) in enumerate(zip(ports, value)):
+                message = value_problem(port, v)
+                if message:
+                    self.problem(path + (i,), message)
+            return
+        for port in ports:
+            message = value_problem(port, value)
+            if message:
+                self.problem(path, message)
+                return
 
     def _algorithm(self, alg: Any):
         if not isinstance(alg, dict):
@@ -517,11 +543,23 @@ class _Validator:
                                  f"needs 1 or {len(ports)} number(s), got {value!r}")
                 elif arr is None:
                     self.problem(path + ("value",), f"needs numbers, got {value!r}")
+                elif ports and action == "override":
+                    self._event_bounds(ports, arr, path + ("value",))
             if found is not None and len(self.problems) == n_problems:
                 out.append({"time": float(t), "component": found[0], "variable": target.strip(),
                             "ports": ports, "action": action,
                             "values": np.broadcast_to(arr, (len(ports),)).copy()})
         return out
+
+    def _event_bounds(self, ports: list[Port], values: np.ndarray, path: KeyPath) -> None:
+        """A problem for the first override value outside the bounds an FMU declares."""
+        from .fmu import FmuPort, value_problem
+
+        for port, v in zip(ports, np.broadcast_to(values, (len(ports),))):
+            message = value_problem(port, float(v)) if isinstance(port, FmuPort) else None
+            if message:
+                self.problem(path, message)
+                return
 
     def _record(self, rec: Any, comps) -> tuple[list[str], int]:
         if not isinstance(rec, dict):
@@ -540,15 +578,14 @@ class _Validator:
         if requested is None:
             for cname, spec in comps.items():
                 names += [f"{cname}.{p.name}" for p in spec.ports.values()
-                          if p.causality == "output" and p.type == "Real"]
+                          if p.causality == "output" and p.type in RECORDABLE]
             return names, decimation
         if not isinstance(requested, list):
             self.problem(("record", "variables"), "must be a list of variable names")
             return names, decimation
         for i, text in enumerate(requested):
             found = self._endpoint(str(text), comps, ("record", "variables", i))
-            if found is not None:
-                names += [f"{found[0]}.{p.name}" for p in found[2] if p.type == "Real"]
+            names += self._recordable(found, text, ("record", "variables", i))
         # [record] <type> = [...]: recorded where the component is of that type (a swap of
         # controllers keeps the scenario valid); the others are checked against that type
         for ctype, entries in by_type.items():
@@ -558,9 +595,19 @@ class _Validator:
             for i, text in enumerate(entries):
                 if self._of_type(str(text), ctype, comps, ("record", ctype, i)):
                     found = self._endpoint(str(text), comps, ("record", ctype, i))
-                    if found is not None:
-                        names += [f"{found[0]}.{p.name}" for p in found[2] if p.type == "Real"]
+                    names += self._recordable(found, text, ("record", ctype, i))
         return list(dict.fromkeys(names)), decimation
+
+    def _recordable(self, found, text: object, path: KeyPath) -> list[str]:
+        """The recorded names of an endpoint (``_endpoint``): numbers only, a String is a
+        problem."""
+        if found is None:
+            return []
+        if any(p.type not in RECORDABLE for p in found[2]):
+            self.problem(path, f"{str(text).strip()} is a {found[2][0].type}: only numbers "
+                         f"({', '.join(RECORDABLE)}) can be recorded")
+            return []
+        return [f"{found[0]}.{p.name}" for p in found[2]]
 
     def _of_type(self, text: str, ctype: str, comps, path: KeyPath) -> bool:
         """Whether the component of ``text`` (``comp.var``) is of type ``ctype``; if it is
@@ -805,12 +852,22 @@ def build_master(scenario: Scenario, engine: str = "direct", fmu_dir: Path | Non
                    for v in components.get(spec.type).violation_outputs]
         recording.full_rate = list(dict.fromkeys(recording.full_rate + guarded))
         by_comp: dict[int, list[str]] = {}
+        typed: dict[tuple[int, str], list[str]] = {}   # non-Real: recorded after the Real ones
         for full in dict.fromkeys(scenario.record + guarded):
             comp, _, var = full.partition(".")
-            by_comp.setdefault(index[comp], []).append(var)
+            kind = scenario.components[comp].ports[var].type
+            if kind == "Real":
+                by_comp.setdefault(index[comp], []).append(var)
+            else:
+                typed.setdefault((index[comp], kind), []).append(var)
         for i, variables in by_comp.items():
             ports = scenario.components[names[i]].ports
             recording.vrs[i] = np.array([ports[v].value_reference for v in variables], dtype=np.intp)
+            recording.names += [f"{names[i]}.{v}" for v in variables]
+        for (i, kind), variables in typed.items():
+            ports = scenario.components[names[i]].ports
+            recording.typed.append((i, kind, np.array([ports[v].value_reference
+                                                       for v in variables], dtype=np.intp)))
             recording.names += [f"{names[i]}.{v}" for v in variables]
         order = [index[n] for n in scenario.order] if scenario.order else None
         return Master(slaves, conns, scenario.start, scenario.stop, scenario.step,
