@@ -11,7 +11,7 @@ from __future__ import annotations
 import re
 import zipfile
 from pathlib import Path
-from typing import Callable
+from collections.abc import Callable
 
 from c_plant import build_c_plant, compile_library, write_fmu
 

@@ -58,7 +58,9 @@ def test_a_missing_default_experiment_is_a_warning(stage, tmp_path):
 def test_missing_external_dependencies_of_a_tool_coupled_fmu_are_a_warning(stage, tmp_path):
     """FMI 2.0.3 says externalDependencies "should" describe what an FMU needing an execution
     tool depends on: a recommendation."""
-    needs_tool = lambda text: text.replace('needsExecutionTool="false"', 'needsExecutionTool="true"')
+    def needs_tool(text):
+        return text.replace('needsExecutionTool="false"', 'needsExecutionTool="true"')
+
     path = variant(stage, tmp_path / "tool.fmu", needs_tool)
     assert _verdict(path) == ([], ["needsExecutionTool is true but documentation/"
                                    "externalDependencies.txt (or .html) is missing: nothing says "
@@ -88,7 +90,8 @@ def test_a_binary_without_the_fmi2_functions_is_a_problem(stage, tmp_path):
 
 
 def test_binaries_only_for_another_platform_are_noted_and_none_at_all_is_a_problem(stage, tmp_path):
-    elsewhere = variant(stage, tmp_path / "win.fmu", members={LIB: None, "binaries/win64/rotary_stage.dll": b"MZ"})
+    elsewhere = variant(stage, tmp_path / "win.fmu",
+                        members={LIB: None, "binaries/win64/rotary_stage.dll": b"MZ"})
     assert _verdict(elsewhere) == ([], [], [
         "binaries for win64 are not loaded on this machine",
         "no binary for this platform (binaries/linux64/rotary_stage.so): it cannot run here"])

@@ -22,7 +22,7 @@ from fmu_helpers import (H, SOURCE_PARAMETERS, close_fmu, input_pattern, log_cap
 
 @pytest.mark.parametrize("name", components.names())
 def test_fmu_is_conformant(fmu_file, name):
-    found = check_fmu(fmu_file(name))   # no problem, and none of the standard's recommendations missed
+    found = check_fmu(fmu_file(name))  # no problem, none of the standard's recommendations missed
     assert (found.problems, found.warnings, found.notes) == ([], [], [])
     assert fmpy.supported_platforms(str(fmu_file(name))) == ["linux64"]
 
@@ -201,4 +201,5 @@ def test_check_reports_files_that_are_no_fmu(tmp_path):
     text = tmp_path / "plant.fmu"
     text.write_text("not a zip")
     assert check_fmu(text).problems == [f"{text} is not an FMU: an FMU is a zip archive"]
-    assert check_fmu(tmp_path / "missing.fmu").problems == [f"no such file: {tmp_path / 'missing.fmu'}"]
+    missing = tmp_path / "missing.fmu"
+    assert check_fmu(missing).problems == [f"no such file: {missing}"]

@@ -120,7 +120,8 @@ def test_c_plant_integrates_the_stage_equation(c_plant):
 
 
 # ---- closed loop with our controller FMU --------------------------------------------------------
-def test_blf_controller_fmu_positions_the_c_plant_within_its_barriers(c_plant, fmu_dir, monkeypatch):
+def test_blf_controller_fmu_positions_the_c_plant_within_its_barriers(c_plant, fmu_dir,
+                                                                      monkeypatch):
     slaves, folders = _track_slaves(monkeypatch)
     scenario = parse_scenario(stage_scenario(c_plant, stop=12.0))
     result = simulate(scenario, engine="fmi", fmu_dir=fmu_dir)
@@ -250,7 +251,8 @@ TYPE_MISTAKES = {  # parameter: (value, message)
     "b": (-0.5, "b = -0.5 is below its minimum 0"),
     "verbose": (3, "verbose is a Boolean: it needs true or false, got 3"),
     "label": (5, "label is a String: it needs a string, got 5"),
-    "mode": ("fast", "mode is an Enumeration (Mode): 'fast' is none of its items (1 hold, 2 track)"),
+    "mode": ("fast",
+             "mode is an Enumeration (Mode): 'fast' is none of its items (1 hold, 2 track)"),
 }
 
 

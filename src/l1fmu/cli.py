@@ -18,11 +18,14 @@ import signal
 import sys
 import threading
 import time
+from collections.abc import Callable
 from pathlib import Path
+from types import FrameType
+from typing import Any
 
 from . import tempdirs
-from .interrupts import SIGNALS, Interrupted, deferred_signals, handle_signal
 from .errors import L1fmuError
+from .interrupts import SIGNALS, Interrupted, deferred_signals, handle_signal
 from .sweep.cli import add_parser as add_sweep_parser
 
 
@@ -160,13 +163,16 @@ def _cmd_report(args: argparse.Namespace) -> int:
     from .analysis.report import EXPERIMENTS, build_report
     from .paths import PathError, output_folder
 
-    missing = [f"{n}.toml" for n in EXPERIMENTS if not (Path(args.scenarios) / f"{n}.toml").is_file()]
+    folder = Path(args.scenarios)
+    missing = [f"{n}.toml" for n in EXPERIMENTS if not (folder / f"{n}.toml").is_file()]
     if missing:
-        raise PathError(f"--scenarios {args.scenarios} lacks {len(missing)} of the paper's scenario "
-                        f"files ({', '.join(missing[:3])}{', ...' if len(missing) > 3 else ''}): "
-                        "start `l1fmu report` in the repository root or pass --scenarios FOLDER")
+        raise PathError(f"--scenarios {args.scenarios} lacks {len(missing)} of the paper's "
+                        f"scenario files ({', '.join(missing[:3])}"
+                        f"{', ...' if len(missing) > 3 else ''}): start `l1fmu report` in the "
+                        "repository root or pass --scenarios FOLDER")
     t0 = time.perf_counter()
-    path = build_report(output_folder(args.out, "--out"), engine=args.engine, fmu_dir=Path(args.fmu_dir),
+    path = build_report(output_folder(args.out, "--out"), engine=args.engine,
+                        fmu_dir=Path(args.fmu_dir),
                         progress=Progress("report", delay=0.0, enabled=not args.quiet),
                         scenario_dir=Path(args.scenarios))
     print(f"wrote {path} in {time.perf_counter() - t0:.0f} s")
@@ -183,13 +189,18 @@ def _cmd_components(args: argparse.Namespace) -> int:
             for var in cls.variables():
                 shape = "x".join(map(str, var.shape)) or "scalar"
                 unit = var.unit if isinstance(var.unit, str) else ",".join(var.unit)
-                print(f"    {var.causality:9s} {var.name:18s} {shape:7s} [{unit}] {var.description}")
+                print(f"    {var.causality:9s} {var.name:18s} {shape:7s} [{unit}] "
+                      f"{var.description}")
     return 0
+
+
+FMU_DIR_HELP = "folder of the exported FMUs (default: fmus)"
 
 
 def build_parser() -> argparse.ArgumentParser:
     """The argument parser of the ``l1fmu`` command."""
-    parser = argparse.ArgumentParser(prog="l1fmu", description=" ".join(__doc__.split("\n\n")[0].split()))
+    summary = " ".join((__doc__ or "").split("\n\n")[0].split())
+    parser = argparse.ArgumentParser(prog="l1fmu", description=summary)
     sub = parser.add_subparsers(dest="command", required=True)
 
     run = sub.add_parser("run", help="simulate a scenario file; write results.csv and metrics.json")
@@ -199,12 +210,13 @@ def build_parser() -> argparse.ArgumentParser:
     run.add_argument("--engine", choices=("direct", "fmi"), default="fmi",
                      help="fmi (default): every component as an FMU through fmpy, exporting "
                           "missing or stale FMUs first; direct: l1fmu components in-process")
-    run.add_argument("--fmu-dir", default="fmus", help="folder of the exported FMUs (default: fmus)")
+    run.add_argument("--fmu-dir", default="fmus", help=FMU_DIR_HELP)
     run.add_argument("-q", "--quiet", action="store_true", help="no progress line")
     run.set_defaults(func=_cmd_run)
 
     exp = sub.add_parser("export", help="build FMI 2.0 co-simulation FMUs of the components")
-    exp.add_argument("names", nargs="*", help="component types (default: all; see `l1fmu components`)")
+    exp.add_argument("names", nargs="*",
+                     help="component types (default: all; see `l1fmu components`)")
     exp.add_argument("--out", default="fmus", help="destination folder (default: fmus)")
     exp.set_defaults(func=_cmd_export)
 
@@ -216,7 +228,7 @@ def build_parser() -> argparse.ArgumentParser:
     ssp = sub.add_parser("ssp", help="write a scenario as an SSP 1.0 package (runs in libcosim)")
     ssp.add_argument("scenario", help="path to a scenarios/*.toml file")
     ssp.add_argument("-o", "--output", required=True, help="the .ssp file to write")
-    ssp.add_argument("--fmu-dir", default="fmus", help="folder of the exported FMUs (default: fmus)")
+    ssp.add_argument("--fmu-dir", default="fmus", help=FMU_DIR_HELP)
     ssp.set_defaults(func=_cmd_ssp)
 
     rep = sub.add_parser("report", help="run the paper's experiments; write report.md, figures "
@@ -224,7 +236,7 @@ def build_parser() -> argparse.ArgumentParser:
     rep.add_argument("--out", default="out/report", help="output folder (default: out/report)")
     rep.add_argument("--engine", choices=("fmi", "direct"), default="fmi",
                      help="fmi (default): through FMUs; direct: in-process components")
-    rep.add_argument("--fmu-dir", default="fmus", help="folder of the exported FMUs (default: fmus)")
+    rep.add_argument("--fmu-dir", default="fmus", help=FMU_DIR_HELP)
     rep.add_argument("--scenarios", default="scenarios",
                      help="folder of the paper's scenario files (default: scenarios)")
     rep.add_argument("-q", "--quiet", action="store_true", help="no progress line")
@@ -256,11 +268,15 @@ def _note_signal(signum: int, frame=None) -> None:
         SIGNALS.received = signum
 
 
+SignalHandler = Callable[[int, FrameType | None], Any] | int | signal.Handlers | None
+"""What ``signal.getsignal`` returns and ``signal.signal`` takes."""
+
+
 @contextlib.contextmanager
 def _signal_handlers():
     """``handle_signal`` for SIGINT and SIGTERM (those not ignored), the previous handlers
     restored on exit. Yields the signals handled (none outside the main thread)."""
-    handled: list[tuple[int, object]] = []
+    handled: list[tuple[int, SignalHandler]] = []
     if threading.current_thread() is threading.main_thread():
         SIGNALS.reset()
         for signum in (signal.SIGINT, signal.SIGTERM):
@@ -272,8 +288,8 @@ def _signal_handlers():
     try:
         yield [signum for signum, _ in handled]
     finally:
-        for signum, previous in reversed(handled):
-            signal.signal(signum, previous if previous is not None else signal.SIG_DFL)
+        for number, handler in reversed(handled):
+            signal.signal(number, handler if handler is not None else signal.SIG_DFL)
 
 
 def _load_extension_modules() -> None:

@@ -27,10 +27,11 @@ on, from ``InitialUnknowns``): see ``Master._initialize``.
 Timed events are applied at the start of the macro step ``k`` whose time ``t_k`` is the first
 grid point at or after the event time (within 1e-9 of a step).
 
-Interrupts (``l1fmu.interrupts``): with ``handle_signal`` installed (``l1fmu.cli.main`` does so), SIGINT and SIGTERM
-inside a ``deferred_signals`` region are only noted; the master is such a region and checks for
-a noted signal at every step boundary, so a run stops between two steps (never inside an FMU
-call), closes every slave and raises ``Interrupted`` with the results up to then.
+Interrupts (``l1fmu.interrupts``): with ``handle_signal`` installed (``l1fmu.cli.main`` does
+so), SIGINT and SIGTERM inside a ``deferred_signals`` region are only noted; the master is such
+a region and checks for a noted signal at every step boundary, so a run stops between two steps
+(never inside an FMU call), closes every slave and raises ``Interrupted`` with the results up
+to then.
 """
 
 from __future__ import annotations
@@ -39,7 +40,8 @@ import math
 import signal as _signal
 import time as _time
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Callable, Literal
+from typing import TYPE_CHECKING, Literal
+from collections.abc import Callable
 
 import numpy as np
 
@@ -160,7 +162,7 @@ class Result:
     columns: list[str]
     time: np.ndarray
     data: np.ndarray
-    full: "Result | None" = None
+    full: Result | None = None
 
     def __getitem__(self, name: str) -> np.ndarray:
         try:
@@ -312,20 +314,21 @@ class Master:
         self._start_vals: list[np.ndarray] = []
         for i in range(n):
             conns = [c for c in self.connections if c.target == i]
-            vrs = [c.target_vr for c in conns]
-            vrs += sorted(set(event_inputs.get(i, [])) - set(vrs))
-            position = {vr: p for p, vr in enumerate(vrs)}
+            in_vrs = [c.target_vr for c in conns]
+            in_vrs += sorted(set(event_inputs.get(i, [])) - set(in_vrs))
+            position = {vr: p for p, vr in enumerate(in_vrs)}
             gathers = []
             for src in sorted({c.source for c in conns}):
                 sc = [c for c in conns if c.source == src]
                 gathers.append((src, np.array([slot[src][c.source_vr] for c in sc], dtype=np.intp),
                                 np.array([position[c.target_vr] for c in sc], dtype=np.intp)))
-            self._in_vrs.append(np.array(vrs, dtype=np.intp))
-            self._in_vals.append(np.zeros(len(vrs)))
+            self._in_vrs.append(np.array(in_vrs, dtype=np.intp))
+            self._in_vals.append(np.zeros(len(in_vrs)))
             self._gathers.append(gathers)
             self._sources.append([g[0] for g in gathers])
-        self._override = [dict() for _ in self.slaves]
-        self._bias = [dict() for _ in self.slaves]
+        # per slave: input position -> the value an event set (override) or adds (bias)
+        self._override: list[dict[int, float]] = [{} for _ in self.slaves]
+        self._bias: list[dict[int, float]] = [{} for _ in self.slaves]
 
     # ------------------------------------------------------------------------------------
     def run(self, progress: Callable[[float], None] | None = None,
@@ -387,8 +390,9 @@ class Master:
             loop = self._native_loop(full, data, full_cols)
             k = 0
             while k < self.n_steps:
-                if SIGNALS.pending is not None:
-                    raise Interrupted(SIGNALS.take(), results(), float(full_times[k]))
+                signum = SIGNALS.take()
+                if signum is not None:
+                    raise Interrupted(signum, results(), float(full_times[k]))
                 while ev < len(self.events) and self.events[ev].step <= k:
                     self._apply_event(self.events[ev])
                     ev += 1
@@ -444,8 +448,9 @@ class Master:
         finally:
             self.close()
             self.timing.total = _time.perf_counter() - wall0
-        if SIGNALS.pending is not None:  # noted during the last step or the closing
-            raise Interrupted(SIGNALS.take(), results(), self.stop)
+        signum = SIGNALS.take()
+        if signum is not None:  # noted during the last step or the closing
+            raise Interrupted(signum, results(), self.stop)
         if progress is not None:
             progress(1.0)
         return results()

@@ -47,7 +47,8 @@ import re
 from collections import Counter
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Callable
+from typing import Any
+from collections.abc import Callable
 
 import numpy as np
 
@@ -59,8 +60,9 @@ from ..interrupts import deferred_signals
 from ..metrics.evaluate import MetricSpec
 from ..metrics.measures import METRICS, OPTIONS, problems
 from ..names import split_element
-from .master import (Connection, Event, Master, Recording, dependency_order, event_step,
-                     feedthrough_loop, initial_strength, loop_message, variable_namer)
+from .master import (Algorithm, Connection, Event, Master, Recording, dependency_order,
+                     event_step, feedthrough_loop, initial_strength, loop_message,
+                     variable_namer)
 from .slave import (DirectSlave, Port, Slave, component_dependencies, description_dependencies,
                     ports_of, resolve_ports)
 from .tomlpos import KeyPath, positions, tomllib
@@ -90,6 +92,13 @@ class ComponentSpec:
         """Ports named by an element or base name; raises ``KeyError``."""
         return resolve_ports(self.ports, self.groups, name)
 
+    @property
+    def component_type(self) -> str:
+        """The l1fmu component type of a component that is not an FMU file."""
+        if self.type is None:
+            raise L1fmuError(f"{self.name} is an FMU file, not an l1fmu component type")
+        return self.type
+
 
 @dataclass
 class Scenario:
@@ -100,7 +109,7 @@ class Scenario:
     start: float
     stop: float
     step: float
-    algorithm: str
+    algorithm: Algorithm
     order: list[str] | None
     components: dict[str, ComponentSpec]
     connections: list[tuple[str, str, str, str]]
@@ -159,8 +168,9 @@ def load_scenario(path: str | Path) -> Scenario:
         raise ScenarioError(str(path), [Problem("file", f"cannot read: {exc.strerror}")]) from None
     except UnicodeDecodeError as exc:
         line = path.read_bytes()[:exc.start].count(b"\n") + 1
+        byte = exc.object[exc.start]
         raise ScenarioError(str(path), [Problem(f"file (line {line})",
-                                                f"not UTF-8 text: byte 0x{exc.object[exc.start]:02x} "
+                                                f"not UTF-8 text: byte 0x{byte:02x} "
                                                 f"cannot be decoded")]) from None
     try:
         data = tomllib.loads(text)
@@ -229,7 +239,8 @@ class _Validator:
         self.known_keys(data, (), sorted(TOP_KEYS))
         start, stop, step = self._experiment(data.get("experiment"))
         comps = self._components(data.get("components"))
-        n_steps = _whole_steps(start, stop, step) if None not in (start, stop, step) else 0
+        n_steps = (_whole_steps(start, stop, step)
+                   if start is not None and stop is not None and step is not None else 0)
         for spec in comps.values():
             if n_steps and n_steps % spec.step_multiple:
                 self.problem(("components", spec.name, "step_multiple"),
@@ -246,6 +257,7 @@ class _Validator:
         metrics = self._metrics(data.get("metrics", []), comps, record)
         if self.problems:
             raise ScenarioError(self.source, self.problems)
+        assert start is not None and stop is not None and step is not None  # else a problem
         return Scenario(self.source, str(data.get("title", "")), start, stop, step, algorithm,
                         order, comps, connections, events, record, decimation, metrics,
                         self.base_dir)
@@ -274,7 +286,8 @@ class _Validator:
         if start is not None and stop is not None and stop <= start:
             self.problem(("experiment", "stop"), f"must be after start ({start} s), got {stop}")
             stop = None
-        if None not in (start, stop, step) and not _whole_steps(start, stop, step):
+        if (start is not None and stop is not None and step is not None
+                and not _whole_steps(start, stop, step)):
             self.problem(("experiment", "step"), f"stop - start = {stop - start} s is not a "
                          f"whole number of steps of {step} s")
         return start, stop, step
@@ -328,7 +341,8 @@ class _Validator:
             # each refused value and each inconsistency, at the key of the parameter at fault
             for pname, message in cls().parameter_problems(params):
                 self.problem(path + ("parameters",) + places.get(pname, ()), message)
-            ports, groups = _class_ports(cls)
+            # a class is hashable; mypy checks Component.__hash__, the instances' method
+            ports, groups = _class_ports(cls)  # type: ignore[arg-type]
             return (str(spec["type"]), None, dict(ports), {k: list(v) for k, v in groups.items()},
                     params)
         fmu = (self.base_dir / str(spec["fmu"])).resolve()
@@ -343,15 +357,15 @@ class _Validator:
             return None
         for pname in params:
             try:
-                found = resolve_ports(ports, groups, pname)
+                named = resolve_ports(ports, groups, pname)
             except KeyError:
                 self.problem(path + ("parameters", pname), f"the FMU has no variable '{pname}'")
                 continue
-            if any(p.causality not in ("parameter", "input") for p in found):
+            if any(p.causality not in ("parameter", "input") for p in named):
                 self.problem(path + ("parameters", pname),
-                             f"'{pname}' is an {found[0].causality}, not a parameter or input")
+                             f"'{pname}' is an {named[0].causality}, not a parameter or input")
                 continue
-            self._fmu_values(found, params[pname], path + ("parameters", pname))
+            self._fmu_values(named, params[pname], path + ("parameters", pname))
         return None, fmu, ports, groups, params
 
     def _fmu_values(self, ports: list[Port], value: Any, path: KeyPath) -> None:
@@ -427,7 +441,7 @@ class _Validator:
         return found is not None
 
     def _connections(self, conns: Any, comps) -> list[tuple[str, str, str, str]]:
-        out = []
+        out: list[tuple[str, str, str, str]] = []
         if not isinstance(conns, list):
             self.problem(("connections",), "must be a list of \"a.out -> b.in\" strings")
             self.maybe_fed.update(comps)
@@ -494,15 +508,15 @@ class _Validator:
         and a component an unreadable connection may lead into is not checked)."""
         connected = {(d, dv) for _, _, d, dv in connections} | self.attempted
         for name, spec in comps.items():
-            missing = [p.name for p in spec.ports.values()
-                       if p.causality == "input" and not p.optional and (name, p.name) not in connected]
+            missing = [p.name for p in spec.ports.values() if p.causality == "input"
+                       and not p.optional and (name, p.name) not in connected]
             if missing and name not in self.maybe_fed:
                 self.problem(("components", name),
                              "required input(s) not connected: " + ", ".join(missing))
 
     def _events(self, events: Any, comps, span: tuple[float, float] | None) -> list[dict[str, Any]]:
         """The timed events; each key of an entry is checked on its own."""
-        out = []
+        out: list[dict[str, Any]] = []
         if not isinstance(events, list):
             self.problem(("events",), "must be an array of [[events]] tables")
             return out
@@ -513,7 +527,7 @@ class _Validator:
                 continue
             self.known_keys(ev, path, ("time", "variable", "action", "value"))
             n_problems = len(self.problems)
-            t = ev.get("time")
+            t: Any = ev.get("time")
             if span is not None and not (_is_real(t) and span[0] <= t <= span[1]):
                 self.problem(path + ("time",),
                              f"must be a time within [{span[0]}, {span[1]}] s, got {t!r}")
@@ -546,6 +560,7 @@ class _Validator:
                 elif ports and action == "override":
                     self._event_bounds(ports, arr, path + ("value",))
             if found is not None and len(self.problems) == n_problems:
+                assert ports is not None and arr is not None  # else a problem was noted
                 out.append({"time": float(t), "component": found[0], "variable": target.strip(),
                             "ports": ports, "action": action,
                             "values": np.broadcast_to(arr, (len(ports),)).copy()})
@@ -727,7 +742,7 @@ def _toml_value(value: Any) -> str:
     raise TypeError(f"cannot write {value!r} as TOML")
 
 
-@functools.lru_cache(maxsize=None)
+@functools.cache
 def _class_ports(cls) -> tuple[dict[str, Port], dict[str, list[str]]]:
     """``ports_of`` a component class, computed once (callers copy the dicts they keep)."""
     return ports_of(cls)
@@ -755,7 +770,7 @@ def initialization_order(scenario: Scenario) -> list[str]:
 def _spec_dependencies(spec: ComponentSpec):
     """The output dependencies of a validated component: its class's, or its FMU's."""
     if spec.fmu is None:
-        return component_dependencies(components.get(spec.type))
+        return component_dependencies(components.get(spec.component_type))
     from fmpy import read_model_description
 
     return description_dependencies(read_model_description(str(spec.fmu)))
@@ -862,7 +877,8 @@ def build_master(scenario: Scenario, engine: str = "direct", fmu_dir: Path | Non
                 typed.setdefault((index[comp], kind), []).append(var)
         for i, variables in by_comp.items():
             ports = scenario.components[names[i]].ports
-            recording.vrs[i] = np.array([ports[v].value_reference for v in variables], dtype=np.intp)
+            recording.vrs[i] = np.array([ports[v].value_reference for v in variables],
+                                        dtype=np.intp)
             recording.names += [f"{names[i]}.{v}" for v in variables]
         for (i, kind), variables in typed.items():
             ports = scenario.components[names[i]].ports
@@ -894,8 +910,9 @@ def _start_value(spec: ComponentSpec, port: Port) -> float:
 def create_slave(spec: ComponentSpec, fmus: dict[str, Path]) -> Slave:
     """The slave of one scenario component: an FMU (a file component, or an l1fmu type listed
     in ``fmus``) or the in-process component."""
-    if spec.fmu is not None or spec.type in fmus:
+    path = spec.fmu if spec.fmu is not None else fmus.get(spec.component_type)
+    if path is not None:
         from .fmu import FmuSlave
 
-        return FmuSlave(spec.name, spec.fmu if spec.fmu is not None else fmus[spec.type])
-    return DirectSlave(spec.name, components.create(spec.type))
+        return FmuSlave(spec.name, path)
+    return DirectSlave(spec.name, components.create(spec.component_type))

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -35,8 +36,8 @@ class Port:
         ``fixed``, ``tunable``, ``continuous``, ``discrete`` or ``constant``.
     unit : str
         Unit symbol, empty when none is declared.
-    start : object
-        Declared start value, or None.
+    start : number, bool, str or None
+        Declared start value (of the variable's type), or None.
     optional : bool
         For inputs: whether it may stay unconnected. Inputs of third-party FMUs are optional
         (the FMU declares no such thing).
@@ -48,7 +49,7 @@ class Port:
     causality: str
     variability: str
     unit: str
-    start: object
+    start: Any
     optional: bool = True
 
 
@@ -155,6 +156,11 @@ class Slave(ABC):
         """Values of Integer, Enumeration or Boolean variables (``kind``) as numbers, for
         recording."""
         raise NotImplementedError(f"{type(self).__name__} records Real variables only")
+
+    def native_failure(self, call: str, status: int, t: float, vrs: np.ndarray | None) -> None:
+        """Raise the error of a call that failed in the master's compiled loop, which runs
+        only slaves that expose their FMI calls (``l1fmu.cosim.steploop``)."""
+        raise NotImplementedError(f"{type(self).__name__} does not run in the compiled loop")
 
     @abstractmethod
     def close(self) -> None:
