@@ -16,6 +16,7 @@ import os
 import zipfile
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from fmpy import extract, read_model_description
@@ -161,25 +162,28 @@ def value_problem(port: Port, value: object) -> str | None:
     float with an integral value), a Boolean ``true``/``false``, a String a string, a Real a
     finite number, an Enumeration one of its items, by name or value."""
     kind = port.type
+    # a plain Port (not an FMU's) declares no items and no bounds
+    items = port.items if isinstance(port, FmuPort) else ()
+    type_name = port.type_name if isinstance(port, FmuPort) else ""
     if kind == "Real":
-        ok = isinstance(value, (int, float)) and not isinstance(value, bool) and \
-            math.isfinite(value)
-        if not ok:
+        if not isinstance(value, (int, float)) or isinstance(value, bool) or \
+                not math.isfinite(value):
             return f"{port.name} is a Real: it needs a finite number, got {value!r}"
     elif kind in ("Integer", "Enumeration"):
         if kind == "Enumeration" and isinstance(value, str):
-            names = [name for name, _ in port.items]
+            names = [name for name, _ in items]
             if value in names:
                 return None
-            return (f"{port.name} is an Enumeration ({port.type_name}): {value!r} is none of "
-                    f"its items ({_items(port)})")
-        whole = isinstance(value, int) or (isinstance(value, float) and value.is_integer())
-        if isinstance(value, bool) or not whole:
+            return (f"{port.name} is an Enumeration ({type_name}): {value!r} is none of "
+                    f"its items ({_items(items)})")
+        # a whole number: an int, or a float with an integral value
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or \
+                (isinstance(value, float) and not value.is_integer()):
             what = "an integer" if kind == "Integer" else "the name or value of an item"
             return f"{port.name} is an {kind}: it needs {what}, got {value!r}"
-        if kind == "Enumeration" and int(value) not in [v for _, v in port.items]:
-            return (f"{port.name} is an Enumeration ({port.type_name}): {int(value)} is none of "
-                    f"its items ({_items(port)})")
+        if kind == "Enumeration" and int(value) not in [v for _, v in items]:
+            return (f"{port.name} is an Enumeration ({type_name}): {int(value)} is none of "
+                    f"its items ({_items(items)})")
         if not _INT32[0] <= value <= _INT32[1]:
             return f"{port.name} is an {kind}: {int(value)} is outside the 32-bit range"
     elif kind == "Boolean":
@@ -192,17 +196,17 @@ def value_problem(port: Port, value: object) -> str | None:
         return None
     else:
         return f"{port.name} is of type {kind}, which l1fmu cannot set"
-    low, high = getattr(port, "min", None), getattr(port, "max", None)
-    number = value if kind == "Real" else dict(port.items).get(value, value)
-    if low is not None and number < low:
+    # value is a number here: an item's name was answered above
+    low, high = (port.min, port.max) if isinstance(port, FmuPort) else (None, None)
+    if low is not None and value < low:
         return f"{port.name} = {value!r} is below its minimum {low:g}"
-    if high is not None and number > high:
+    if high is not None and value > high:
         return f"{port.name} = {value!r} is above its maximum {high:g}"
     return None
 
 
-def _items(port: Port) -> str:
-    return ", ".join(f"{value} {name}" for name, value in port.items)
+def _items(items: tuple[tuple[str, int], ...]) -> str:
+    return ", ".join(f"{value} {name}" for name, value in items)
 
 
 def _bound(text: str | None, kind: str) -> float | None:
@@ -247,6 +251,9 @@ class FmuSlave(Slave):
         self.path = Path(path)
         self._unzipped: str | None = None
         self._fmu: FMU2Slave | None = None
+        """fmpy's handle of the loaded library, from instantiation until ``close``."""
+        self._key: int | None = None
+        """This slave's key in ``_LOGS``, once its callbacks are made."""
         self._instantiated = False
         self._initialized = False
         self._broken = False
@@ -259,20 +266,20 @@ class FmuSlave(Slave):
             try:
                 self.md = _read_description(self.path)
                 self.ports, self.groups = _ports(self.md)
-                self._unzipped = str(tempdirs.make("fmu"))
-                extract(str(self.path), unzipdir=self._unzipped)
-                self._instantiate()
+                self._unzipped = unzipped = str(tempdirs.make("fmu"))
+                extract(str(self.path), unzipdir=unzipped)
+                self._instantiate(unzipped)
                 check_signals()
             except BaseException:
                 self.close()
                 raise
 
-    def _instantiate(self) -> None:
+    def _instantiate(self, unzipped: str) -> None:
         name = self.name
-        library = Path(self._unzipped, binary_member(self.md))
+        library = Path(unzipped, binary_member(self.md))
         cwd = os.getcwd()   # fmpy changes into the binary's folder and stays there if loading fails
         try:
-            self._fmu = FMU2Slave(guid=self.md.guid, unzipDirectory=self._unzipped,
+            self._fmu = FMU2Slave(guid=self.md.guid, unzipDirectory=unzipped,
                                   modelIdentifier=self.md.coSimulation.modelIdentifier,
                                   instanceName=name)
         except Exception as exc:  # not loadable, or a function missing (fmpy binds them all)
@@ -287,7 +294,7 @@ class FmuSlave(Slave):
         f = self._fmu._functions
         self._component = f["fmi2Instantiate"](
             name.encode(), 1, self.md.guid.encode(),
-            Path(self._unzipped, "resources").as_uri().encode(),
+            Path(unzipped, "resources").as_uri().encode(),
             ctypes.byref(self._callbacks), 0, 1)
         if not self._component:
             raise SlaveError(name, "fmi2Instantiate", 0.0, "failed", self._log_text())
@@ -315,6 +322,12 @@ class FmuSlave(Slave):
     def _log_text(self) -> str:
         return "\n".join(f"  FMU log: {line}" for line in self._log[-20:])
 
+    def _functions(self) -> dict[str, Any]:
+        """fmpy's prototypes of the FMU's C functions, by name. Only while the FMU is loaded:
+        from the constructor (which fails without it) until ``close``."""
+        assert self._fmu is not None, f"component '{self.name}' is closed"
+        return self._fmu._functions
+
     def _check(self, status: int, call: str) -> None:
         if status > 1:
             if status >= 3:
@@ -330,21 +343,24 @@ class FmuSlave(Slave):
     def set_start(self, values: dict[str, object]) -> None:
         """Set parameters and start values by name: a value, or one per element of a group,
         each already checked by ``value_problem`` (scenario validation)."""
-        f = self._fmu._functions
+        f = self._functions()
         for name, value in values.items():
             ports = self.resolve(name)
-            given = list(np.ravel(np.asarray(value, dtype=object))) \
+            # as the scenario gives them (checked, so a Real's is a number): converted below
+            given: list[Any] = list(np.ravel(np.asarray(value, dtype=object))) \
                 if isinstance(value, (list, tuple, np.ndarray)) else [value]
             for port, v in zip(ports, given * len(ports) if len(given) == 1 else given):
                 vr = (ctypes.c_uint * 1)(port.value_reference)
                 if port.type == "Real":
-                    status = f["fmi2SetReal"](self._component, vr, 1, (ctypes.c_double * 1)(float(v)))
+                    status = f["fmi2SetReal"](self._component, vr, 1,
+                                              (ctypes.c_double * 1)(float(v)))
                 elif port.type in ("Integer", "Enumeration"):
                     number = dict(getattr(port, "items", ())).get(v, v)   # an item's name
                     status = f["fmi2SetInteger"](self._component, vr, 1,
                                                  (ctypes.c_int * 1)(int(number)))
                 elif port.type == "Boolean":
-                    status = f["fmi2SetBoolean"](self._component, vr, 1, (ctypes.c_int * 1)(int(bool(v))))
+                    status = f["fmi2SetBoolean"](self._component, vr, 1,
+                                                 (ctypes.c_int * 1)(int(bool(v))))
                 else:
                     status = f["fmi2SetString"](self._component, vr, 1,
                                                 (ctypes.c_char_p * 1)(str(v).encode()))
@@ -352,13 +368,14 @@ class FmuSlave(Slave):
 
     def enter_initialization(self, t0: float, stop: float) -> None:
         self._time = float(t0)
-        f = self._fmu._functions
+        f = self._functions()
         self._check(f["fmi2SetupExperiment"](self._component, 0, 0.0, float(t0), 1, float(stop)),
                     "fmi2SetupExperiment")
-        self._check(f["fmi2EnterInitializationMode"](self._component), "fmi2EnterInitializationMode")
+        self._check(f["fmi2EnterInitializationMode"](self._component),
+                    "fmi2EnterInitializationMode")
 
     def exit_initialization(self) -> None:
-        self._check(self._fmu._functions["fmi2ExitInitializationMode"](self._component),
+        self._check(self._functions()["fmi2ExitInitializationMode"](self._component),
                     "fmi2ExitInitializationMode")
         self._initialized = True
 
@@ -402,7 +419,7 @@ class FmuSlave(Slave):
         call = "fmi2GetBoolean" if kind == "Boolean" else "fmi2GetInteger"
         vr_c = (ctypes.c_uint * len(vrs))(*(int(v) for v in vrs))
         values = (ctypes.c_int * len(vrs))()
-        self._check(self._fmu._functions[call](self._component, vr_c, len(vrs), values), call)
+        self._check(self._functions()[call](self._component, vr_c, len(vrs), values), call)
         return np.array(values[:], dtype=float) if kind != "Boolean" else \
             np.array([float(v != 0) for v in values])
 
@@ -416,14 +433,19 @@ class FmuSlave(Slave):
     def native_calls(self) -> tuple[int, int, int, int]:
         """Addresses of the instance and of its fmi2SetReal, fmi2GetReal and fmi2DoStep, for the
         master's compiled loop (``steploop``)."""
-        return (self._component, *(ctypes.cast(fn, ctypes.c_void_p).value for fn in (
-            self._set_real_c, self._get_real_c, self._do_step_c)))
+        set_real, get_real, do_step = (ctypes.cast(fn, ctypes.c_void_p).value for fn in (
+            self._set_real_c, self._get_real_c, self._do_step_c))
+        # bound symbols of a loaded library (ctypes refuses missing ones): never NULL
+        assert set_real is not None and get_real is not None and do_step is not None
+        return self._component, set_real, get_real, do_step
 
     def native_failure(self, call: str, status: int, t: float, vrs: np.ndarray | None) -> None:
         """Raise the ``SlaveError`` of a call that failed in the compiled loop at time ``t``:
         ``status`` > 1, or < 0 for non-finite outputs of ``vrs`` (fetched again to name them)."""
         self._time = t
         if status < 0:
+            if vrs is None:
+                raise SlaveError(self.name, call, t, "non-finite value", self._log_text())
             self.get_real(vrs)
         self._check(status, call)
 
@@ -439,12 +461,12 @@ class FmuSlave(Slave):
             return False
         if self._initialized:
             self._initialized = False
-            return self._fmu._functions["fmi2Terminate"](self._component) <= 1
+            return self._functions()["fmi2Terminate"](self._component) <= 1
         return True
 
     def reset(self) -> None:
         """``fmi2Reset``: back to the instantiated state, ready for ``set_start``."""
-        self._check(self._fmu._functions["fmi2Reset"](self._component), "fmi2Reset")
+        self._check(self._functions()["fmi2Reset"](self._component), "fmi2Reset")
         self._time = 0.0
         self._initialized = False
         self._log.clear()
@@ -462,7 +484,8 @@ class FmuSlave(Slave):
                     self._fmu.freeLibrary()
                     self._fmu = None
             finally:
-                _LOGS.pop(getattr(self, "_key", None), None)
+                if self._key is not None:
+                    _LOGS.pop(self._key, None)
                 if self._unzipped is not None:
                     tempdirs.remove(self._unzipped)
                     self._unzipped = None

@@ -26,6 +26,7 @@ import xml.etree.ElementTree as ET
 import zipfile
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 from fmpy import read_model_description
 from fmpy.model_description import ValidationError
@@ -171,8 +172,11 @@ def check_fmu(path: str | Path) -> Findings:
     except Exception:  # not even readable past its schema problems, already listed
         return found
     _model_structure(md, found)
-    interfaces = {kind: getattr(md, kind, None) for kind in INTERFACES}
-    interfaces = {kind: i for kind, i in interfaces.items() if i is not None}
+    interfaces: dict[str, Any] = {}  # the interface types the FMU declares (fmpy's objects)
+    for kind in INTERFACES:
+        interface = getattr(md, kind, None)
+        if interface is not None:
+            interfaces[kind] = interface
     if "coSimulation" not in interfaces:
         present = ", ".join(INTERFACES[k] for k in interfaces) or "none"
         found.notes.append(f"no co-simulation interface (it has: {present}): it cannot be a "
@@ -228,7 +232,8 @@ def _model_structure(md, found: Findings) -> None:
                               "standard does not allow")
 
 
-def _binaries(path: Path, names: set[str], major: str, interfaces: dict, found: Findings) -> None:
+def _binaries(path: Path, names: set[str], major: str, interfaces: dict[str, Any],
+              found: Findings) -> None:
     """Binaries (and sources) present; each one for this platform loaded in a child process."""
     platforms = sorted({n.split("/")[1] for n in names
                         if n.startswith("binaries/") and n.count("/") >= 2 and not n.endswith("/")})
@@ -274,7 +279,8 @@ def _load_problem(library: Path, major: str, functions: list[str]) -> str | None
     except subprocess.TimeoutExpired:
         return f"loading it did not finish within {LOAD_TIMEOUT_S:.0f} s"
     if proc.returncode != 0:
-        how = f"signal {-proc.returncode}" if proc.returncode < 0 else f"exit code {proc.returncode}"
+        code = proc.returncode
+        how = f"signal {-code}" if code < 0 else f"exit code {code}"
         return f"loading it ended the process ({how})"
     result = json.loads(proc.stdout.strip().splitlines()[-1])
     if "error" in result:
