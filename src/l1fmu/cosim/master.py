@@ -521,6 +521,8 @@ class Master:
             slave.native_failure(steploop.CALLS[stop.call], int(stop.status), t + self.h,
                                  self._out_vrs[i] if everything else self._hot_vrs[i])
         slave.native_failure(steploop.CALLS[stop.call], int(stop.status), t, None)
+        raise SlaveError(slave.name, steploop.CALLS[stop.call], t, f"status {int(stop.status)}",
+                         "the compiled loop stopped on this call")  # never passed over
 
     def _refresh(self, i: int, everything: bool = True) -> None:
         """Fetch, in one call, the hot outputs of slave ``i`` (or all it has to give)."""
