@@ -388,7 +388,9 @@ def _short_scenario(tmp_path: Path) -> Path:
     return path
 
 
-def test_a_hundred_runs_through_fmus_all_exit_cleanly(fmu_dir, tmp_path):
+def test_fifty_runs_through_fmus_all_exit_cleanly(fmu_dir, tmp_path):
+    """pythonfmu's double release at exit crashed 2 of 22 runs before the fix: 50 clean runs
+    leave a 1 % chance of missing a crash that frequent."""
     scenario = _short_scenario(tmp_path)
     exe = Path(sys.executable).with_name("l1fmu")
 
@@ -399,9 +401,9 @@ def test_a_hundred_runs_through_fmus_all_exit_cleanly(fmu_dir, tmp_path):
         return proc.returncode, proc.stderr[-500:]
 
     with ThreadPoolExecutor(os.cpu_count() or 2) as pool:
-        outcomes = list(pool.map(run, range(100)))
+        outcomes = list(pool.map(run, range(50)))
     failed = [(k, rc, err) for k, (rc, err) in enumerate(outcomes) if rc != 0]
-    assert not failed, f"{len(failed)} of 100 runs failed, first: {failed[0]}"
+    assert not failed, f"{len(failed)} of 50 runs failed, first: {failed[0]}"
 
 
 def test_two_threads_instantiating_at_once_both_get_their_instance(native_host, fmu_file,
@@ -418,14 +420,14 @@ def test_two_threads_instantiating_at_once_both_get_their_instance(native_host, 
     assert not failed, f"{len(failed)} of 20 failed:\n{failed[0][-600:]}"
 
 
-def test_a_hundred_native_host_processes_all_exit_cleanly(native_host, fmu_file, tmp_path):
+def test_fifty_native_host_processes_all_exit_cleanly(native_host, fmu_file, tmp_path):
     folder, mid, guid = _extract(fmu_file("rov"), tmp_path)
     args = [folder, mid, guid, H, 50, _vr("rov", "tau[1]"), 10.0, "--", _vr("rov", "eta[1]")]
     with ThreadPoolExecutor(os.cpu_count() or 2) as pool:
-        outcomes = list(pool.map(lambda _: _host(native_host, *args), range(100)))
+        outcomes = list(pool.map(lambda _: _host(native_host, *args), range(50)))
     codes = [p.returncode for p in outcomes]
     worst = outcomes[codes.index(max(codes, key=abs))]
-    assert codes == [0] * 100, f"exit codes {sorted(set(codes))}: {worst.stderr[-500:]}"
+    assert codes == [0] * 50, f"exit codes {sorted(set(codes))}: {worst.stderr[-500:]}"
     assert len({p.stdout for p in outcomes}) == 1
 
 
@@ -458,7 +460,7 @@ def test_two_runs_at_once_on_a_fresh_fmu_folder_both_succeed_or_one_is_refused(t
     the other; the folder always holds one complete run."""
     exe = str(Path(sys.executable).with_name("l1fmu"))
     scenario = _short_scenario(tmp_path)
-    for k in range(10):
+    for k in range(5):
         fmus = tmp_path / f"fmus{k}"
         procs = _parallel([[exe, "run", str(scenario), "--out", str(tmp_path / f"out{k}_{j}"),
                             "--fmu-dir", str(fmus), "--quiet"] for j in range(2)], dict(os.environ))

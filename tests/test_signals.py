@@ -541,9 +541,9 @@ def test_signal_while_an_fmu_is_loaded_leaves_no_folder(handlers, monkeypatch, f
     else:
         real_instantiate = FmuSlave._instantiate
 
-        def instantiate(self):
+        def instantiate(self, *args):
             _send_to_self(signal.SIGTERM)
-            real_instantiate(self)
+            real_instantiate(self, *args)
             assert self._instantiated  # the signal did not cut instantiation short
         monkeypatch.setattr(FmuSlave, "_instantiate", instantiate)
     with pytest.raises(Interrupted) as info:
