@@ -3,6 +3,9 @@ several instances in one process, state rollback, refused calls and export deter
 
 from __future__ import annotations
 
+import os
+import time
+from concurrent.futures import ThreadPoolExecutor
 
 import fmpy
 import numpy as np
@@ -12,6 +15,7 @@ from fmpy.fmi1 import FMICallException
 from fmpy.fmi2 import FMU2Slave
 
 from l1fmu import components
+from l1fmu.cosim import fmu as fmu_module
 from l1fmu.fmi.check import check_fmu
 from l1fmu.fmi.export import export
 from l1fmu.fmi.model_description import interface_guid
@@ -203,3 +207,24 @@ def test_check_reports_files_that_are_no_fmu(tmp_path):
     assert check_fmu(text).problems == [f"{text} is not an FMU: an FMU is a zip archive"]
     missing = tmp_path / "missing.fmu"
     assert check_fmu(missing).problems == [f"no such file: {missing}"]
+
+
+def test_two_threads_loading_fmus_at_once_keep_the_working_folder(fmu_file, monkeypatch,
+                                                                  tmp_path):
+    """fmpy changes into the binary's folder while it loads one, and the working folder is the
+    process's: two threads loading at once, each restoring what it found, left the process in
+    the other's binary folder, which was removed with that instance (every later FMU load and
+    numba compile of the process failed: "No such file or directory", seen in a CI run)."""
+    real = fmu_module.FMU2Slave
+
+    def slow_load(*args, **kwargs):
+        os.chdir(tmp_path)  # as fmpy does around loading, for long enough to overlap
+        time.sleep(0.2)
+        return real(*args, **kwargs)
+    monkeypatch.setattr(fmu_module, "FMU2Slave", slow_load)
+    before = os.getcwd()
+    with ThreadPoolExecutor(2) as pool:
+        slaves = list(pool.map(lambda _: fmu_module.FmuSlave("rov", fmu_file("rov")), range(2)))
+    for slave in slaves:
+        slave.close()
+    assert os.getcwd() == before

@@ -13,6 +13,7 @@ import ctypes
 import itertools
 import math
 import os
+import threading
 import zipfile
 from dataclasses import dataclass
 from pathlib import Path
@@ -55,6 +56,8 @@ def _install_logger_proxy(callbacks: fmi2CallbackFunctions) -> None:
 
     addLoggerProxy(ctypes.byref(callbacks))
 _MAX_LOG_LINES = 200
+_LOADING = threading.Lock()
+"""Held while fmpy loads a binary (it changes the process's working folder meanwhile)."""
 EXTRACT_PREFIX = f"{tempdirs.PREFIX}fmu-"
 """Prefix of the temporary folders FMUs are extracted to (``l1fmu.tempdirs.make``)."""
 _PINNED: list[ctypes.CDLL] = []
@@ -277,18 +280,24 @@ class FmuSlave(Slave):
     def _instantiate(self, unzipped: str) -> None:
         name = self.name
         library = Path(unzipped, binary_member(self.md))
-        cwd = os.getcwd()   # fmpy changes into the binary's folder and stays there if loading fails
-        try:
-            self._fmu = FMU2Slave(guid=self.md.guid, unzipDirectory=unzipped,
-                                  modelIdentifier=self.md.coSimulation.modelIdentifier,
-                                  instanceName=name)
-        except Exception as exc:  # not loadable, or a function missing (fmpy binds them all)
-            cause = exc.__context__ if isinstance(exc.__context__, OSError) else exc
-            reason = str(cause).replace(f"{library}: ", "").replace(str(library), library.name)
-            raise L1fmuError(f"component '{name}': {binary_member(self.md)} of {self.path} "
-                             f"cannot be loaded: {reason} (`l1fmu check` tells more)") from None
-        finally:
-            os.chdir(cwd)
+        # fmpy changes into the binary's folder to load it, and stays there if loading fails;
+        # the working folder is the process's, so two threads loading at once must take turns
+        # (else one restores the other's binary folder, which is removed with the instance)
+        with _LOADING:
+            cwd = os.getcwd()
+            try:
+                self._fmu = FMU2Slave(guid=self.md.guid, unzipDirectory=unzipped,
+                                      modelIdentifier=self.md.coSimulation.modelIdentifier,
+                                      instanceName=name)
+            except Exception as exc:  # not loadable, or a function missing (fmpy binds them all)
+                cause = exc.__context__ if isinstance(exc.__context__, OSError) else exc
+                reason = str(cause).replace(f"{library}: ", "").replace(str(library),
+                                                                         library.name)
+                raise L1fmuError(f"component '{name}': {binary_member(self.md)} of {self.path} "
+                                 f"cannot be loaded: {reason} (`l1fmu check` tells more)"
+                                 ) from None
+            finally:
+                os.chdir(cwd)
         arm_pythonfmu_exit_fix(self._fmu.dll)
         self._callbacks = self._make_callbacks()
         f = self._fmu._functions
