@@ -48,7 +48,7 @@ def simulate(scenario: Scenario, engine: str = "direct", fmu_dir: Path | None = 
         to the step boundary where the run stopped, or none if it had not started.
     """
     if engine == "fmi" and fmus is None:  # exporting a missing FMU stops at once on a signal
-        fmus = ensure_fmus([s.type for s in scenario.components.values() if s.type], fmu_dir)
+        fmus = ensure_fmus(scenario.component_types, fmu_dir)
     # building (extraction, instantiation, start values) and running only note a signal: the
     # run stops at a step boundary; no signal lands inside an FMU call or its log callback
     with deferred_signals():
@@ -142,7 +142,7 @@ def run_to_folder(path: str | Path, out: Path, engine: str = "direct", fmu_dir: 
     with RunFolder(out, path, title=scenario.title, engine=engine) as folder:
         fmus = None
         if engine == "fmi":  # a missing FMU is exported first; an interrupt stops that at once
-            fmus = ensure_fmus([s.type for s in scenario.components.values() if s.type], fmu_dir)
+            fmus = ensure_fmus(scenario.component_types, fmu_dir)
         with deferred_signals():  # from here on a signal stops the run at a step boundary
             stream = folder.results()
             t0 = time.perf_counter()

@@ -120,6 +120,11 @@ class Scenario:
     base_dir: Path = Path(".")
 
     @property
+    def component_types(self) -> list[str]:
+        """The l1fmu component type of each component that is not an FMU file."""
+        return [s.type for s in self.components.values() if s.type]
+
+    @property
     def n_steps(self) -> int:
         """Number of base communication steps."""
         return int(round((self.stop - self.start) / self.step))
@@ -835,7 +840,7 @@ def build_master(scenario: Scenario, engine: str = "direct", fmu_dir: Path | Non
     if engine == "direct":
         fmus = {}
     elif fmus is None:
-        fmus = ensure_fmus([s.type for s in scenario.components.values() if s.type], fmu_dir)
+        fmus = ensure_fmus(scenario.component_types, fmu_dir)
     factory = slave_factory or create_slave
     slaves: list[Slave] = []
     try:

@@ -223,8 +223,7 @@ def write_ssp(scenario: Scenario, path: str | Path, fmu_dir: Path | None = None)
 
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    exported = ensure_fmus([s.type for s in scenario.components.values()
-                                if s.fmu is None and s.type], fmu_dir)
+    exported = ensure_fmus(scenario.component_types, fmu_dir)
     sources: dict[str, Path] = {}       # component name -> FMU file
     resources: dict[Path, str] = {}     # FMU file -> name inside resources/
     for name, spec in scenario.components.items():
