@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import shutil
 import subprocess
 from pathlib import Path
@@ -38,3 +39,22 @@ def native_host(tmp_path_factory) -> Path:
                     str(out), str(Path(__file__).parent / "fixtures" / "fmi_host.c"), "-ldl",
                     "-lpthread", "-lm"], check=True)
     return out
+
+
+@pytest.fixture(autouse=True)
+def _working_folder_survives():
+    """Fail the test that leaves the process in a removed (or another) working folder.
+
+    The working folder is the process's: a test that leaves it removed makes every later
+    relative path, numba compile and FMU load of the session fail, far from the cause.
+    """
+    before = os.getcwd()
+    yield
+    try:
+        after = os.getcwd()
+    except FileNotFoundError:
+        os.chdir(before)
+        pytest.fail(f"the test left the process in a removed working folder (was {before})")
+    if after != before:
+        os.chdir(before)
+        pytest.fail(f"the test left the process in {after} (was {before})")

@@ -16,6 +16,8 @@ from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFr
                        fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
 from fmpy.logging import addLoggerProxy
 
+from l1fmu.cosim.fmu import load_fmu2
+
 H = 1e-3
 SOURCE_PARAMETERS = {
     "reference_1": {"amplitude": 1.0, "frequency": 2.0, "step_count": 1, "step_times[1]": 0.1,
@@ -63,8 +65,7 @@ def open_fmu(path: Path, name: str = "inst", callbacks=None) -> tuple[FMU2Slave,
     """An extracted, instantiated FMU (logging on) and its extraction folder."""
     md = read_model_description(str(path))
     unzipped = extract(str(path))
-    fmu = FMU2Slave(guid=md.guid, unzipDirectory=unzipped,
-                    modelIdentifier=md.coSimulation.modelIdentifier, instanceName=name)
+    fmu = load_fmu2(md, unzipped, name)
     fmu.instantiate(loggingOn=True, callbacks=callbacks)
     return fmu, unzipped
 

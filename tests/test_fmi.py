@@ -4,8 +4,12 @@ several instances in one process, state rollback, refused calls and export deter
 from __future__ import annotations
 
 import os
+import shutil
+import subprocess
+import sys
 import time
 from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
 
 import fmpy
 import numpy as np
@@ -209,22 +213,52 @@ def test_check_reports_files_that_are_no_fmu(tmp_path):
     assert check_fmu(missing).problems == [f"no such file: {missing}"]
 
 
+def _slave_opened_and_closed(path):
+    fmu_module.FmuSlave("rov", path).close()
+
+
+def _fmpy_opened_and_closed(path):
+    close_fmu(*open_fmu(path))
+
+
+@pytest.mark.parametrize("load", [_slave_opened_and_closed, _fmpy_opened_and_closed],
+                         ids=["slave", "test-helper"])
 def test_two_threads_loading_fmus_at_once_keep_the_working_folder(fmu_file, monkeypatch,
-                                                                  tmp_path):
+                                                                  tmp_path, load):
     """fmpy changes into the binary's folder while it loads one, and the working folder is the
     process's: two threads loading at once, each restoring what it found, left the process in
     the other's binary folder, which was removed with that instance (every later FMU load and
-    numba compile of the process failed: "No such file or directory", seen in a CI run)."""
-    real = fmu_module.FMU2Slave
+    numba compile of the process failed: "No such file or directory", in two CI runs; the
+    second time from the tests' own helper, in a test that steps FMUs from two threads)."""
+    real, loads = fmu_module.FMU2Slave, []
 
     def slow_load(*args, **kwargs):
+        loads.append(1)
         os.chdir(tmp_path)  # as fmpy does around loading, for long enough to overlap
         time.sleep(0.2)
         return real(*args, **kwargs)
     monkeypatch.setattr(fmu_module, "FMU2Slave", slow_load)
     before = os.getcwd()
     with ThreadPoolExecutor(2) as pool:
-        slaves = list(pool.map(lambda _: fmu_module.FmuSlave("rov", fmu_file("rov")), range(2)))
-    for slave in slaves:
-        slave.close()
+        list(pool.map(load, [fmu_file("rov")] * 2))
     assert os.getcwd() == before
+    assert len(loads) == 2  # both went through the one loader
+
+
+def test_the_suite_fails_the_test_that_leaves_a_removed_working_folder(tmp_path):
+    """The guard in conftest.py names the culprit, instead of the tests after it failing."""
+    shutil.copy(Path(__file__).parent / "conftest.py", tmp_path)
+    (tmp_path / "test_culprit.py").write_text(
+        "import os, tempfile\n\n"
+        "def test_culprit():\n"
+        "    os.chdir(tempfile.mkdtemp())\n"
+        "    os.rmdir(os.getcwd())\n\n"
+        "def test_after():\n"
+        "    assert os.path.abspath('x')\n")
+    proc = subprocess.run([sys.executable, "-m", "pytest", "-q", "-p", "no:cacheprovider",
+                           str(tmp_path)], capture_output=True, text=True, cwd=tmp_path,
+                          timeout=300)
+    # the culprit errs in its teardown; the test after it runs in the restored folder
+    assert "2 passed, 1 error" in proc.stdout, proc.stdout[-2000:]
+    assert "ERROR test_culprit.py::test_culprit" in proc.stdout
+    assert "Failed: the test left the process in a removed working folder" in proc.stdout

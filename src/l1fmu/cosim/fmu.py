@@ -238,6 +238,38 @@ def _ports(md) -> tuple[dict[str, Port], dict[str, list[str]]]:
     return ports, groups
 
 
+def load_fmu2(md: Any, unzipped: str, instance_name: str) -> FMU2Slave:
+    """Load an extracted FMI 2.0 FMU's binary with fmpy, leaving the working folder as it was.
+
+    fmpy changes into the binary's folder to load it, and stays there if loading fails. The
+    working folder is the process's: two threads loading at once must take turns, else one
+    restores the other's binary folder, which is removed with that instance (every later
+    relative path of the process then fails). Every load of l1fmu's goes through here.
+
+    Parameters
+    ----------
+    md : fmpy.model_description.ModelDescription
+        The FMU's model description.
+    unzipped : str
+        The folder the FMU was extracted to.
+    instance_name : str
+        The instance name fmpy passes to ``fmi2Instantiate``.
+
+    Returns
+    -------
+    fmpy.fmi2.FMU2Slave
+        The loaded library, not yet instantiated.
+    """
+    with _LOADING:
+        cwd = os.getcwd()
+        try:
+            return FMU2Slave(guid=md.guid, unzipDirectory=unzipped,
+                             modelIdentifier=md.coSimulation.modelIdentifier,
+                             instanceName=instance_name)
+        finally:
+            os.chdir(cwd)
+
+
 class FmuSlave(Slave):
     """An FMU instance driven through its C API.
 
@@ -280,24 +312,13 @@ class FmuSlave(Slave):
     def _instantiate(self, unzipped: str) -> None:
         name = self.name
         library = Path(unzipped, binary_member(self.md))
-        # fmpy changes into the binary's folder to load it, and stays there if loading fails;
-        # the working folder is the process's, so two threads loading at once must take turns
-        # (else one restores the other's binary folder, which is removed with the instance)
-        with _LOADING:
-            cwd = os.getcwd()
-            try:
-                self._fmu = FMU2Slave(guid=self.md.guid, unzipDirectory=unzipped,
-                                      modelIdentifier=self.md.coSimulation.modelIdentifier,
-                                      instanceName=name)
-            except Exception as exc:  # not loadable, or a function missing (fmpy binds them all)
-                cause = exc.__context__ if isinstance(exc.__context__, OSError) else exc
-                reason = str(cause).replace(f"{library}: ", "").replace(str(library),
-                                                                         library.name)
-                raise L1fmuError(f"component '{name}': {binary_member(self.md)} of {self.path} "
-                                 f"cannot be loaded: {reason} (`l1fmu check` tells more)"
-                                 ) from None
-            finally:
-                os.chdir(cwd)
+        try:
+            self._fmu = load_fmu2(self.md, unzipped, name)
+        except Exception as exc:  # not loadable, or a function missing (fmpy binds them all)
+            cause = exc.__context__ if isinstance(exc.__context__, OSError) else exc
+            reason = str(cause).replace(f"{library}: ", "").replace(str(library), library.name)
+            raise L1fmuError(f"component '{name}': {binary_member(self.md)} of {self.path} "
+                             f"cannot be loaded: {reason} (`l1fmu check` tells more)") from None
         arm_pythonfmu_exit_fix(self._fmu.dll)
         self._callbacks = self._make_callbacks()
         f = self._fmu._functions
