@@ -115,6 +115,29 @@ def test_a_failed_run_says_so_in_run_json(tmp_path):
         assert len(list(csv.reader(f))) - 1 == record["rows"]
 
 
+def test_a_signal_while_the_watchdog_starts_leaves_run_json_interrupted(tmp_path, monkeypatch):
+    """SIGTERM raised (by the handler) while the watchdog process is being started: the run
+    never began its ``with`` body, and run.json used to stay "running" with no watchdog to
+    mend it (seen once under load)."""
+    import signal
+
+    from l1fmu import runfolder
+    from l1fmu.interrupts import Interrupted
+
+    def interrupted_start(folder, lock_fd):
+        raise Interrupted(signal.SIGTERM)
+    monkeypatch.setattr(runfolder, "_start_watchdog", interrupted_start)
+    scenario = _scenario_file(tmp_path)
+    with pytest.raises(Interrupted):
+        with RunFolder(tmp_path, scenario):
+            pytest.fail("the body must not run")
+    record = json.loads((tmp_path / "run.json").read_text())
+    assert (record["status"], record["exit_code"]) == ("interrupted", 143)
+    monkeypatch.undo()
+    with RunFolder(tmp_path, scenario):  # and the folder is free again
+        pass
+
+
 def test_a_new_run_replaces_the_previous_results_when_it_starts(tmp_path):
     scenario = _scenario_file(tmp_path)
     out = tmp_path / "out"

@@ -175,8 +175,8 @@ class RunFolder:
                            "rows": None, "last_time_s": None, "versions": _versions()}
             write_json(self.folder / RUN_JSON, self.record)
             self._watchdog = _start_watchdog(self.folder, self._lock)
-        except BaseException:
-            self._release()
+        except BaseException as exc:  # a signal while the watchdog starts: run.json says so
+            self.__exit__(type(exc), exc, exc.__traceback__)
             raise
         return self
 
