@@ -245,8 +245,9 @@ RUN_PHASES = {
     "start": (4, "handlers + U(0, 0.4) s"),
     # during FMU extraction, instantiation, initialisation
     "extract": (6, "first l1fmu-fmu- folder + U(0, 0.15) s"),
-    # while stepping
-    "run": (8, "handlers + U(0.5, 3.0) s"),
+    # while stepping (after the first streamed rows: on a loaded machine the start alone can
+    # take over 3 s, and a fixed delay then missed the stepping in every delivery)
+    "run": (8, "first streamed rows + U(0, 1.0) s"),
 }
 
 
@@ -268,13 +269,14 @@ def test_run_interrupted(phase, long_run, tmp_path):
             _appears(proc, tmp, lambda n: n.startswith(EXTRACT_PREFIX), "an FMU extraction folder")
             time.sleep(rng.uniform(0.0, 0.15))
         else:
-            time.sleep(rng.uniform(0.5, 3.0))
+            _wait_until(proc, lambda: _streamed_rows(out) > 0, "the first streamed rows")
+            time.sleep(rng.uniform(0.0, 1.0))
         code, err = _deliver(proc, signum)
         outcomes.append((SIGNAL_NAMES[signum], code,
                          _check_run(code, err, signum, out, tmp, long_run)))
     print(f"{phase}: {outcomes}")
-    if phase == "run":  # at least 0.5 s after the handlers, with the FMUs already exported
-        assert any(last is not None for *_, last in outcomes), outcomes
+    if phase == "run":  # every delivery came while stepping: each run kept its rows
+        assert all(last is not None for *_, last in outcomes), outcomes
 
 
 def _streamed_rows(out: Path) -> int:
