@@ -14,6 +14,7 @@ import shutil
 import subprocess
 import sys
 import tempfile
+import xml.etree.ElementTree as ET
 import zipfile
 from pathlib import Path
 
@@ -76,19 +77,24 @@ def build_c_plant(dest_dir: str | Path) -> Path:
                        (SOURCE_DIR / "modelDescription.xml").read_bytes())
 
 
-def build_c_fmu(dest_dir: str | Path, model_identifier: str, source: Path,
+def build_c_fmu(dest_dir: str | Path, model_identifier: str, source: Path | list[Path],
                 model_description: bytes) -> Path:
-    """Compile one C file (warnings as errors) and zip ``dest_dir/<model_identifier>.fmu``.
+    """Compile C files (warnings as errors) into ``dest_dir/<model_identifier>.fmu``.
 
-    The archive holds ``modelDescription.xml`` and ``binaries/linux64/<model_identifier>.so``,
-    with fixed timestamps (the zip is reproducible for one compiler output). Headers next to
-    ``source`` and fmpy's FMI 2.0 headers are on the include path.
+    The archive holds ``modelDescription.xml`` and the binary,
+    ``binaries/linux64/<model_identifier>.so`` (FMI 2.0) or
+    ``binaries/x86_64-linux/<model_identifier>.so`` (an FMI 3.0 model description), with fixed
+    timestamps (the zip is reproducible for one compiler output). Headers next to the sources
+    and fmpy's FMI 2.0 and 3.0 headers are on the include path.
     """
     dest_dir = Path(dest_dir)
     dest_dir.mkdir(parents=True, exist_ok=True)
+    version = ET.fromstring(model_description).get("fmiVersion", "")
+    platform = "x86_64-linux" if version.startswith("3.") else "linux64"
+    sources = [source] if isinstance(source, Path) else source
     return write_fmu(dest_dir / f"{model_identifier}.fmu", {
         "modelDescription.xml": model_description,
-        f"binaries/linux64/{model_identifier}.so": compile_library([source])})
+        f"binaries/{platform}/{model_identifier}.so": compile_library(sources)})
 
 
 if __name__ == "__main__":  # pragma: no cover

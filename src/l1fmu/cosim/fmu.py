@@ -1,10 +1,16 @@
-"""The FMU backend of the master: any FMI 2.0 co-simulation FMU through fmpy.
+"""The FMU backend of the master: any FMI 2.0 or 3.0 co-simulation FMU through fmpy.
 
 Variables are resolved by name once, from ``modelDescription.xml``. The step loop calls the
 FMU's C functions directly (fmpy's ctypes prototypes, preallocated value-reference and value
 arrays per call site), which is several times cheaper than fmpy's list-building wrappers.
-Every status worse than fmi2Warning raises ``SlaveError`` with the component, the call, the
+Every status worse than Warning raises ``SlaveError`` with the component, the call, the
 time, the status and the FMU's own log lines.
+
+FMI 3.0: every element of a variable is a scalar port with a structured name (``y[1]``,
+``A[2,1]``; ``l1fmu.names``), Float64 ports are the Real ones, the integer types are Integer
+ports (each within its own range), Boolean, String and Enumeration keep their names. A port's
+``value_reference`` is then a key, one per element (``_layout3``); the FMU's Float64 calls go
+through ``steploop.c``'s FMI 3.0 functions, which set and get whole variables.
 """
 
 from __future__ import annotations
@@ -20,14 +26,17 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-from fmpy import extract, read_model_description
+from fmpy import extract, platform_tuple, read_model_description
 from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
                        fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
+from fmpy.fmi3 import FMU3Slave, fmi3IntermediateUpdateCallback, fmi3LogMessageCallback
 
 from .. import tempdirs
 from ..errors import L1fmuError, SlaveError
 from ..interrupts import check_signals, deferred_signals
 from ..names import split_element
+from . import steploop
+from .master import Dependencies
 from .slave import Port, Slave, description_dependencies
 
 _STATUS = ("OK", "Warning", "Discard", "Error", "Fatal", "Pending")
@@ -49,6 +58,9 @@ def _route_log(env, instance, status, category, message) -> None:
 _LOGGER = fmi2CallbackLoggerTYPE(_route_log)
 """One process-wide logger, never freed: fmpy's varargs proxy keeps a single target, so every
 FMU instance logs through it and the component environment says which slave a line is for."""
+_LOGGER3 = fmi3LogMessageCallback(
+    lambda env, status, category, message: _route_log(env, None, status, category, message))
+"""The same for FMI 3.0 instances (whose log callback has no varargs and no instance)."""
 
 
 def _install_logger_proxy(callbacks: fmi2CallbackFunctions) -> None:
@@ -101,25 +113,32 @@ def arm_pythonfmu_exit_fix(library: ctypes.CDLL) -> bool:
 
 
 def read_ports(path: Path) -> tuple[dict[str, Port], dict[str, list[str]]]:
-    """Ports of an FMU's scalar variables, and structured-name groups (``eta`` → ``eta[1..6]``).
+    """Ports of an FMU's scalar variables (FMI 3.0: of every array element), and
+    structured-name groups (``eta`` → ``eta[1..6]``).
 
     Raises
     ------
     L1fmuError
-        If the file is not a readable FMI 2.0 co-simulation FMU.
+        If the file is not a readable FMI 2.0 or 3.0 co-simulation FMU.
     """
     return _ports(_read_description(path))
 
 
+def is_fmi3(md) -> bool:
+    """Whether a model description (fmpy's) is FMI 3.0's."""
+    return str(md.fmiVersion).startswith("3.")
+
+
 def _read_description(path: Path):
-    """The FMU's model description, checked to be FMI 2.0 co-simulation."""
+    """The FMU's model description, checked to be FMI 2.0 or 3.0 co-simulation."""
     try:
         md = read_model_description(str(path))
     except Exception as exc:
         raise L1fmuError(f"cannot read {path}: {exc}") from None
-    if md.fmiVersion != "2.0" or md.coSimulation is None:
-        raise L1fmuError(f"{path} is not an FMI 2.0 co-simulation FMU "
-                         f"(fmiVersion {md.fmiVersion})")
+    if (md.fmiVersion != "2.0" and not is_fmi3(md)) or md.coSimulation is None:
+        raise L1fmuError(f"{path} is not an FMI 2.0 or 3.0 co-simulation FMU "
+                         f"(fmiVersion {md.fmiVersion}"
+                         f"{'' if md.coSimulation is not None else ', no CoSimulation'})")
     member = binary_member(md)
     with zipfile.ZipFile(path) as zf:
         names = zf.namelist()
@@ -132,8 +151,9 @@ def _read_description(path: Path):
 
 
 def binary_member(md) -> str:
-    """The archive member of an FMI 2.0 co-simulation FMU's binary for this platform."""
-    return f"binaries/linux64/{md.coSimulation.modelIdentifier}.so"
+    """The archive member of a co-simulation FMU's binary for this platform."""
+    folder = platform_tuple if is_fmi3(md) else "linux64"
+    return f"binaries/{folder}/{md.coSimulation.modelIdentifier}.so"
 
 
 @dataclass(frozen=True)
@@ -148,15 +168,30 @@ class FmuPort(Port):
         Enumeration items: name and value.
     type_name : str
         Name of the declared type, if any.
+    fmi_type : str
+        FMI 3.0: the variable's own type (``Float64``, ``UInt8``, ...); empty for FMI 2.0.
     """
 
     min: float | None = None
     max: float | None = None
     items: tuple[tuple[str, int], ...] = ()
     type_name: str = ""
+    fmi_type: str = ""
 
 
 _INT32 = (-2**31, 2**31 - 1)
+_FMI3_CTYPES = {"Int8": ctypes.c_int8, "UInt8": ctypes.c_uint8, "Int16": ctypes.c_int16,
+                "UInt16": ctypes.c_uint16, "Int32": ctypes.c_int32, "UInt32": ctypes.c_uint32,
+                "Int64": ctypes.c_int64, "UInt64": ctypes.c_uint64, "Float64": ctypes.c_double,
+                "Boolean": ctypes.c_bool, "String": ctypes.c_char_p}
+"""C type of each FMI 3.0 type l1fmu sets and gets (an Enumeration is an Int64)."""
+_FMI3_RANGES = {name: (-2**(8 * ctypes.sizeof(c) - 1), 2**(8 * ctypes.sizeof(c) - 1) - 1)
+                if name.startswith("Int") else (0, 2**(8 * ctypes.sizeof(c)) - 1)
+                for name, c in _FMI3_CTYPES.items() if "Int" in name}
+_FMI3_RANGES["Enumeration"] = _FMI3_RANGES["Int64"]
+_FMI3_KINDS = {"Float64": "Real", "Boolean": "Boolean", "String": "String",
+               "Enumeration": "Enumeration", **{name: "Integer" for name in _FMI3_RANGES}}
+"""The port type of each FMI 3.0 type l1fmu sets and gets (the others keep their own)."""
 
 
 def value_problem(port: Port, value: object) -> str | None:
@@ -187,7 +222,12 @@ def value_problem(port: Port, value: object) -> str | None:
         if kind == "Enumeration" and int(value) not in [v for _, v in items]:
             return (f"{port.name} is an Enumeration ({type_name}): {int(value)} is none of "
                     f"its items ({_items(items)})")
-        if not _INT32[0] <= value <= _INT32[1]:
+        fmi_type = port.fmi_type if isinstance(port, FmuPort) else ""
+        low, high = _FMI3_RANGES.get(fmi_type, _INT32)
+        if not low <= value <= high:
+            if fmi_type:
+                return (f"{port.name} is an {fmi_type}: {int(value)} is outside its range "
+                        f"{low}..{high}")
             return f"{port.name} is an {kind}: {int(value)} is outside the 32-bit range"
     elif kind == "Boolean":
         if not isinstance(value, bool):
@@ -219,6 +259,8 @@ def _bound(text: str | None, kind: str) -> float | None:
 
 
 def _ports(md) -> tuple[dict[str, Port], dict[str, list[str]]]:
+    if is_fmi3(md):
+        return _ports3(md)
     ports: dict[str, Port] = {}
     members: dict[str, list[tuple[tuple[int, ...], str]]] = {}
     for v in md.modelVariables:
@@ -236,6 +278,110 @@ def _ports(md) -> tuple[dict[str, Port], dict[str, list[str]]]:
             members.setdefault(element[0], []).append((element[1], v.name))
     groups = {base: [name for _, name in sorted(items)] for base, items in members.items()}
     return ports, groups
+
+
+def _layout3(md) -> tuple[list[tuple[Any, int]], dict[int, list[int]]]:
+    """The keys of an FMI 3.0 FMU's scalars: one per element of every variable, in the order of
+    the model description (an array's elements in row-major order).
+
+    Returns
+    -------
+    elements : list of (variable, int)
+        Per key: its variable (fmpy's) and the element's place in it (0 for a scalar).
+    keys : dict
+        ``id(variable)`` → its keys; an ``<Alias>`` has its variable's.
+    """
+    elements: list[tuple[Any, int]] = []
+    keys: dict[int, list[int]] = {}
+    for v in md.modelVariables:
+        if v.alias is None:
+            size = int(np.prod(v.shape)) if v.shape else 1
+            keys[id(v)] = list(range(len(elements), len(elements) + size))
+            elements += [(v, e) for e in range(size)]
+    for v in md.modelVariables:
+        if v.alias is not None:
+            keys[id(v)] = keys[id(v.alias)]
+    return elements, keys
+
+
+def _element_names(v) -> list[str]:
+    """Structured names of a variable's elements (``y[1]``, ``A[2,1]``), row-major."""
+    if not v.shape:
+        return [v.name]
+    return [f"{v.name}[{','.join(str(i + 1) for i in index)}]"
+            for index in np.ndindex(*v.shape)]
+
+
+def _starts3(v, kind: str, size: int) -> list[Any]:
+    """Declared start value of each element of an FMI 3.0 variable (None where none is)."""
+    if v.start is None:
+        return [None] * size
+    parts = [v.start] if kind == "String" else str(v.start).split()
+    if kind == "Real":
+        values: list[Any] = [float(x) for x in parts]
+    elif kind == "Boolean":
+        values = [x in ("true", "1") for x in parts]
+    elif kind in ("Integer", "Enumeration"):
+        values = [int(x) for x in parts]
+    else:
+        values = parts
+    return values * size if len(values) == 1 else values
+
+
+def _ports3(md) -> tuple[dict[str, Port], dict[str, list[str]]]:
+    """``_ports`` of an FMI 3.0 FMU: a port per element, keyed by ``_layout3``."""
+    _, keys = _layout3(md)
+    ports: dict[str, Port] = {}
+    groups: dict[str, list[str]] = {}
+    members: dict[str, list[tuple[tuple[int, ...], str]]] = {}
+    for v in md.modelVariables:
+        declared = v.declaredType
+        kind = _FMI3_KINDS.get(v.type, v.type)
+        unit = v.unit or (declared.unit if declared is not None else None) or ""
+        low = v.min if v.min is not None else getattr(declared, "min", None)
+        high = v.max if v.max is not None else getattr(declared, "max", None)
+        items = tuple((i.name, int(i.value)) for i in declared.items) \
+            if declared is not None and kind == "Enumeration" else ()
+        variability = v.variability or ("continuous" if v.type.startswith("Float") else "discrete")
+        names = _element_names(v)
+        for name, key, start in zip(names, keys[id(v)], _starts3(v, kind, len(names))):
+            ports[name] = FmuPort(name, key, kind, v.causality, variability, unit, start,
+                                  min=_bound(low, kind), max=_bound(high, kind), items=items,
+                                  type_name=declared.name if declared is not None else "",
+                                  fmi_type=v.type)
+        if v.shape:
+            groups[v.name] = names
+        elif (element := split_element(v.name)) is not None:
+            members.setdefault(element[0], []).append((element[1], v.name))
+    groups.update({base: [name for _, name in sorted(items)] for base, items in members.items()})
+    return ports, groups
+
+
+def fmu_dependencies(md) -> Dependencies:
+    """The dependencies an FMU's model description declares, by port value reference
+    (``l1fmu.cosim.slave.description_dependencies``; FMI 3.0: by key, every element of an
+    output depending on every element of the inputs its variable lists)."""
+    if not is_fmi3(md):
+        return description_dependencies(md)
+    _, keys = _layout3(md)
+    return description_dependencies(md, lambda v: keys[id(v)] if v.type == "Float64" else [])
+
+
+def _load_locked(cls, md: Any, unzipped: str, instance_name: str):
+    """fmpy's ``cls`` (FMU2Slave or FMU3Slave) for an extracted FMU, under ``_LOADING``."""
+    with _LOADING:
+        cwd = os.getcwd()
+        try:
+            return cls(guid=md.guid, unzipDirectory=unzipped,
+                       modelIdentifier=md.coSimulation.modelIdentifier,
+                       instanceName=instance_name)
+        finally:
+            os.chdir(cwd)
+
+
+def load_fmu3(md: Any, unzipped: str, instance_name: str) -> FMU3Slave:
+    """``load_fmu2`` for an FMI 3.0 FMU (the same lock): fmpy's FMU3Slave, not instantiated."""
+    return _load_locked(FMU3Slave, md, unzipped, instance_name)
 
 
 def load_fmu2(md: Any, unzipped: str, instance_name: str) -> FMU2Slave:
@@ -260,18 +406,11 @@ def load_fmu2(md: Any, unzipped: str, instance_name: str) -> FMU2Slave:
     fmpy.fmi2.FMU2Slave
         The loaded library, not yet instantiated.
     """
-    with _LOADING:
-        cwd = os.getcwd()
-        try:
-            return FMU2Slave(guid=md.guid, unzipDirectory=unzipped,
-                             modelIdentifier=md.coSimulation.modelIdentifier,
-                             instanceName=instance_name)
-        finally:
-            os.chdir(cwd)
+    return _load_locked(FMU2Slave, md, unzipped, instance_name)
 
 
 class FmuSlave(Slave):
-    """An FMU instance driven through its C API.
+    """An FMU instance (FMI 2.0 or 3.0) driven through its C API.
 
     Parameters
     ----------
@@ -295,6 +434,10 @@ class FmuSlave(Slave):
         self._time = 0.0
         self._log: list[str] = []
         self._buffers: dict[bytes, tuple] = {}
+        self._api = "fmi2"
+        """Prefix of the FMU's C functions: ``fmi2`` or ``fmi3``."""
+        self._calls = {name: name for name in ("fmi2SetReal", "fmi2GetReal", "fmi2DoStep")}
+        """The FMU's own name of each Real call (FMI 3.0: fmi3SetFloat64, ...)."""
         # a signal (SIGINT, SIGTERM) is only noted while the FMU is extracted and instantiated,
         # and raised after that, with the instance freed and its folder removed
         with deferred_signals():
@@ -303,26 +446,34 @@ class FmuSlave(Slave):
                 self.ports, self.groups = _ports(self.md)
                 self._unzipped = unzipped = str(tempdirs.make("fmu"))
                 extract(str(self.path), unzipdir=unzipped)
-                self._instantiate(unzipped)
+                if is_fmi3(self.md):
+                    self._instantiate3(unzipped)
+                else:
+                    self._instantiate(unzipped)
                 check_signals()
             except BaseException:
                 self.close()
                 raise
 
-    def _instantiate(self, unzipped: str) -> None:
-        name = self.name
+    def _load(self, unzipped: str, loader) -> None:
+        """Load the binary with ``loader`` (``load_fmu2`` or ``load_fmu3``) into ``_fmu``."""
         library = Path(unzipped, binary_member(self.md))
         try:
-            self._fmu = load_fmu2(self.md, unzipped, name)
+            self._fmu = loader(self.md, unzipped, self.name)
         except Exception as exc:  # not loadable, or a function missing (fmpy binds them all)
             cause = exc.__context__ if isinstance(exc.__context__, OSError) else exc
             reason = str(cause).replace(f"{library}: ", "").replace(str(library), library.name)
-            raise L1fmuError(f"component '{name}': {binary_member(self.md)} of {self.path} "
+            raise L1fmuError(f"component '{self.name}': {binary_member(self.md)} of {self.path} "
                              f"cannot be loaded: {reason} (`l1fmu check` tells more)") from None
         arm_pythonfmu_exit_fix(self._fmu.dll)
+
+    def _instantiate(self, unzipped: str) -> None:
+        name = self.name
+        self._load(unzipped, load_fmu2)
+        assert self._fmu is not None
         self._callbacks = self._make_callbacks()
         f = self._fmu._functions
-        self._component = f["fmi2Instantiate"](
+        self._component = self._instance = f["fmi2Instantiate"](
             name.encode(), 1, self.md.guid.encode(),
             Path(unzipped, "resources").as_uri().encode(),
             ctypes.byref(self._callbacks), 0, 1)
@@ -333,6 +484,72 @@ class FmuSlave(Slave):
         self._set_real_c = f["fmi2SetReal"]
         self._get_real_c = f["fmi2GetReal"]
         self._do_step_c = f["fmi2DoStep"]
+
+    def _instantiate3(self, unzipped: str) -> None:
+        """FMI 3.0: instantiate, and make the ``Fmi3Slave`` of ``steploop.c`` that the Real
+        calls go through (``_component`` is its address, ``_instance`` the FMU's)."""
+        name = self.name
+        self._api = "fmi3"
+        self._calls = {"fmi2SetReal": "fmi3SetFloat64", "fmi2GetReal": "fmi3GetFloat64",
+                       "fmi2DoStep": "fmi3DoStep"}
+        try:
+            self._set_real_c, self._get_real_c, self._do_step_c = steploop.fmi3_functions()
+        except OSError as exc:
+            raise L1fmuError(f"component '{name}': FMI 3.0 FMUs need l1fmu's compiled step "
+                             f"functions, which are not available: {exc}") from None
+        self._load(unzipped, load_fmu3)
+        assert self._fmu is not None
+        self._key = next(_KEYS)
+        _LOGS[self._key] = self._log
+        f = self._fmu._functions
+        self._instance = f["fmi3InstantiateCoSimulation"](
+            name.encode(), self.md.guid.encode(),
+            (str(Path(unzipped, "resources")) + os.sep).encode(), False, True, False, False,
+            None, 0, ctypes.c_void_p(self._key), _LOGGER3, fmi3IntermediateUpdateCallback())
+        if not self._instance:
+            raise SlaveError(name, "fmi3InstantiateCoSimulation", 0.0, "failed",
+                             self._log_text())
+        self._instantiated = True
+        self._fmu.component = self._instance
+        self._elements, keys = _layout3(self.md)
+        floats = [v for v in self.md.modelVariables if v.alias is None and v.type == "Float64"]
+        size = np.array([len(keys[id(v)]) for v in floats], dtype=np.int64)
+        first = np.concatenate([[0], np.cumsum(size)]).astype(np.int64)
+        key_var = np.full(len(self._elements), -1, dtype=np.int64)
+        key_slot = np.full(len(self._elements), -1, dtype=np.int64)
+        for i, v in enumerate(floats):
+            key_var[keys[id(v)]] = i
+            key_slot[keys[id(v)]] = first[i] + np.arange(size[i])
+        n_values = int(first[-1])
+        i64, u32 = ctypes.POINTER(ctypes.c_int64), ctypes.POINTER(ctypes.c_uint32)
+        f64, u8 = ctypes.POINTER(ctypes.c_double), ctypes.POINTER(ctypes.c_uint8)
+        # the tables and scratch arrays of steploop.c's Fmi3Slave, in its field order
+        arrays = [(key_var, i64), (key_slot, i64),
+                  (np.array([v.valueReference for v in floats], dtype=np.uint32), u32),
+                  (first[:-1].copy(), i64), (size, i64), (np.zeros(n_values), f64),
+                  (np.zeros(len(floats), dtype=np.uint8), u8),
+                  (np.zeros(len(floats), dtype=np.int64), i64),
+                  (np.zeros(len(floats), dtype=np.uint32), u32), (np.zeros(n_values), f64)]
+        self._adapter_arrays = [a for a, _ in arrays]
+        self._float_values, self._key_slot = arrays[5][0], key_slot
+        self._typed_values: dict[int, list[Any]] = {}
+        self._start_shadows()
+        calls = [ctypes.cast(f[c], ctypes.c_void_p).value
+                 for c in ("fmi3SetFloat64", "fmi3GetFloat64", "fmi3DoStep")]
+        self._adapter = steploop.Fmi3Slave(self._instance, *calls,
+                                           *(a.ctypes.data_as(t) for a, t in arrays))
+        self._component = ctypes.addressof(self._adapter)
+
+    def _start_shadows(self) -> None:
+        """FMI 3.0: the values l1fmu keeps of every variable it may set, from the declared
+        starts (an array is set whole: the elements not given keep these)."""
+        starts = {p.value_reference: p.start for p in self.ports.values()}
+        self._typed_values.clear()
+        for k, (v, _) in enumerate(self._elements):
+            if v.type == "Float64":
+                self._float_values[self._key_slot[k]] = 0.0 if starts[k] is None else starts[k]
+            else:
+                self._typed_values.setdefault(id(v), []).append(starts[k])
 
     # ---- logging ----------------------------------------------------------------------
     def _make_callbacks(self) -> fmi2CallbackFunctions:
@@ -362,12 +579,18 @@ class FmuSlave(Slave):
         if status > 1:
             if status >= 3:
                 self._broken = True
+            if status == steploop.FMI3_TERMINATE and self._api == "fmi3":
+                self._broken = False   # the FMU asked to stop: fmi3Terminate is the next call
+                what = "terminateSimulation" if self._adapter.early_return == 1 else "earlyReturn"
+                raise SlaveError(self.name, call, self._time, f"{what} requested",
+                                 self._log_text())
             label = _STATUS[status] if status < len(_STATUS) else str(status)
-            raise SlaveError(self.name, call, self._time, f"fmi2{label}", self._log_text())
+            raise SlaveError(self.name, call, self._time, f"{self._api}{label}",
+                             self._log_text())
 
-    def dependencies(self):
-        """What the model description declares (``l1fmu.cosim.slave.description_dependencies``)."""
-        return description_dependencies(self.md)
+    def dependencies(self) -> Dependencies:
+        """What the model description declares (``fmu_dependencies``)."""
+        return fmu_dependencies(self.md)
 
     # ---- calls ----------------------------------------------------------------------------
     def set_start(self, values: dict[str, object]) -> None:
@@ -379,7 +602,11 @@ class FmuSlave(Slave):
             # as the scenario gives them (checked, so a Real's is a number): converted below
             given: list[Any] = list(np.ravel(np.asarray(value, dtype=object))) \
                 if isinstance(value, (list, tuple, np.ndarray)) else [value]
-            for port, v in zip(ports, given * len(ports) if len(given) == 1 else given):
+            pairs = list(zip(ports, given * len(ports) if len(given) == 1 else given))
+            if self._api == "fmi3":
+                self._set_start3(name, pairs)
+                continue
+            for port, v in pairs:
                 vr = (ctypes.c_uint * 1)(port.value_reference)
                 if port.type == "Real":
                     status = f["fmi2SetReal"](self._component, vr, 1,
@@ -396,17 +623,53 @@ class FmuSlave(Slave):
                                                 (ctypes.c_char_p * 1)(str(v).encode()))
                 self._check(status, f"fmi2Set{port.type} {port.name}")
 
+    def _set_start3(self, name: str, pairs: list[tuple[Port, Any]]) -> None:
+        """FMI 3.0 ``set_start`` of one name: its Float64 elements through the Real call, the
+        others into their variables' kept values, each such variable then set whole."""
+        reals = [(p.value_reference, float(v)) for p, v in pairs if p.type == "Real"]
+        if reals:
+            _, buf, vr_p, val_p, n = self._buffer(np.array([k for k, _ in reals]))
+            buf[:] = [v for _, v in reals]
+            self._check(self._set_real_c(self._component, vr_p, n, val_p),
+                        f"fmi3SetFloat64 {name}")
+        touched: dict[int, Any] = {}
+        for port, v in pairs:
+            if port.type != "Real":
+                variable, element = self._elements[port.value_reference]
+                number = dict(getattr(port, "items", ())).get(v, v)   # an item's name
+                self._typed_values[id(variable)][element] = number
+                touched[id(variable)] = variable
+        for variable in touched.values():
+            call, values = self._typed_call(variable, "Set")
+            values[:] = [str(v).encode() if variable.type == "String" else v
+                         for v in self._typed_values[id(variable)]]
+            self._check(self._functions()[call](
+                self._instance, (ctypes.c_uint32 * 1)(variable.valueReference), 1, values,
+                len(values)), f"{call} {variable.name}")
+
+    def _typed_call(self, variable, op: str) -> tuple[str, Any]:
+        """FMI 3.0: the name of the ``op`` (Get or Set) function of a variable that is not a
+        Float64, and a C array for all of its elements."""
+        kind = "Int64" if variable.type == "Enumeration" else variable.type
+        size = int(np.prod(variable.shape)) if variable.shape else 1
+        return f"fmi3{op}{kind}", (_FMI3_CTYPES[kind] * size)()
+
     def enter_initialization(self, t0: float, stop: float) -> None:
         self._time = float(t0)
         f = self._functions()
-        self._check(f["fmi2SetupExperiment"](self._component, 0, 0.0, float(t0), 1, float(stop)),
+        if self._api == "fmi3":
+            self._check(f["fmi3EnterInitializationMode"](self._instance, False, 0.0, float(t0),
+                                                         True, float(stop)),
+                        "fmi3EnterInitializationMode")
+            return
+        self._check(f["fmi2SetupExperiment"](self._instance, 0, 0.0, float(t0), 1, float(stop)),
                     "fmi2SetupExperiment")
-        self._check(f["fmi2EnterInitializationMode"](self._component),
+        self._check(f["fmi2EnterInitializationMode"](self._instance),
                     "fmi2EnterInitializationMode")
 
     def exit_initialization(self) -> None:
-        self._check(self._functions()["fmi2ExitInitializationMode"](self._component),
-                    "fmi2ExitInitializationMode")
+        call = f"{self._api}ExitInitializationMode"
+        self._check(self._functions()[call](self._instance), call)
         self._initialized = True
 
     def _buffer(self, vrs: np.ndarray) -> tuple:
@@ -425,27 +688,29 @@ class FmuSlave(Slave):
         buf[:] = values
         status = self._set_real_c(self._component, vr_p, n, val_p)
         if status > 1:
-            self._check(status, "fmi2SetReal")
+            self._check(status, self._calls["fmi2SetReal"])
 
     def get_real(self, vrs: np.ndarray) -> np.ndarray:
         """Values of Real variables; the array is reused by the next call with the same vrs."""
         _, buf, vr_p, val_p, n = self._buffer(vrs)
         status = self._get_real_c(self._component, vr_p, n, val_p)
         if status > 1:
-            self._check(status, "fmi2GetReal")
+            self._check(status, self._calls["fmi2GetReal"])
         if not np.isfinite(buf).all():
             bad_vrs = set(vrs[~np.isfinite(buf)].tolist())
             bad = [p.name for p in self.ports.values()
                    if p.type == "Real" and p.value_reference in bad_vrs]
             shown = ", ".join(bad[:6]) + (f" and {len(bad) - 6} more" if len(bad) > 6 else "")
-            raise SlaveError(self.name, "fmi2GetReal", self._time, "non-finite value",
+            raise SlaveError(self.name, self._calls["fmi2GetReal"], self._time, "non-finite value",
                              f"  {shown} {'is' if len(bad) == 1 else 'are'} not finite\n"
                              f"{self._log_text()}")
         return buf
 
     def get_typed(self, kind: str, vrs: np.ndarray) -> np.ndarray:
         """Integer or Enumeration (``fmi2GetInteger``) or Boolean (``fmi2GetBoolean``) values,
-        as numbers (Boolean: 0 or 1)."""
+        as numbers (Boolean: 0 or 1); FMI 3.0: of any integer type, Enumeration or Boolean."""
+        if self._api == "fmi3":
+            return self._get_typed3(vrs)
         call = "fmi2GetBoolean" if kind == "Boolean" else "fmi2GetInteger"
         vr_c = (ctypes.c_uint * len(vrs))(*(int(v) for v in vrs))
         values = (ctypes.c_int * len(vrs))()
@@ -453,16 +718,32 @@ class FmuSlave(Slave):
         return np.array(values[:], dtype=float) if kind != "Boolean" else \
             np.array([float(v != 0) for v in values])
 
+    def _get_typed3(self, keys: np.ndarray) -> np.ndarray:
+        """FMI 3.0 ``get_typed``: each variable got whole, once, its elements picked."""
+        got: dict[int, Any] = {}
+        out = np.zeros(len(keys))
+        for j, key in enumerate(keys):
+            variable, element = self._elements[int(key)]
+            if id(variable) not in got:
+                call, values = self._typed_call(variable, "Get")
+                self._check(self._functions()[call](
+                    self._instance, (ctypes.c_uint32 * 1)(variable.valueReference), 1, values,
+                    len(values)), f"{call} {variable.name}")
+                got[id(variable)] = values
+            out[j] = float(got[id(variable)][element])
+        return out
+
     def do_step(self, t: float, h: float) -> None:
         self._time = t
         status = self._do_step_c(self._component, t, h, 1)
         if status > 1:
-            self._check(status, "fmi2DoStep")
+            self._check(status, self._calls["fmi2DoStep"])
         self._time = t + h
 
     def native_calls(self) -> tuple[int, int, int, int]:
         """Addresses of the instance and of its fmi2SetReal, fmi2GetReal and fmi2DoStep, for the
-        master's compiled loop (``steploop``)."""
+        master's compiled loop (``steploop``); FMI 3.0: of its ``Fmi3Slave`` and of
+        ``steploop.c``'s FMI 3.0 functions, which have the same signatures."""
         set_real, get_real, do_step = (ctypes.cast(fn, ctypes.c_void_p).value for fn in (
             self._set_real_c, self._get_real_c, self._do_step_c))
         # bound symbols of a loaded library (ctypes refuses missing ones): never NULL
@@ -471,7 +752,9 @@ class FmuSlave(Slave):
 
     def native_failure(self, call: str, status: int, t: float, vrs: np.ndarray | None) -> None:
         """Raise the ``SlaveError`` of a call that failed in the compiled loop at time ``t``:
-        ``status`` > 1, or < 0 for non-finite outputs of ``vrs`` (fetched again to name them)."""
+        ``status`` > 1, or < 0 for non-finite outputs of ``vrs`` (fetched again to name them).
+        ``call`` is the FMI 2.0 name (``steploop.CALLS``), reported as the FMU's own."""
+        call = self._calls.get(call, call)
         self._time = t
         if status < 0:
             if vrs is None:
@@ -491,12 +774,16 @@ class FmuSlave(Slave):
             return False
         if self._initialized:
             self._initialized = False
-            return self._functions()["fmi2Terminate"](self._component) <= 1
+            return self._functions()[f"{self._api}Terminate"](self._instance) <= 1
         return True
 
     def reset(self) -> None:
-        """``fmi2Reset``: back to the instantiated state, ready for ``set_start``."""
-        self._check(self._functions()["fmi2Reset"](self._component), "fmi2Reset")
+        """``fmi2Reset`` (``fmi3Reset``): back to the instantiated state, ready for
+        ``set_start``."""
+        call = f"{self._api}Reset"
+        self._check(self._functions()[call](self._instance), call)
+        if self._api == "fmi3":
+            self._start_shadows()
         self._time = 0.0
         self._initialized = False
         self._log.clear()
@@ -508,7 +795,7 @@ class FmuSlave(Slave):
             try:
                 if self._instantiated and self._fmu is not None:
                     self.terminate()
-                    self._fmu._functions["fmi2FreeInstance"](self._component)
+                    self._fmu._functions[f"{self._api}FreeInstance"](self._instance)
                     self._instantiated = False
                 if self._fmu is not None:
                     self._fmu.freeLibrary()

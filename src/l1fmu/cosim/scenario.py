@@ -63,8 +63,8 @@ from ..names import split_element
 from .master import (Algorithm, Connection, Event, Master, Recording, dependency_order,
                      event_step, feedthrough_loop, initial_strength, loop_message,
                      variable_namer)
-from .slave import (DirectSlave, Port, Slave, component_dependencies, description_dependencies,
-                    ports_of, resolve_ports)
+from .slave import (DirectSlave, Port, Slave, component_dependencies, ports_of,
+                    resolve_ports)
 from .tomlpos import KeyPath, positions, tomllib
 
 TOP_KEYS = {"title", "description", "connections", "experiment", "algorithm", "components",
@@ -778,7 +778,9 @@ def _spec_dependencies(spec: ComponentSpec):
         return component_dependencies(components.get(spec.component_type))
     from fmpy import read_model_description
 
-    return description_dependencies(read_model_description(str(spec.fmu)))
+    from .fmu import fmu_dependencies
+
+    return fmu_dependencies(read_model_description(str(spec.fmu)))
 
 
 def _place(path: KeyPath) -> str:

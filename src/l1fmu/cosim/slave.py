@@ -9,6 +9,7 @@ from __future__ import annotations
 
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -55,7 +56,7 @@ class Port:
 
 
 
-def description_dependencies(md) -> Dependencies:
+def description_dependencies(md, keys: Callable[[Any], list[int]] | None = None) -> Dependencies:
     """The dependencies an FMU declares in its model description (fmpy's ``ModelDescription``,
     FMI 2.0 or 3.0).
 
@@ -63,15 +64,25 @@ def description_dependencies(md) -> Dependencies:
     on every input. An output missing from ``InitialUnknowns`` depends on no input if its
     ``initial`` is ``exact`` and on every input otherwise (an FMU without InitialUnknowns
     declares nothing).
+
+    Parameters
+    ----------
+    md : fmpy.model_description.ModelDescription
+    keys : callable, optional
+        ``keys(variable)``: the port value references of a variable's Real elements (none for
+        another type); default: its value reference, if it is of a type in ``REAL_TYPES``.
     """
-    inputs = frozenset(v.valueReference for v in md.modelVariables
-                       if v.causality == "input" and v.type in REAL_TYPES)
-    outputs = [v for v in md.modelVariables if v.causality == "output" and v.type in REAL_TYPES]
+    def real(v) -> list[int]:
+        return [v.valueReference] if v.type in REAL_TYPES else []
+
+    of = keys or real
+    own = [v for v in md.modelVariables if getattr(v, "alias", None) is None]
+    inputs = frozenset(k for v in own if v.causality == "input" for k in of(v))
+    outputs = [v for v in own if v.causality == "output" and of(v)]
 
     def declared(unknowns) -> dict[int, frozenset[int] | None]:
         return {id(u.variable): None if u.dependencies is None else
-                frozenset(d.valueReference for d in u.dependencies
-                          if d.causality == "input" and d.type in REAL_TYPES)
+                frozenset(k for d in u.dependencies if d.causality == "input" for k in of(d))
                 for u in unknowns if u.variable is not None}
 
     step_of, initial_of = declared(md.outputs), declared(md.initialUnknowns)
@@ -80,14 +91,16 @@ def description_dependencies(md) -> Dependencies:
         deps = step_of.get(id(v))
         if deps is None:
             deps = inputs
-            assumed.add(v.valueReference)
-        step[v.valueReference] = deps
-        deps = initial_of.get(id(v))
-        if deps is None:
-            deps = frozenset() if id(v) not in initial_of and v.initial == "exact" else inputs
-            if deps:
-                assumed_initial.add(v.valueReference)
-        initial[v.valueReference] = deps
+            assumed.update(of(v))
+        initial_deps = initial_of.get(id(v))
+        if initial_deps is None:
+            initial_deps = frozenset() if id(v) not in initial_of and v.initial == "exact" \
+                else inputs
+            if initial_deps:
+                assumed_initial.update(of(v))
+        for key in of(v):
+            step[key] = deps
+            initial[key] = initial_deps
     return Dependencies(step, initial, frozenset(assumed), frozenset(assumed_initial))
 
 

@@ -187,3 +187,116 @@ __attribute__((visibility("default"))) int64_t l1fmu_steps(Plan *plan, int64_t k
     }
     return k1;
 }
+
+/* ---- FMI 3.0 slaves --------------------------------------------------------------------------
+ *
+ * An FMI 3.0 co-simulation FMU runs in the loop above unchanged: its SlavePlan's component is a
+ * Fmi3Slave and its set_real, get_real and do_step are the three functions below, which have the
+ * FMI 2 signatures and call fmi3SetFloat64, fmi3GetFloat64 and fmi3DoStep. l1fmu.cosim.fmu's
+ * FmuSlave calls the same three functions from Python, so both loops make the same FMU calls.
+ *
+ * The master addresses scalars by key (one per element of every variable, see
+ * l1fmu.cosim.fmu); FMI 3.0 addresses a variable by value reference and gets or sets all of an
+ * array's elements at once. So every Float64 element's last value is kept in values[]: a set
+ * writes the given elements there and sets each variable they belong to whole; a get gets each
+ * variable whole and picks the elements asked for.
+ */
+#include <stdbool.h>
+
+typedef int (*fmi3_set_float64_fn)(void *, const uint32_t *, size_t, const double *, size_t);
+typedef int (*fmi3_get_float64_fn)(void *, const uint32_t *, size_t, double *, size_t);
+typedef int (*fmi3_do_step_fn)(void *, double, double, bool, bool *, bool *, bool *, double *);
+
+/* Returned by l1fmu_fmi3_do_step when the FMU asks to end the simulation (terminateSimulation,
+ * or an early return, which l1fmu does not allow) with a status of OK or Warning. */
+#define FMI3_TERMINATE 16
+
+/* One FMI 3.0 instance (mirrored by l1fmu.cosim.steploop.Fmi3Slave). */
+typedef struct {
+    void *instance;
+    fmi3_set_float64_fn set_float64;
+    fmi3_get_float64_fn get_float64;
+    fmi3_do_step_fn do_step;
+    const int64_t *key_var;    /* per key: its Float64 variable (index into var_*) */
+    const int64_t *key_slot;   /* per key: its place in values */
+    const uint32_t *var_vr;    /* per Float64 variable: its value reference */
+    const int64_t *var_first;  /* its first element's place in values */
+    const int64_t *var_size;   /* its number of elements */
+    double *values;            /* the last value set or got of every Float64 element */
+    uint8_t *listed;           /* scratch: per variable, whether call_var has it (all 0 between calls) */
+    int64_t *call_var;         /* scratch: the variables of one call, in order */
+    uint32_t *call_vr;         /* scratch: their value references */
+    double *call_values;       /* scratch: their elements, one variable after the other */
+    double last_successful_time; /* fmi3DoStep's out-argument of the last step */
+    int64_t early_return;      /* of the last step: 1 terminateSimulation, 2 earlyReturn */
+} Fmi3Slave;
+
+/* The variables of keys[0..n-1] into call_var/call_vr; returns how many, *n_values their size. */
+static size_t fmi3_variables(Fmi3Slave *a, const uint32_t *keys, size_t n, size_t *n_values) {
+    size_t nv = 0, total = 0;
+    for (size_t j = 0; j < n; j++) {
+        int64_t v = a->key_var[keys[j]];
+        if (!a->listed[v]) {
+            a->listed[v] = 1;
+            a->call_var[nv] = v;
+            a->call_vr[nv++] = a->var_vr[v];
+            total += (size_t)a->var_size[v];
+        }
+    }
+    for (size_t c = 0; c < nv; c++)
+        a->listed[a->call_var[c]] = 0;
+    *n_values = total;
+    return nv;
+}
+
+/* Copy the listed variables' elements between values[] and call_values (to_call: towards it). */
+static void fmi3_copy(Fmi3Slave *a, size_t nv, int to_call) {
+    double *packed = a->call_values;
+    for (size_t c = 0; c < nv; c++) {
+        int64_t v = a->call_var[c];
+        double *own = a->values + a->var_first[v];
+        for (int64_t e = 0; e < a->var_size[v]; e++)
+            if (to_call)
+                packed[e] = own[e];
+            else
+                own[e] = packed[e];
+        packed += a->var_size[v];
+    }
+}
+
+__attribute__((visibility("default"))) int l1fmu_fmi3_set_real(void *slave, const uint32_t *keys,
+                                                               size_t n, const double *vals) {
+    Fmi3Slave *a = slave;
+    for (size_t j = 0; j < n; j++)
+        a->values[a->key_slot[keys[j]]] = vals[j];
+    size_t n_values;
+    size_t nv = fmi3_variables(a, keys, n, &n_values);
+    fmi3_copy(a, nv, 1);
+    return a->set_float64(a->instance, a->call_vr, nv, a->call_values, n_values);
+}
+
+__attribute__((visibility("default"))) int l1fmu_fmi3_get_real(void *slave, const uint32_t *keys,
+                                                               size_t n, double *vals) {
+    Fmi3Slave *a = slave;
+    size_t n_values;
+    size_t nv = fmi3_variables(a, keys, n, &n_values);
+    int status = a->get_float64(a->instance, a->call_vr, nv, a->call_values, n_values);
+    if (status > 1)
+        return status;
+    fmi3_copy(a, nv, 0);
+    for (size_t j = 0; j < n; j++)
+        vals[j] = a->values[a->key_slot[keys[j]]];
+    return status;
+}
+
+__attribute__((visibility("default"))) int l1fmu_fmi3_do_step(void *slave, double t, double h,
+                                                              int no_set_state_before) {
+    Fmi3Slave *a = slave;
+    bool event = false, terminate = false, early = false;
+    int status = a->do_step(a->instance, t, h, no_set_state_before != 0, &event, &terminate,
+                            &early, &a->last_successful_time);
+    a->early_return = terminate ? 1 : early ? 2 : 0;
+    if (status <= 1 && a->early_return)
+        return FMI3_TERMINATE;
+    return status;
+}

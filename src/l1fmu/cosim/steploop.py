@@ -76,6 +76,8 @@ class Stop(ctypes.Structure):
 
 _LIBRARY: list = []
 """The loaded library (or None where it cannot be built), once per process."""
+_FMI3: list = []
+"""The loaded library for FMI 3.0 slaves (``fmi3_functions``), once per process."""
 
 
 def library():
@@ -99,6 +101,51 @@ def _load():
                    ctypes.POINTER(Stop)]
     fn.restype = ctypes.c_int64
     return fn
+
+
+class Fmi3Slave(ctypes.Structure):
+    """``Fmi3Slave`` of ``steploop.c``: an FMI 3.0 instance behind FMI 2-style Real calls."""
+
+    _fields_ = [
+        ("instance", ctypes.c_void_p), ("set_float64", ctypes.c_void_p),
+        ("get_float64", ctypes.c_void_p), ("do_step", ctypes.c_void_p),
+        ("key_var", _PI), ("key_slot", _PI), ("var_vr", _PU), ("var_first", _PI),
+        ("var_size", _PI), ("values", _PD), ("listed", _PB), ("call_var", _PI),
+        ("call_vr", _PU), ("call_values", _PD), ("last_successful_time", ctypes.c_double),
+        ("early_return", ctypes.c_int64),
+    ]
+
+
+FMI3_TERMINATE = 16
+"""What ``l1fmu_fmi3_do_step`` returns when the FMU asks to end the simulation with an OK or
+Warning status (``Fmi3Slave.early_return``: 1 terminateSimulation, 2 earlyReturn)."""
+
+
+def fmi3_functions() -> tuple:
+    """``l1fmu_fmi3_set_real``, ``l1fmu_fmi3_get_real`` and ``l1fmu_fmi3_do_step`` of the
+    compiled library, with their ctypes signatures: the Real calls of an FMI 3.0 slave, in both
+    of the Master's loops (whatever ``L1FMU_MASTER_LOOP`` says).
+
+    Raises
+    ------
+    OSError
+        If the library cannot be built (no C compiler).
+    """
+    if not _FMI3:
+        try:
+            lib = ctypes.CDLL(str(_build()))
+        except subprocess.CalledProcessError as exc:
+            raise OSError(f"the compiled loop does not build: {exc.stderr}") from None
+        keys = ctypes.POINTER(ctypes.c_uint32)
+        calls = (lib.l1fmu_fmi3_set_real, lib.l1fmu_fmi3_get_real, lib.l1fmu_fmi3_do_step)
+        for fn, args in zip(calls, (
+                [ctypes.c_void_p, keys, ctypes.c_size_t, _PD],
+                [ctypes.c_void_p, keys, ctypes.c_size_t, _PD],
+                [ctypes.c_void_p, ctypes.c_double, ctypes.c_double, ctypes.c_int])):
+            fn.argtypes = args
+            fn.restype = ctypes.c_int
+        _FMI3.append(calls)
+    return _FMI3[0]
 
 
 def _build() -> Path:
