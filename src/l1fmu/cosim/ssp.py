@@ -192,8 +192,8 @@ def write_ssp(scenario: Scenario, path: str | Path, fmu_dir: Path | None = None)
     Raises
     ------
     L1fmuError
-        For what SSP or libcosim cannot express: events, step multiples other than 1,
-        Enumeration or Binary parameters, a step off the nanosecond grid or not dividing the
+        For what SSP or libcosim cannot express: FMI 3.0 FMUs, events, step multiples other
+        than 1, Enumeration or Binary parameters, a step off the nanosecond grid or not dividing the
         experiment (every problem is listed).
 
     Warns
@@ -284,7 +284,16 @@ def late_outputs(scenario: Scenario) -> list[str]:
 
 
 def _problems(scenario: Scenario) -> list[str]:
+    from .fmu import FmuPort
+
     problems = []
+    for name, spec in scenario.components.items():
+        if spec.fmu is not None and any(isinstance(p, FmuPort) and p.fmi_type
+                                        for p in spec.ports.values()):
+            problems.append(f"components.{name} is an FMI 3.0 FMU: libcosim (libcosimpy "
+                            "0.0.6) refuses FMI 3.0 FMUs (\"Unsupported FMI version\"), and "
+                            "SSP 1.0 has no connectors for array elements (run the scenario "
+                            "with l1fmu's master)")
     if scenario.events:
         times = ", ".join(f"{ev['time']:g} s" for ev in scenario.events)
         problems.append(f"it has {len(scenario.events)} timed event(s) (at {times}); SSP has no "
