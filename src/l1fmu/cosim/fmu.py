@@ -180,10 +180,11 @@ class FmuPort(Port):
 
 
 _INT32 = (-2**31, 2**31 - 1)
-_FMI3_CTYPES = {"Int8": ctypes.c_int8, "UInt8": ctypes.c_uint8, "Int16": ctypes.c_int16,
-                "UInt16": ctypes.c_uint16, "Int32": ctypes.c_int32, "UInt32": ctypes.c_uint32,
-                "Int64": ctypes.c_int64, "UInt64": ctypes.c_uint64, "Float64": ctypes.c_double,
-                "Boolean": ctypes.c_bool, "String": ctypes.c_char_p}
+_FMI3_CTYPES: dict[str, Any] = {
+    "Int8": ctypes.c_int8, "UInt8": ctypes.c_uint8, "Int16": ctypes.c_int16,
+    "UInt16": ctypes.c_uint16, "Int32": ctypes.c_int32, "UInt32": ctypes.c_uint32,
+    "Int64": ctypes.c_int64, "UInt64": ctypes.c_uint64, "Float64": ctypes.c_double,
+    "Boolean": ctypes.c_bool, "String": ctypes.c_char_p}
 """C type of each FMI 3.0 type l1fmu sets and gets (an Enumeration is an Int64)."""
 _FMI3_RANGES = {name: (-2**(8 * ctypes.sizeof(c) - 1), 2**(8 * ctypes.sizeof(c) - 1) - 1)
                 if name.startswith("Int") else (0, 2**(8 * ctypes.sizeof(c)) - 1)
@@ -524,7 +525,7 @@ class FmuSlave(Slave):
         i64, u32 = ctypes.POINTER(ctypes.c_int64), ctypes.POINTER(ctypes.c_uint32)
         f64, u8 = ctypes.POINTER(ctypes.c_double), ctypes.POINTER(ctypes.c_uint8)
         # the tables and scratch arrays of steploop.c's Fmi3Slave, in its field order
-        arrays = [(key_var, i64), (key_slot, i64),
+        arrays: list[tuple[np.ndarray, Any]] = [(key_var, i64), (key_slot, i64),
                   (np.array([v.valueReference for v in floats], dtype=np.uint32), u32),
                   (first[:-1].copy(), i64), (size, i64), (np.zeros(n_values), f64),
                   (np.zeros(len(floats), dtype=np.uint8), u8),

@@ -138,11 +138,10 @@ def fmi3_functions() -> tuple:
             raise OSError(f"the compiled loop does not build: {exc.stderr}") from None
         keys = ctypes.POINTER(ctypes.c_uint32)
         calls = (lib.l1fmu_fmi3_set_real, lib.l1fmu_fmi3_get_real, lib.l1fmu_fmi3_do_step)
-        for fn, args in zip(calls, (
-                [ctypes.c_void_p, keys, ctypes.c_size_t, _PD],
-                [ctypes.c_void_p, keys, ctypes.c_size_t, _PD],
-                [ctypes.c_void_p, ctypes.c_double, ctypes.c_double, ctypes.c_int])):
-            fn.argtypes = args
+        for fn in calls[:2]:
+            fn.argtypes = [ctypes.c_void_p, keys, ctypes.c_size_t, _PD]
+        calls[2].argtypes = [ctypes.c_void_p, ctypes.c_double, ctypes.c_double, ctypes.c_int]
+        for fn in calls:
             fn.restype = ctypes.c_int
         _FMI3.append(calls)
     return _FMI3[0]
