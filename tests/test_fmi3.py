@@ -158,6 +158,22 @@ def test_a_failing_fmi3_call_names_component_call_time_status_and_log(fmi3_dir, 
     assert len(info.value.result.time) == 250
 
 
+@pytest.mark.parametrize("loop", ["native", "python"])
+def test_an_fmi3_request_to_end_the_simulation_stops_the_run(fmi3_dir, monkeypatch, loop):
+    """fmi3DoStep returns fmi3OK with terminateSimulation in step 100: the run stops in that
+    step (its outputs are not read), reported like a failure, with the rows up to its start."""
+    monkeypatch.setenv("L1FMU_MASTER_LOOP", loop)
+    scenario = parse_scenario(loop_scenario(fmi3_dir["ss3"], stop=0.5,
+                                            plant_parameters={"stop_step": 100}))
+    with pytest.raises(SimulationFailed) as info:
+        simulate(scenario, "direct")
+    err = info.value.error
+    assert (err.component, err.call, err.status) == ("plant", "fmi3DoStep",
+                                                     "terminateSimulation requested")
+    assert err.time == pytest.approx(99 * H, abs=1e-12)
+    assert len(info.value.result.time) == 100
+
+
 def test_fmi3_value_mistakes_are_scenario_errors_with_their_places(fmi3_dir, tmp_path, capsys):
     data = loop_scenario(fmi3_dir["ss3"], plant_parameters={
         "substeps": 300, "integrate": 3, "fail_step": 2.5, "m": 2, "x0": [0.0, "a"]})
