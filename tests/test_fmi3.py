@@ -143,35 +143,26 @@ def test_integer_and_boolean_parameters_of_an_fmi3_plant_are_applied(fmi3_dir):
 
 
 @pytest.mark.parametrize("loop", ["native", "python"])
-def test_a_failing_fmi3_call_names_component_call_time_status_and_log(fmi3_dir, monkeypatch, loop):
+@pytest.mark.parametrize("parameter, status, log", [
+    ("fail_step", "fmi3Error",
+     "FMU log: [Error] logStatusError: statespace: failing on purpose in step 250"),
+    ("stop_step", "terminateSimulation requested", ""),
+])
+def test_a_failing_or_ending_fmi3_step_names_component_call_time_status_and_log(
+        fmi3_dir, monkeypatch, loop, parameter, status, log):
+    """fmi3DoStep fails in step 250 (fmi3Error, with a log line), or returns fmi3OK with
+    terminateSimulation there: the run stops in that step (its outputs are not read) and says
+    where, in both master loops, with the rows up to its start."""
     monkeypatch.setenv("L1FMU_MASTER_LOOP", loop)
     scenario = parse_scenario(loop_scenario(fmi3_dir["ss3"], stop=0.5,
-                                            plant_parameters={"fail_step": 250}))
+                                            plant_parameters={parameter: 250}))
     with pytest.raises(SimulationFailed) as info:
         simulate(scenario, "direct")
     err = info.value.error
-    assert (err.component, err.call, err.status) == ("plant", "fmi3DoStep", "fmi3Error")
+    assert (err.component, err.call, err.status) == ("plant", "fmi3DoStep", status)
     assert err.time == pytest.approx(249 * H, abs=1e-12)      # step 250 starts at 0.249 s
-    assert "FMU log: [Error] logStatusError: statespace: failing on purpose in step 250" in \
-        err.detail
-    # everything up to the failure is kept: 249 completed steps after the initial point
-    assert len(info.value.result.time) == 250
-
-
-@pytest.mark.parametrize("loop", ["native", "python"])
-def test_an_fmi3_request_to_end_the_simulation_stops_the_run(fmi3_dir, monkeypatch, loop):
-    """fmi3DoStep returns fmi3OK with terminateSimulation in step 100: the run stops in that
-    step (its outputs are not read), reported like a failure, with the rows up to its start."""
-    monkeypatch.setenv("L1FMU_MASTER_LOOP", loop)
-    scenario = parse_scenario(loop_scenario(fmi3_dir["ss3"], stop=0.5,
-                                            plant_parameters={"stop_step": 100}))
-    with pytest.raises(SimulationFailed) as info:
-        simulate(scenario, "direct")
-    err = info.value.error
-    assert (err.component, err.call, err.status) == ("plant", "fmi3DoStep",
-                                                     "terminateSimulation requested")
-    assert err.time == pytest.approx(99 * H, abs=1e-12)
-    assert len(info.value.result.time) == 100
+    assert log in err.detail
+    assert len(info.value.result.time) == 250     # t = 0 and the 249 completed steps
 
 
 def test_fmi3_value_mistakes_are_scenario_errors_with_their_places(fmi3_dir, tmp_path, capsys):
