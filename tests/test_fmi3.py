@@ -125,6 +125,27 @@ def test_feedthrough_blocks_in_the_chain_change_no_bit(fmi3_dir):
     assert set(chained["ft_u.Boolean_output"]) == {1.0}
 
 
+@pytest.mark.parametrize("engine", ["direct", "fmi"])    # the Python loop, the compiled loop
+def test_one_element_of_an_fmi3_array_input_is_set_without_touching_the_others(
+        fmi3_dir, fmu_dir, engine):
+    """FMI 3.0 sets an array whole: element 1 follows its connection, element 2 keeps the value
+    the scenario gave it until an event overrides it, and each output element shows its own."""
+    data = {"experiment": {"start": 0.0, "stop": 0.01, "step": H},
+            "components": {
+                "ref": {"type": "reference_1", "parameters": {"offset": [0.25]}},
+                "ft": {"fmu": str(fmi3_dir["ft3"]),
+                       "parameters": {"Float64_vector_input": [0.0, 7.5]}}},
+            "connections": ["ref.r[1] -> ft.Float64_vector_input[1]"],
+            "events": [{"time": 0.005, "variable": "ft.Float64_vector_input[2]",
+                        "action": "override", "value": 3.0}],
+            "record": {"variables": ["ref.r", "ft.Float64_vector_output"]}}
+    res = simulate(parse_scenario(data), engine, fmu_dir)
+    np.testing.assert_array_equal(res["ft.Float64_vector_output[1]"], res["ref.r[1]"])
+    assert set(res["ref.r[1]"]) == {0.25}
+    np.testing.assert_array_equal(res["ft.Float64_vector_output[2]"],
+                                  [7.5] * 6 + [3.0] * 5)     # overridden from the step at 5 ms
+
+
 def test_integer_and_boolean_parameters_of_an_fmi3_plant_are_applied(fmi3_dir):
     """integrate = false holds the state at x0 (y = C x0 throughout); the Int32 output counts
     the steps; substeps (a UInt8) changes the RK4 sub-steps: the outputs change, by under
