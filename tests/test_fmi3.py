@@ -10,7 +10,8 @@ import numpy as np
 import pytest
 from scipy.linalg import expm
 
-from c_plant import DELTA_EV, DELTA_EX, E_X0, STEP, H
+from c_plant import DELTA_EV, DELTA_EX, E_X0, STEP, H, write_fmu
+from check_fmus import gain3_files
 from fmi3_fixtures import build_feedthrough3, build_statespace, build_statespace2
 from l1fmu.cli import main
 from l1fmu.cosim import steploop
@@ -162,6 +163,18 @@ def test_one_element_of_an_fmi3_array_input_is_set_without_touching_the_others(
     assert set(res["ref.r[1]"]) == {0.25}
     np.testing.assert_array_equal(res["ft.Float64_vector_output[2]"],
                                   [7.5] * 6 + [3.0] * 5)     # overridden from the step at 5 ms
+
+
+def test_an_fmi3_alias_is_a_port_of_its_variable(tmp_path):
+    """The FMI 3.0 gain (y = k u, k = 3 here) has an <Alias> y_ft of y: recorded, it shows y."""
+    gain = write_fmu(tmp_path / "gain.fmu", gain3_files())
+    data = {"experiment": {"start": 0.0, "stop": 0.003, "step": H},
+            "components": {"ref": {"type": "reference_1", "parameters": {"offset": [0.5]}},
+                           "gain": {"fmu": str(gain), "parameters": {"k": 3.0}}},
+            "connections": ["ref.r -> gain.u"],
+            "record": {"variables": ["gain.y", "gain.y_ft"]}}
+    res = simulate(parse_scenario(data), "direct")
+    assert set(res["gain.y"]) == set(res["gain.y_ft"]) == {1.5}
 
 
 def test_integer_and_boolean_parameters_of_an_fmi3_plant_are_applied(fmi3_dir):
