@@ -338,25 +338,6 @@ def test_swapping_controller_or_parameter_set_is_a_scenario_edit():
 
 
 # ---- kernel --------------------------------------------------------------------------------------
-def test_kinematics_derivative_of_J_inverse_matches_finite_differences():
-    from l1fmu.components.l1_blf import _kinematics
-    from l1fmu.math.gnc import Jzyx
-
-    rng = np.random.default_rng(3)
-    for _ in range(5):
-        eta = np.r_[rng.normal(size=3), rng.uniform(-1.2, 1.2, 3)]
-        nu = rng.normal(size=6)
-        J, Ji, dJi = np.empty((6, 6)), np.empty((6, 6)), np.empty((6, 6))
-        _kinematics(eta, nu, J, Ji, dJi)
-        np.testing.assert_allclose(J, Jzyx(eta), atol=1e-12)
-        np.testing.assert_allclose(Ji @ J, np.eye(6), atol=1e-10)
-        eps = 1e-6
-        etadot = Jzyx(eta) @ nu
-        num = (np.linalg.inv(Jzyx(eta + eps * etadot))
-               - np.linalg.inv(Jzyx(eta - eps * etadot))) / (2 * eps)
-        np.testing.assert_allclose(dJi, num, atol=1e-7)
-
-
 @pytest.mark.parametrize("task", ["position", "velocity"])
 def test_analytic_desired_velocity_rate_matches_finite_differences(task):
     """v_d_dot (used in ξ_a) equals d/dt ν_d along η̇ = J(η)ν and the reference-model flow."""

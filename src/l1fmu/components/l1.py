@@ -67,6 +67,7 @@ from numba import carray, cfunc
 
 from ..math.integrators import make_rk4_into
 from ..math.jit import jit
+from ..math.kinematics import euler_rate_inverse, rotation
 from ..math.projection import proj_1, proj_interval, proj_into
 from .base import RK4_STEP, Component, Inconsistency, Variable
 from .controllers import NOMINAL_DAMPING, NOMINAL_MASS
@@ -244,20 +245,13 @@ def _measure_and_reference(inp, q, xm, ref):
     e3 = math.atan2(math.sin(d3), math.cos(d3)) * q[6]
     e4 = math.atan2(math.sin(d4), math.cos(d4)) * q[7]
     e5 = math.atan2(math.sin(d5), math.cos(d5)) * q[8]
-    cf, sf = math.cos(inp[3]), math.sin(inp[3])
-    ct, st = math.cos(inp[4]), math.sin(inp[4])
-    cp, sp = math.cos(inp[5]), math.sin(inp[5])
-    # Rᵀ e_lin, with R = [[r00, r01, r02], [r10, r11, r12], [r20, r21, r22]]
-    r00, r01, r02 = cp * ct, -sp * cf + cp * st * sf, sp * sf + cp * cf * st
-    r10, r11, r12 = sp * ct, cp * cf + sf * st * sp, -cp * sf + st * sp * cf
-    r20, r21, r22 = -st, ct * sf, ct * cf
-    ref[0] = r00 * e0 + r10 * e1 + r20 * e2
-    ref[1] = r01 * e0 + r11 * e1 + r21 * e2
-    ref[2] = r02 * e0 + r12 * e1 + r22 * e2
-    # T⁻¹ e_ang
-    ref[3] = e3 - st * e5
-    ref[4] = cf * e4 + ct * sf * e5
-    ref[5] = -sf * e4 + ct * cf * e5
+    # Rᵀ e_lin and T⁻¹ e_ang
+    R = rotation(inp[3], inp[4], inp[5])
+    for i in range(3):
+        ref[i] = R[0][i] * e0 + R[1][i] * e1 + R[2][i] * e2
+    Ti = euler_rate_inverse(inp[3], inp[4])
+    for i in range(3):
+        ref[3 + i] = Ti[i][0] * e3 + Ti[i][1] * e4 + Ti[i][2] * e5
 
 
 @jit

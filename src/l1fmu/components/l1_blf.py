@@ -48,6 +48,7 @@ from numba import carray, cfunc
 from ..errors import ConstraintViolation
 from ..math.integrators import make_rk4_into
 from ..math.jit import jit
+from ..math.kinematics import jacobians_into
 from ..math.projection import proj_1, proj_into, proj_scalar
 from .base import RK4_STEP, Component, Inconsistency, Variable
 from .controllers import NOMINAL_DAMPING, NOMINAL_MASS
@@ -97,60 +98,6 @@ def _arr(p, k, i):
 
 
 @jit
-def _kinematics(eta, nu, J, Jinv, dJinv):
-    """Fill ``J(η)``, ``J(η)⁻¹`` and ``d/dt J⁻¹`` (6x6, zyx Euler) for body velocity ``ν``.
-
-    ``J = diag(R, T)``, ``J⁻¹ = diag(Rᵀ, T⁻¹)``; ``d/dt Rᵀ = −S(ω) Rᵀ`` and
-    ``d/dt T⁻¹ = ∂T⁻¹/∂φ φ̇ + ∂T⁻¹/∂θ θ̇`` with ``[φ̇, θ̇, ψ̇] = T ω``. ``cos θ`` is kept away
-    from zero (|cos θ| ≥ 1e-6) so that T stays finite at the Euler singularity.
-    """
-    phi, th, psi = eta[3], eta[4], eta[5]
-    cf, sf = math.cos(phi), math.sin(phi)
-    ct, st = math.cos(th), math.sin(th)
-    cp, sp = math.cos(psi), math.sin(psi)
-    if abs(ct) < 1e-6:
-        ct = 1e-6 if ct >= 0.0 else -1e-6
-    J[:, :] = 0.0
-    Jinv[:, :] = 0.0
-    dJinv[:, :] = 0.0
-    # R (body -> NED), J's upper block; J⁻¹'s upper block is Rᵀ
-    J[0, 0] = cp * ct
-    J[0, 1] = -sp * cf + cp * st * sf
-    J[0, 2] = sp * sf + cp * cf * st
-    J[1, 0] = sp * ct
-    J[1, 1] = cp * cf + sf * st * sp
-    J[1, 2] = -cp * sf + st * sp * cf
-    J[2, 0] = -st
-    J[2, 1] = ct * sf
-    J[2, 2] = ct * cf
-    tt = st / ct
-    # T (body rates -> Euler rates) and its inverse
-    J[3, 3], J[3, 4], J[3, 5] = 1.0, sf * tt, cf * tt
-    J[4, 4], J[4, 5] = cf, -sf
-    J[5, 4], J[5, 5] = sf / ct, cf / ct
-    Jinv[3, 3], Jinv[3, 5] = 1.0, -st
-    Jinv[4, 4], Jinv[4, 5] = cf, sf * ct
-    Jinv[5, 4], Jinv[5, 5] = -sf, cf * ct
-    w0, w1, w2 = nu[3], nu[4], nu[5]
-    phid = w0 + J[3, 4] * w1 + J[3, 5] * w2
-    thd = cf * w1 - sf * w2
-    dJinv[3, 5] = -ct * thd
-    dJinv[4, 4] = -sf * phid
-    dJinv[4, 5] = cf * ct * phid - sf * st * thd
-    dJinv[5, 4] = -cf * phid
-    dJinv[5, 5] = -sf * ct * phid - cf * st * thd
-    for a in range(3):
-        for b in range(3):
-            Jinv[a, b] = J[b, a]
-    # d/dt Rᵀ = −S(ω) Rᵀ, with S(ω) v = ω × v: row a of −S(ω)Rᵀ is −(ω × column) of R row-wise
-    for b in range(3):
-        r0, r1, r2 = J[b, 0], J[b, 1], J[b, 2]
-        dJinv[0, b] = -(w1 * r2 - w2 * r1)
-        dJinv[1, b] = -(w2 * r0 - w0 * r2)
-        dJinv[2, b] = -(w0 * r1 - w1 * r0)
-
-
-@jit
 def _row_dot(a, k, i, v, o):
     """``Σ_j a[k, i, j] v[o + j]``: row ``i`` of matrix ``k`` of ``a`` times ``v[o:o + n]``,
     summed in column order (no BLAS call)."""
@@ -178,7 +125,7 @@ def _held_terms(u, p, mats, w):
     ``mats``, ``η̇ = J ν`` and the regressor ``φ`` into the work vector ``w``."""
     n = int(p[P_N])
     if p[P_KIN] > 0.0:
-        _kinematics(u[0:n], u[n:2 * n], mats[0], mats[1], mats[2])
+        jacobians_into(u[0:n], u[n:2 * n], mats[0], mats[1], mats[2])
     else:
         for a in range(n):
             for b in range(n):
@@ -706,7 +653,7 @@ class _BlfController(Component):
         J = np.eye(n)
         if self.kinematics:
             Ji, dJi = np.eye(n), np.zeros((n, n))
-            _kinematics(eta, nu, J, Ji, dJi)
+            jacobians_into(eta, nu, J, Ji, dJi)
         xr = eta + self.v("e_x0")
         if self.options["task"] == "position":
             vr = J @ nu + self.v("dv0")

@@ -47,6 +47,7 @@ from ..math.integrators import make_rk4
 from .base import RK4_STEP, Component, Variable
 from .vehicles import GRAVITY, PARAMETER_SETS, RovModel, vehicle  # noqa: F401 (re-exported)
 from ..math.jit import jit
+from ..math.kinematics import euler_rate
 from .kernel import KERNEL_OPTIONS, KERNEL_SIGNATURE, STATUS_BAD_SUBSTEP, finite_status, substeps
 
 _FORCE = ("N", "N", "N", "N.m", "N.m", "N.m")
@@ -167,13 +168,9 @@ def _outputs(x, out):
         + 2.0 * (q2 * q3 - q0 * q1) * vw
     out[14] = 2.0 * (q1 * q3 - q0 * q2) * vu + 2.0 * (q2 * q3 + q0 * q1) * vv \
         + (1.0 - 2.0 * (q1 * q1 + q2 * q2)) * vw
-    cphi, sphi = np.cos(phi), np.sin(phi)
-    ctheta = np.cos(theta)
-    if abs(ctheta) < 1e-9:
-        ctheta = 1e-9
-    out[15] = wp + (sphi * wq + cphi * wr) * stheta / ctheta
-    out[16] = cphi * wq - sphi * wr
-    out[17] = (sphi * wq + cphi * wr) / ctheta
+    T = euler_rate(phi, theta)
+    for i in range(3):
+        out[15 + i] = T[i][0] * wp + T[i][1] * wq + T[i][2] * wr
 
 
 @jit

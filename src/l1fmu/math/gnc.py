@@ -6,13 +6,15 @@ Plain numpy functions with the names of Fossen's *PythonVehicleSimulator* ``lib/
 2021, ch. 2-4). Frames: NED for position, zyx Euler angles ``(phi, theta, psi)``, body axes
 forward-starboard-down. Quaternions are unit and scalar first, ``q = [eta, eps1, eps2, eps3]``.
 
-These are the readable reference for the compiled plant kernels and for the tests; they are not
-used in any time-critical loop.
+They are not used in any time-critical loop. ``Rzyx``, ``Tzyx`` and ``Jzyx`` are the compiled
+kinematics of :mod:`l1fmu.math.kinematics` (the kernels' one copy) returned as arrays.
 """
 
 from __future__ import annotations
 
 import numpy as np
+
+from .kinematics import COS_PITCH_MIN, euler_rate, rotation
 
 
 def Smtrx(a: np.ndarray) -> np.ndarray:
@@ -33,32 +35,26 @@ def Smtrx(a: np.ndarray) -> np.ndarray:
 
 
 def Rzyx(phi: float, theta: float, psi: float) -> np.ndarray:
-    """Rotation matrix body -> NED for zyx Euler angles (rad): ``R = Rz(psi) Ry(theta) Rx(phi)``."""
-    cphi, sphi = np.cos(phi), np.sin(phi)
-    cth, sth = np.cos(theta), np.sin(theta)
-    cpsi, spsi = np.cos(psi), np.sin(psi)
-    return np.array([
-        [cpsi * cth, -spsi * cphi + cpsi * sth * sphi, spsi * sphi + cpsi * cphi * sth],
-        [spsi * cth, cpsi * cphi + sphi * sth * spsi, -cpsi * sphi + sth * spsi * cphi],
-        [-sth, cth * sphi, cth * cphi],
-    ])
+    """Rotation matrix body -> NED for zyx Euler angles (rad): ``R = Rz(psi) Ry(theta) Rx(phi)``.
+
+    The compiled :func:`l1fmu.math.kinematics.rotation` as an array.
+    """
+    return np.array(rotation(float(phi), float(theta), float(psi)))
 
 
 def Tzyx(phi: float, theta: float) -> np.ndarray:
     """Euler-rate transform ``[phi, theta, psi]' = T(phi, theta) [p, q, r]`` (rad).
 
+    The compiled :func:`l1fmu.math.kinematics.euler_rate` as an array.
+
     Raises
     ------
     ValueError
-        At the singularity ``cos(theta) = 0`` (theta = +-90 deg).
+        Where the kernels' guard acts, ``|cos(theta)| < COS_PITCH_MIN`` (theta = +-90 deg).
     """
-    cth = np.cos(theta)
-    if abs(cth) < 1e-12:
+    if abs(np.cos(theta)) < COS_PITCH_MIN:
         raise ValueError("Tzyx is singular at theta = +-90 deg")
-    cphi, sphi, tth = np.cos(phi), np.sin(phi), np.tan(theta)
-    return np.array([[1.0, sphi * tth, cphi * tth],
-                     [0.0, cphi, -sphi],
-                     [0.0, sphi / cth, cphi / cth]])
+    return np.array(euler_rate(float(phi), float(theta)))
 
 
 def Jzyx(eta: np.ndarray) -> np.ndarray:
