@@ -25,16 +25,17 @@ from __future__ import annotations
 from typing import Any
 
 from .base import Variable
+from .units import DAMPING, INERTIA
 from .vehicles import PARAMETER_SETS, nominal_model
 
 _MINERVA = nominal_model("minerva")
 
 NOMINAL_MASS = Variable(
-    "M_nom", "parameter", ("kg", "kg", "kg", "kg.m2", "kg.m2", "kg.m2"), tuple(_MINERVA[0]), (6,),
+    "M_nom", "parameter", INERTIA, tuple(_MINERVA[0]), (6,),
     min=1e-9, description="Nominal diagonal inertia (default: Minerva's, diag(M_RB) + 0.7 "
                           "diag(M_A)); set by nominal = <parameter set> in a scenario")
 NOMINAL_DAMPING = Variable(
-    "D_nom", "parameter", ("N.s/m", "N.s/m", "N.s/m", "N.m.s", "N.m.s", "N.m.s"),
+    "D_nom", "parameter", DAMPING,
     tuple(_MINERVA[1]), (6,),
     description="Nominal diagonal linear damping (default: Minerva's, 0.7 D_L); set by "
                 "nominal = <parameter set> in a scenario")

@@ -73,10 +73,8 @@ from .base import RK4_STEP, Component, Inconsistency, Variable
 from .controllers import NOMINAL_DAMPING, NOMINAL_MASS
 from .kernel import (KERNEL_OPTIONS, KERNEL_SIGNATURE, STATUS_BAD_SUBSTEP,
                      STATUS_NEEDS_PREPARATION, finite_status, substeps)
+from .units import FORCE, POSE, RATE
 
-_FORCE = ("N", "N", "N", "N.m", "N.m", "N.m")
-_POSE = ("m", "m", "m", "rad", "rad", "rad")
-_RATE = ("m/s", "m/s", "m/s", "rad/s", "rad/s", "rad/s")
 
 #: ROV time constants of the paper's eq. 58 (s), per channel [u, v, w, p, q, r].
 EQ58_TAU = (0.0025, 0.005, 0.005, 0.0025, 0.0014, 0.002)
@@ -801,10 +799,10 @@ class L1Controller6(_L1Controller):
                  description="Reference-model stiffness of the position task: outer loop "
                              "ν_ref = J⁻¹ (K_p/−A'_m)(r − η), so η follows s² − A'_m s + K_p"),
     ) + _common_variables(
-        6, 6, _RATE, _FORCE, (6, 6), _FORCE, _POSE, _RATE,
+        6, 6, RATE, FORCE, (6, 6), FORCE, POSE, RATE,
         {"regressor": "nu_inf", "regressor_choices": ("nu_inf", "state"),
          "gamma": (5e5, 5e5, 0.5), "theta_max": 2000.0, "sigma_max": 5000.0}) + (
-        Variable("nu_ref", "output", _RATE, 0.0, (6,),
+        Variable("nu_ref", "output", RATE, 0.0, (6,),
                  description="Velocity reference of the L1 loop (r, or the outer-loop ν_ref)"),
     )
 

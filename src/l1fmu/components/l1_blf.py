@@ -54,8 +54,8 @@ from .base import RK4_STEP, Component, Inconsistency, Variable
 from .controllers import NOMINAL_DAMPING, NOMINAL_MASS
 from .kernel import (KERNEL_OPTIONS, KERNEL_SIGNATURE, STATUS_BAD_SUBSTEP, STATUS_BARRIER,
                      STATUS_NEEDS_PREPARATION, finite_status, substeps)
+from .units import ACCELERATION, FORCE, INERTIA, POSE, RATE
 
-_ACC = ("m/s2", "m/s2", "m/s2", "rad/s2", "rad/s2", "rad/s2")
 
 TAN_CLAMP = 0.9999 * 0.5 * math.pi
 """Largest tan argument Λe² (or Fe²) used; a crossing of the barrier is counted, not computed."""
@@ -517,7 +517,7 @@ def _declare(n: int, pose_unit, rate_unit, force_unit, mass_unit, defaults: dict
         Variable("v_d", "output", rate_unit, 0.0, vec,
                  description="Desired (virtual) velocity ν_d = J⁻¹(η̇_d + k_x e_x)"),
         Variable("u_ad", "output", force_unit, 0.0, vec, description="Adaptive control part u_ad"),
-        Variable("v_d_dot", "output", _ACC if n > 1 else "rad/s2",
+        Variable("v_d_dot", "output", ACCELERATION if n > 1 else "rad/s2",
                  0.0, vec,
                  description="Analytic dν_d/dt (includes d/dt J⁻¹); ξ_a = v_d_dot − A'_m ν"),
         Variable("position_error_coefficient", "output", "", 1.0, vec,
@@ -728,12 +728,6 @@ class _BlfController(Component):
             "(on_violation = \"stop\")")
 
 
-_POSE = ("m", "m", "m", "rad", "rad", "rad")
-_RATE = ("m/s", "m/s", "m/s", "rad/s", "rad/s", "rad/s")
-_FORCE = ("N", "N", "N", "N.m", "N.m", "N.m")
-_MASS = ("kg", "kg", "kg", "kg.m2", "kg.m2", "kg.m2")
-
-
 class BlfController1(_BlfController):
     """L1 adaptive back-stepping BLF controller for the single link (case study I), J = 1.
 
@@ -767,7 +761,7 @@ class BlfController6(_BlfController):
     type_name = "blf_6dof"
     summary = "L1 adaptive back-stepping controller with barrier Lyapunov functions, 6-DOF ROV"
     n, m, kinematics = 6, 1, 1.0
-    VARIABLES = _declare(6, _POSE, _RATE, _FORCE, _MASS, dict(
+    VARIABLES = _declare(6, POSE, RATE, FORCE, INERTIA, dict(
         regressor="nu_inf", regressor_choices=("nu_inf", "x_inf"), gamma=5e5, A_m=-2.0, K_p=1.0,
         omega_bar=1.1, delta_ex=1.1, delta_ev=0.9, k_x=0.5, k_v=850.0, theta_max=2000.0,
         sigma_max=5000.0, nominal=(NOMINAL_MASS, NOMINAL_DAMPING)), theta_names=6)

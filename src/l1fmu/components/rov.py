@@ -49,10 +49,7 @@ from .vehicles import GRAVITY, PARAMETER_SETS, RovModel, vehicle  # noqa: F401 (
 from ..math.jit import jit
 from ..math.kinematics import euler_rate
 from .kernel import KERNEL_OPTIONS, KERNEL_SIGNATURE, STATUS_BAD_SUBSTEP, finite_status, substeps
-
-_FORCE = ("N", "N", "N", "N.m", "N.m", "N.m")
-_POSE = ("m", "m", "m", "rad", "rad", "rad")
-_RATE = ("m/s", "m/s", "m/s", "rad/s", "rad/s", "rad/s")
+from .units import FORCE, POSE, RATE
 
 # Layout of the flat parameter vector p of the compiled kernels.
 P_MINV, P_M, P_DL, P_DQ, P_NET, P_MOM, P_GAIN, P_SIZE = 0, 36, 72, 78, 84, 85, 88, 89
@@ -243,22 +240,22 @@ class RovPlant(Component):
                              "and buoyancy)"),
         Variable("input_gain", "parameter", "", 1.0,
                  description="Input-gain factor omega on tau (actuator effectiveness)"),
-        Variable("eta0", "parameter", _POSE, 0.0, (6,),
+        Variable("eta0", "parameter", POSE, 0.0, (6,),
                  description="Initial NED position and zyx Euler angles "
                              "[x, y, z, phi, theta, psi]"),
-        Variable("nu0", "parameter", _RATE, 0.0, (6,),
+        Variable("nu0", "parameter", RATE, 0.0, (6,),
                  description="Initial body velocity [u, v, w, p, q, r]"),
         RK4_STEP,
-        Variable("tau", "input", _FORCE, 0.0, (6,), optional=True,
+        Variable("tau", "input", FORCE, 0.0, (6,), optional=True,
                  description="Generalised control force in body axes [X, Y, Z, K, M, N]"),
-        Variable("tau_d", "input", _FORCE, 0.0, (6,), optional=True,
+        Variable("tau_d", "input", FORCE, 0.0, (6,), optional=True,
                  description="External disturbance force in body axes, added to omega * tau"),
-        Variable("eta", "output", _POSE, 0.0, (6,),
+        Variable("eta", "output", POSE, 0.0, (6,),
                  description="NED position and zyx Euler angles [x, y, z, phi, theta, psi] "
                              "(theta in [-pi/2, pi/2])"),
-        Variable("nu", "output", _RATE, 0.0, (6,),
+        Variable("nu", "output", RATE, 0.0, (6,),
                  description="Body velocity [u, v, w, p, q, r]"),
-        Variable("eta_dot", "output", _RATE, 0.0, (6,),
+        Variable("eta_dot", "output", RATE, 0.0, (6,),
                  description="NED position rates and Euler-angle rates J(eta) nu (Euler rates "
                              "are unbounded near theta = +-90 deg)"),
     )

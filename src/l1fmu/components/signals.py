@@ -14,8 +14,7 @@ from numba import carray, cfunc
 from ..math.jit import jit
 from .base import Component, Inconsistency, Variable
 from .kernel import KERNEL_OPTIONS, KERNEL_SIGNATURE, finite_status
-
-GENERALISED_FORCE_UNITS = ("N", "N", "N", "N.m", "N.m", "N.m")
+from .units import FORCE
 
 
 @jit
@@ -161,7 +160,7 @@ class DisturbanceGenerator(Component):
         Six channels carry a generalised force (N, N, N, N.m, N.m, N.m), one a torque (N.m).
         """
         n, k = channels, terms
-        unit = GENERALISED_FORCE_UNITS if n == 6 else "N.m"
+        unit = FORCE if n == 6 else "N.m"
         return (
             Variable("amplitude", "parameter", "", 1.0, variability="tunable",
                      description="Overall scale of the disturbance (1 = as tabulated)"),
