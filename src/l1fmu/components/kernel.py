@@ -21,6 +21,7 @@ import numpy as np
 from numba import types
 
 from ..math.jit import jit
+from ..timegrid import TIME_TOLERANCE
 
 
 class Kernel(Protocol):
@@ -84,7 +85,7 @@ def substeps(h, dt_max):
     0 when ``dt_max`` is not positive and finite."""
     if not (dt_max > 0.0 and dt_max < math.inf):
         return 0
-    n = math.ceil(h / dt_max - 1e-9)
+    n = math.ceil(h / dt_max - TIME_TOLERANCE)
     return max(1, n)
 
 

@@ -47,6 +47,7 @@ import numpy as np
 
 from ..errors import L1fmuError, SlaveError
 from ..interrupts import SIGNALS, Interrupted, deferred_signals
+from ..timegrid import TIME_TOLERANCE
 from . import steploop
 
 if TYPE_CHECKING:  # typing only: the algorithm does not depend on the components (numba)
@@ -252,7 +253,8 @@ class Master:
         self.connections = connections
         self.start, self.stop, self.h = float(start), float(stop), float(step)
         self.n_steps = int(round((self.stop - self.start) / self.h))
-        if abs(self.start + self.n_steps * self.h - self.stop) > 1e-9 * max(1.0, abs(self.stop)):
+        t_end = self.start + self.n_steps * self.h
+        if abs(t_end - self.stop) > TIME_TOLERANCE * max(1.0, abs(self.stop)):
             raise ValueError(f"stop - start = {self.stop - self.start} s is not a whole number of "
                              f"steps of {self.h} s")
         self.algorithm = algorithm
@@ -732,4 +734,4 @@ def loop_message(loop: list[Connection], deps: list[Dependencies],
 
 def event_step(t_event: float, start: float, h: float) -> int:
     """Macro step at whose start an event at ``t_event`` (s) applies."""
-    return max(0, math.ceil((t_event - start) / h - 1e-9))
+    return max(0, math.ceil((t_event - start) / h - TIME_TOLERANCE))

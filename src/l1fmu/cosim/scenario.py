@@ -60,6 +60,7 @@ from ..interrupts import deferred_signals
 from ..metrics.evaluate import MetricSpec
 from ..metrics.measures import METRICS, OPTIONS, problems
 from ..names import split_element
+from ..timegrid import TIME_TOLERANCE
 from .master import (Algorithm, Connection, Event, Master, Recording, dependency_order,
                      event_step, feedthrough_loop, initial_strength, loop_message,
                      variable_namer)
@@ -811,7 +812,7 @@ def _whole_steps(start: float, stop: float, step: float) -> int:
     if step <= 0 or stop <= start:
         return 0
     n = int(round((stop - start) / step))
-    return n if abs(start + n * step - stop) <= 1e-9 * max(1.0, abs(stop)) else 0
+    return n if abs(start + n * step - stop) <= TIME_TOLERANCE * max(1.0, abs(stop)) else 0
 
 
 def build_master(scenario: Scenario, engine: str = "direct", fmu_dir: Path | None = None, *,

@@ -37,10 +37,10 @@ from pythonfmu.enums import Fmi2Status
 from .. import components
 from ..components.kernel import MESSAGES
 from ..errors import ParameterError
+from ..timegrid import TIME_TOLERANCE
 from .model_description import LOG_CATEGORIES, interface_guid, model_description
 from .native import CTL_ERROR, CTL_FAST, CTL_KERNEL_STATUS, CTL_STOP_LIMIT, CTL_TIME, Registration
 
-_TIME_EPS = 1e-9
 _STATE_MAGIC = b"l1fmu-state-1\n"
 _HELD_NAMESPACES: list[dict] = []
 
@@ -193,7 +193,7 @@ class ComponentSlave(Fmi2Slave):
     def setup_experiment(self, start_time, stop_time, tolerance):
         self._t0 = float(start_time)
         self._stop = float(stop_time) if stop_time is not None else math.inf
-        self._ctl[CTL_STOP_LIMIT] = self._stop + _TIME_EPS * max(1.0, abs(self._stop))
+        self._ctl[CTL_STOP_LIMIT] = self._stop + TIME_TOLERANCE * max(1.0, abs(self._stop))
 
     def enter_initialization_mode(self):
         self._ctl[CTL_FAST] = 0.0
@@ -213,7 +213,7 @@ class ComponentSlave(Fmi2Slave):
             return self._refuse_call(f"doStep at t = {current_time!r} refused: the FMU failed "
                                      f"earlier: {failure}")
         now = self.component.time
-        if abs(current_time - now) > _TIME_EPS * max(1.0, abs(now)):
+        if abs(current_time - now) > TIME_TOLERANCE * max(1.0, abs(now)):
             return self._refuse_call(f"doStep refused: it starts at t = {current_time!r} but the "
                                      f"FMU is at t = {now!r}")
         if current_time + step_size > self._ctl[CTL_STOP_LIMIT]:

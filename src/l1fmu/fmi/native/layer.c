@@ -93,6 +93,8 @@ enum {
 };
 
 #define STATUS_NEEDS_PREPARATION (-1)
+/* l1fmu.timegrid.TIME_TOLERANCE (relative, of max(1 s, |t|)), the master's tolerance too;
+   tests/test_timegrid.py keeps the two equal */
 #define TIME_EPS 1e-9
 
 typedef int32_t (*l1fmu_kernel)(double t, double h, double *values, int64_t n_values,
