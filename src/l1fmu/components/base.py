@@ -181,6 +181,35 @@ class _Layout:
     param_min: np.ndarray
     param_max: np.ndarray
 
+    def span(self, names: tuple[str, ...], size: int) -> slice:
+        """The slice of ``values`` that holds the Real variables ``names``, declared in that
+        order one after another, ``size`` values in all.
+
+        A kernel reads or writes such a block as one view in its own order; this is where the
+        Python side takes the block's offset from, so a declaration that does not match the
+        kernel is refused instead of scrambling its inputs or outputs.
+
+        Raises
+        ------
+        TypeError
+            Listing every name out of place (or not a Real variable) and a wrong total size.
+        """
+        problems = [f"'{name}' is not a Real variable" for name in names
+                    if name not in self.slices]
+        if not problems:
+            at = self.slices[names[0]].start
+            for name in names:
+                if self.slices[name].start != at:
+                    problems.append(f"'{name}' does not follow directly")
+                at = self.slices[name].stop
+            if at - self.slices[names[0]].start != size:
+                problems.append(f"they hold {at - self.slices[names[0]].start} values, the "
+                                f"kernel expects {size}")
+        if problems:
+            raise TypeError(f"the kernel's block ({', '.join(names)}) must be declared in this "
+                            f"order, one after another: {'; '.join(problems)}")
+        return slice(self.slices[names[0]].start, at)
+
 
 class Component:
     """Base class of every l1fmu block.

@@ -568,6 +568,11 @@ def _common_variables(n, n_x, x_units, sigma_unit, theta_shape, tau_unit, eta_un
 # (piecewise-constant law) the step matrices, each as long as the header says.
 (K_PWC, K_AT_END, K_RK4, K_IN, K_OUT, K_NPUB, K_NOUT, K_MATS_H, K_LP, K_LQ, K_LM,
  K_HEADER) = range(12)
+INPUTS = ("eta", "nu", "r")
+"""The kernel's ``inp`` (3n values), in this order."""
+OUTPUTS = ("tau", "x_hat", "x_tilde", "theta_hat", "sigma_hat", "omega_hat", "nu_ref")
+"""What ``_write_outputs`` writes, in this order; its last block, the inner loop's reference,
+is published as ``nu_ref`` where that is declared (6-DOF) and dropped otherwise."""
 
 
 @jit
@@ -697,14 +702,16 @@ class _L1Controller(Component):
                               self.v("omega_max")]).astype(float)
         q = np.concatenate([[self.n, d["xsel"], d["task"]], d["kp"], d["K_m"].ravel(),
                             d["K_g"].ravel()]).astype(float)
-        sl = self._layout.slices
-        last = "nu_ref" if "nu_ref" in sl else "omega_hat"
-        n_pub = sl[last].stop - sl["tau"].start
+        n_out = 4 * m + 2 * n_x + m * n_x
+        inner = "nu_ref" in self._layout.slices
+        published = self._layout.span(OUTPUTS if inner else OUTPUTS[:-1],
+                                      n_out if inner else n_out - m)
+        n_pub = published.stop - published.start
         pwc = self.options["adaptation"] == "piecewise_constant"
         n_mats = 3 * n_x * n_x + 2 * n_x * m + 2 * m if pwc else 0
         kp = np.concatenate([
             [float(pwc), float(self.options["sample_timing"] == "end"), self.offset("rk4_step"),
-             self.offset("eta"), self.offset("tau"), n_pub, n_pub + (0 if "nu_ref" in sl else m),
+             self._layout.span(INPUTS, 3 * self.n).start, published.start, n_pub, n_out,
              math.nan, len(law), len(q), n_mats], law, q, np.zeros(n_mats)])
         self._p = kp[K_HEADER:K_HEADER + len(law)]
         self._q = kp[K_HEADER + len(law):K_HEADER + len(law) + len(q)]
@@ -714,7 +721,7 @@ class _L1Controller(Component):
     def _initialize(self, t0: float) -> None:
         d = self._design_cache
         n_x, m, pd = self._dims
-        o_in = self.offset("eta")
+        o_in = int(self.p[K_IN])
         xm, ref = np.empty(n_x), np.empty(m)
         _measure_and_reference(self.values[o_in:o_in + 3 * self.n], self._q, xm, ref)
         x = np.concatenate([xm, np.full(m * pd, self.v("theta0")[0]), self.v("sigma0"),
@@ -724,7 +731,7 @@ class _L1Controller(Component):
         self.x = x
         out = np.empty(int(self.p[K_NOUT]))
         _write_outputs(xm, self.x, self.x[:n_x] - xm, ref, self._q, n_x, m, pd, out)
-        o_out, n_pub = self.offset("tau"), int(self.p[K_NPUB])
+        o_out, n_pub = int(self.p[K_OUT]), int(self.p[K_NPUB])
         self.values[o_out:o_out + n_pub] = out[:n_pub]
 
     def _before_step(self, h: float) -> None:

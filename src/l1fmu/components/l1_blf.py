@@ -82,6 +82,12 @@ N_RECORD = 4
 VIOLATION_OUTPUTS = ("violation", "violation_time", "violation_bound", "violation_error",
                      "violation_limit")
 """The outputs that say whether, when and where a bound was violated (``x``'s tail)."""
+INPUTS = ("eta", "nu", "r")
+"""The kernel's ``u`` (3n values), in this order."""
+OUTPUTS = ("tau", "e_x", "e_v", "barrier_usage_x", "barrier_usage_v", "theta_hat", "sigma_hat",
+           "mu_hat", "x_ref", "v_ref", "v_d", "u_ad", "v_d_dot", "position_error_coefficient",
+           "V_blf") + VIOLATION_OUTPUTS
+"""What ``_write_outputs`` writes (``_out_size`` values), in this order."""
 
 
 @jit
@@ -552,12 +558,8 @@ class _BlfController(Component):
 
     def __init__(self, **parameters: object) -> None:
         super().__init__(**parameters)
-        sl = self._layout.slices
-        self._u_index = np.r_[sl["eta"], sl["nu"], sl["r"]]
-        self._out_slice = slice(sl["tau"].start, sl[VIOLATION_OUTPUTS[-1]].stop)
-        assert (self._out_slice.stop - self._out_slice.start
-                == 13 * self.n + self.n * self.m + 2 + N_RECORD)
-        assert sl["r"].stop - sl["eta"].start == 3 * self.n
+        self._u_index = self._layout.span(INPUTS, 3 * self.n)
+        self._out_slice = self._layout.span(OUTPUTS, 13 * self.n + self.n * self.m + 2 + N_RECORD)
 
     # ---- parameters ---------------------------------------------------------------------
     def check_parameters(self) -> list[Inconsistency]:
@@ -619,8 +621,8 @@ class _BlfController(Component):
         p[P_GTH], p[P_GSI], p[P_GMU] = (float(v(g)[0]) for g in
                                          ("gamma_theta", "gamma_sigma", "gamma_mu"))
         p[P_EPS] = float(v("proj_eps")[0])
-        p[P_RK4], p[P_IN] = self.offset("rk4_step"), self.offset("eta")
-        p[P_OUT] = self.offset("tau")
+        p[P_RK4], p[P_IN] = self.offset("rk4_step"), self._u_index.start
+        p[P_OUT] = self._out_slice.start
         p[P_STOP] = 1.0 if self.options["on_violation"] == "stop" else 0.0
         for k, name in enumerate(_ARRAYS):
             p[P_ARR + k * n:P_ARR + (k + 1) * n] = arrays[name]

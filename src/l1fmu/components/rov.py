@@ -186,9 +186,13 @@ def advance(t, x, h, n, u, p, out):
     return x
 
 
-# Layout of the kernel's p: offsets of rk4_step, [tau, tau_d] and [eta, nu, eta_dot] in values,
-# then the packed parameters.
+# Layout of the kernel's p: offsets of rk4_step, INPUTS and OUTPUTS in values, then the packed
+# parameters.
 K_RK4, K_U, K_OUT, K_PACKED = 0, 1, 2, 3
+INPUTS = ("tau", "tau_d")
+"""The kernel's ``u`` (12 values), in this order."""
+OUTPUTS = ("eta", "nu", "eta_dot")
+"""What ``_outputs`` writes (18 values), in this order."""
 
 
 @jit
@@ -264,14 +268,13 @@ class RovPlant(Component):
     native_kernel = native_kernel
 
     def _prepare(self) -> np.ndarray:
-        slices = self._layout.slices
-        self._u = self.values[slices["tau"].start:slices["tau_d"].stop]
-        self._out = self.values[slices["eta"].start:slices["eta_dot"].stop]
+        u, out = self._layout.span(INPUTS, 12), self._layout.span(OUTPUTS, 18)
+        self._u, self._out = self.values[u], self.values[out]
         self.model = vehicle(str(self.options["parameter_set"]))
         scalar = {name: float(self.v(name)[0]) for name in (
             "added_mass_scale", "linear_damping_scale", "quadratic_damping_scale",
             "net_buoyancy_scale", "buoyancy_offset", "restoring_scale", "input_gain")}
-        p = np.concatenate([[self.offset("rk4_step"), self.offset("tau"), self.offset("eta")],
+        p = np.concatenate([[self.offset("rk4_step"), u.start, out.start],
                             pack_parameters(self.model, **scalar)])
         self._p = p[K_PACKED:]
         return p

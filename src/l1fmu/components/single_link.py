@@ -61,8 +61,12 @@ def _outputs(t, x, p):
 _rk4 = make_rk4(_rhs)
 
 # Layout of the kernel's p: the uncertainty mode, then the offsets in values of omega,
-# theta_const, sigma_const, rk4_step, [tau, tau_d] and [eta, nu, theta_true, sigma_true].
+# theta_const, sigma_const, rk4_step, INPUTS and OUTPUTS.
 K_MODE, K_OMEGA, K_THETA, K_SIGMA, K_RK4, K_U, K_Y = range(7)
+INPUTS = ("tau", "tau_d")
+"""The kernel's ``u`` (2 values), in this order."""
+OUTPUTS = ("eta", "nu", "theta_true", "sigma_true")
+"""What ``_outputs`` returns (5 values), in this order."""
 
 
 @jit
@@ -130,7 +134,8 @@ class SingleLinkPlant(Component):
 
     def _prepare(self) -> np.ndarray:
         return np.array([_MODES[str(self.options["uncertainty"])], *(self.offset(name) for name in (
-            "omega", "theta_const", "sigma_const", "rk4_step", "tau", "eta"))], dtype=float)
+            "omega", "theta_const", "sigma_const", "rk4_step")), self._layout.span(INPUTS, 2).start,
+            self._layout.span(OUTPUTS, 5).start], dtype=float)
 
     def _initialize(self, t0: float) -> None:
         self.x = np.array([self.v("phi0")[0], self.v("phi_dot0")[0]])
