@@ -27,6 +27,7 @@ from . import tempdirs
 from .errors import L1fmuError
 from .interrupts import SIGNALS, Interrupted, deferred_signals, handle_signal
 from .sweep.cli import add_parser as add_sweep_parser
+from .timegrid import TIME_TOLERANCE
 
 
 class Progress:
@@ -256,7 +257,8 @@ def interrupt_message(exc: Interrupted) -> str:
     if exc.saved is not None and exc.result is not None and len(exc.result.time):
         last = float(exc.result.time[-1])
         at = last if exc.t is None else float(exc.t)
-        upto = "then" if abs(at - last) <= 1e-9 * max(1.0, abs(at)) else f"t = {last:.12g} s"
+        same = abs(at - last) <= TIME_TOLERANCE * max(1.0, abs(at))
+        upto = "then" if same else f"t = {last:.12g} s"
         text += f" at t = {at:.12g} s; results up to {upto} are in {exc.saved}"
     elif exc.note:
         text += f" {exc.note}"
