@@ -159,3 +159,54 @@ def test_the_command_exits_1_only_for_problems_and_prints_every_finding(stage, g
     out = capsys.readouterr().out
     assert f"{broken}: 1 problem(s) (FMI 2.0)\n  problem: binaries/linux64/rotary_stage.so: " \
            "cannot be loaded: " in out
+
+
+# ---- archives that are no FMU, and a broken model structure ------------------------------------
+def test_what_is_no_fmu_at_all_is_one_problem_and_nothing_else(stage, tmp_path):
+    text = tmp_path / "notes.fmu"
+    text.write_text("not a zip archive")
+    no_xml = variant(stage, tmp_path / "noxml.fmu", members={"modelDescription.xml": None})
+    broken = variant(stage, tmp_path / "broken.fmu", lambda t: t.replace("</ModelStructure>", ""))
+    old = variant(stage, tmp_path / "fmi1.fmu", lambda t: t.replace('fmiVersion="2.0"',
+                                                                      'fmiVersion="1.0"'))
+    assert _verdict(tmp_path / "missing.fmu") == ([f"no such file: {tmp_path / 'missing.fmu'}"],
+                                                  [], [])
+    assert _verdict(text) == ([f"{text} is not an FMU: an FMU is a zip archive"], [], [])
+    assert _verdict(no_xml) == (["no modelDescription.xml at the root of the archive"], [], [])
+    problems = _verdict(broken)[0]
+    assert len(problems) == 1
+    assert problems[0].startswith("modelDescription.xml is not well-formed XML: ")
+    assert _verdict(old) == (["fmiVersion '1.0': l1fmu check knows FMI 2.0 and 3.0"], [], [])
+
+
+def test_serializing_a_state_that_cannot_be_got_is_a_problem(stage, tmp_path):
+    """FMI 2.0: canSerializeFMUstate requires canGetAndSetFMUstate."""
+    path = variant(stage, tmp_path / "serialize.fmu", lambda t: t.replace(
+        'canSerializeFMUstate="false"', 'canSerializeFMUstate="true"'))
+    assert ("co-simulation: canSerializeFMUstate is true but canGetAndSetFMUstate is false"
+            in _verdict(path)[0])
+
+
+def test_model_structure_lists_must_be_the_outputs_and_initial_unknowns(stage, tmp_path):
+    """The rotary stage's outputs are angle (2) and rate (3); torque (1) is its input and J (4)
+    a fixed parameter, neither an output nor an initial unknown."""
+    def edit(text):
+        head, _, tail = text.partition("<InitialUnknowns>")
+        head = head.replace('<Unknown index="3" dependencies=""/>',
+                            '<Unknown index="1" dependencies=""/>')
+        tail = tail.replace('<Unknown index="3" dependencies=""/>',
+                            '<Unknown index="4" dependencies=""/>')
+        return head + "<InitialUnknowns>" + tail
+
+    problems = _verdict(variant(stage, tmp_path / "structure.fmu", edit))[0]
+    for expected in ("output rate is missing from the ModelStructure outputs",
+                     "ModelStructure lists torque as an output, but it is not one",
+                     "rate is missing from the ModelStructure initial unknowns",
+                     "ModelStructure lists J as an initial unknown, which the standard does not "
+                     "allow"):
+        assert expected in problems, problems
+
+
+def test_shipped_sources_are_noted(stage, tmp_path):
+    path = variant(stage, tmp_path / "sources.fmu", members={"sources/plant.c": b"int x;\n"})
+    assert _verdict(path) == ([], [], ["ships sources (l1fmu does not compile them)"])

@@ -180,3 +180,62 @@ def test_ssp_writes_the_scenario_components_and_connections(fmu_dir, tmp_path):
     wired = {(c.get("startElement"), c.get("endElement"))
              for c in ssd.iterfind(".//ssd:Connection", ns)}
     assert wired == {(a, b) for a, _, b, _ in scenario.connections}
+
+
+# ---- the other paths of the commands ------------------------------------------------------------
+class _Terminal(io.StringIO):
+    def isatty(self) -> bool:
+        return True
+
+
+def test_progress_on_a_terminal_redraws_one_bar_and_ends_it(monkeypatch):
+    clock = Clock()
+    monkeypatch.setattr(cli.time, "perf_counter", clock)
+    stream = _Terminal()
+    progress = Progress("job", delay=0.0, stream=stream)
+    for k in (0, 1, 2):
+        clock.now = 100.0 + k
+        progress(k / 4)
+    progress.end_line()                    # cut short at 50 %: the next message starts afresh
+    text = stream.getvalue()
+    frames = text.split("\r")[1:]
+    assert len(frames) == 3 and text.endswith("\n") and text.count("\n") == 1
+    assert frames[-1].startswith(f"job [{'#' * 15}{'.' * 15}]  50.0%")
+    assert "2.0 s left" in frames[-1]      # 2 s for the first half: 2 s for the second
+
+
+def test_the_interrupt_line_says_where_the_results_are(tmp_path):
+    import signal
+    from types import SimpleNamespace
+
+    from l1fmu.interrupts import Interrupted
+
+    exc = Interrupted(signal.SIGTERM, SimpleNamespace(time=np.array([0.0, 0.1, 0.2])),
+                      0.1 + 0.1)            # the master's step boundary, rounded otherwise
+    exc.saved = tmp_path / "results.csv"
+    assert cli.interrupt_message(exc).endswith(
+        f" at t = 0.2 s; results up to then are in {exc.saved}")
+    exc.t = 0.25
+    assert cli.interrupt_message(exc).endswith(
+        f" at t = 0.25 s; results up to t = 0.2 s are in {exc.saved}")
+    nothing = Interrupted(signal.SIGINT)
+    nothing.note = "before the first communication point"
+    assert cli.interrupt_message(nothing).endswith(" before the first communication point")
+
+
+def test_a_run_that_fails_says_why_and_where_the_results_up_to_then_are(tmp_path, capsys):
+    """A reference that overflows: 1e308 (1 + sin(ωt)) exceeds the largest double (1.797e308)
+    once sin(ωt) > 0.797; with ω = 300 rad/s sin(0.9) = 0.783 at 3 ms, sin(1.2) = 0.932 at 4 ms,
+    so the step to 4 ms fails and the results up to 3 ms stay."""
+    path = tmp_path / "overflow.toml"
+    path.write_text('[experiment]\nstart = 0.0\nstop = 0.01\nstep = 0.001\n\n'
+                    '[components.ref]\ntype = "reference_1"\n[components.ref.parameters]\n'
+                    'offset = [1e308]\namplitude = [1e308]\nfrequency = [300.0]\n',
+                    encoding="utf-8")
+    out = tmp_path / "out"
+    assert cli.main(["run", str(path), "--engine", "direct", "--out", str(out), "-q"]) == 1
+    err = capsys.readouterr().err.splitlines()
+    header, data = _csv(out / "results.csv")
+    assert data[-1, 0] == pytest.approx(0.003) and np.isfinite(data).all()
+    assert err[0].startswith("error: ") and "ref" in err[0]
+    assert err[-1] == f"results up to t = 0.003 s are in {out / 'results.csv'}"
