@@ -28,6 +28,7 @@ from l1fmu.fmi.native import DATA_PLANE_VARIABLE
 
 from fmu_helpers import (H, SOURCE_PARAMETERS, close_fmu, log_capture, native_env, open_fmu,
                          output_vrs, run_fmu, run_in_process)
+from notices import error_lines
 
 ROOT = Path(__file__).resolve().parents[1]
 FIXTURES = Path(__file__).parent / "fixtures"
@@ -480,9 +481,9 @@ def test_two_runs_at_once_on_a_fresh_fmu_folder_both_succeed_or_one_is_refused(t
         assert codes in ([0, 0], [0, 2]), procs[0].stderr + procs[1].stderr
         if codes == [0, 2]:
             refused += 1
-            err = next(p.stderr for p in procs if p.returncode == 2)
-            assert err.startswith(f"error: --out {shared} is in use by another l1fmu run (pid ")
-            assert len(err.strip().splitlines()) == 1
+            err = error_lines(next(p.stderr for p in procs if p.returncode == 2))
+            assert len(err) == 1, err
+            assert err[0].startswith(f"error: --out {shared} is in use by another l1fmu run (pid ")
         assert (shared / "results.csv").read_text() == first, "complete, never two runs mixed"
         assert json.loads((shared / "run.json").read_text())["status"] == "done"
         assert sorted(p.name for p in shared.iterdir()) == [".l1fmu-run.lock", "metrics.json",

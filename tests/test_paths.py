@@ -10,6 +10,7 @@ from pathlib import Path
 import pytest
 
 from l1fmu.paths import write_atomically
+from notices import error_lines
 
 ROOT = Path(__file__).resolve().parents[1]
 SCENARIO = ROOT / "scenarios" / "rov_free_decay.toml"
@@ -60,9 +61,7 @@ def test_a_path_mistake_is_an_input_error_with_one_line(case, a_file, tmp_path):
     args, expected = CASES[case]
     proc = _l1fmu(*args(a_file, tmp_path), cwd=tmp_path)
     assert proc.returncode == 2, proc.stderr
-    # the notice of a slow kernel import (it depends on the machine's load) is no error line
-    lines = [line for line in proc.stderr.strip().splitlines()
-             if not line.startswith("compiling the kernels of ")]
+    lines = error_lines(proc.stderr)
     assert len(lines) == 1 and lines[0].startswith(expected.format(f=a_file, d=tmp_path)), lines
     assert a_file.read_text() == "a file, not a folder"
     left = sorted(p.name for p in tmp_path.iterdir())
