@@ -67,15 +67,14 @@ from numba import carray, cfunc
 
 from ..math.integrators import make_rk4_into
 from ..math.jit import jit
+from ..math.kinematics import euler_rate_inverse, rotation
 from ..math.projection import proj_1, proj_interval, proj_into
 from .base import RK4_STEP, Component, Inconsistency, Variable
 from .controllers import NOMINAL_DAMPING, NOMINAL_MASS
 from .kernel import (KERNEL_OPTIONS, KERNEL_SIGNATURE, STATUS_BAD_SUBSTEP,
                      STATUS_NEEDS_PREPARATION, finite_status, substeps)
+from .units import FORCE, POSE, RATE
 
-_FORCE = ("N", "N", "N", "N.m", "N.m", "N.m")
-_POSE = ("m", "m", "m", "rad", "rad", "rad")
-_RATE = ("m/s", "m/s", "m/s", "rad/s", "rad/s", "rad/s")
 
 #: ROV time constants of the paper's eq. 58 (s), per channel [u, v, w, p, q, r].
 EQ58_TAU = (0.0025, 0.005, 0.005, 0.0025, 0.0014, 0.002)
@@ -244,20 +243,13 @@ def _measure_and_reference(inp, q, xm, ref):
     e3 = math.atan2(math.sin(d3), math.cos(d3)) * q[6]
     e4 = math.atan2(math.sin(d4), math.cos(d4)) * q[7]
     e5 = math.atan2(math.sin(d5), math.cos(d5)) * q[8]
-    cf, sf = math.cos(inp[3]), math.sin(inp[3])
-    ct, st = math.cos(inp[4]), math.sin(inp[4])
-    cp, sp = math.cos(inp[5]), math.sin(inp[5])
-    # Rᵀ e_lin, with R = [[r00, r01, r02], [r10, r11, r12], [r20, r21, r22]]
-    r00, r01, r02 = cp * ct, -sp * cf + cp * st * sf, sp * sf + cp * cf * st
-    r10, r11, r12 = sp * ct, cp * cf + sf * st * sp, -cp * sf + st * sp * cf
-    r20, r21, r22 = -st, ct * sf, ct * cf
-    ref[0] = r00 * e0 + r10 * e1 + r20 * e2
-    ref[1] = r01 * e0 + r11 * e1 + r21 * e2
-    ref[2] = r02 * e0 + r12 * e1 + r22 * e2
-    # T⁻¹ e_ang
-    ref[3] = e3 - st * e5
-    ref[4] = cf * e4 + ct * sf * e5
-    ref[5] = -sf * e4 + ct * cf * e5
+    # Rᵀ e_lin and T⁻¹ e_ang
+    R = rotation(inp[3], inp[4], inp[5])
+    for i in range(3):
+        ref[i] = R[0][i] * e0 + R[1][i] * e1 + R[2][i] * e2
+    Ti = euler_rate_inverse(inp[3], inp[4])
+    for i in range(3):
+        ref[3 + i] = Ti[i][0] * e3 + Ti[i][1] * e4 + Ti[i][2] * e5
 
 
 @jit
@@ -576,6 +568,11 @@ def _common_variables(n, n_x, x_units, sigma_unit, theta_shape, tau_unit, eta_un
 # (piecewise-constant law) the step matrices, each as long as the header says.
 (K_PWC, K_AT_END, K_RK4, K_IN, K_OUT, K_NPUB, K_NOUT, K_MATS_H, K_LP, K_LQ, K_LM,
  K_HEADER) = range(12)
+INPUTS = ("eta", "nu", "r")
+"""The kernel's ``inp`` (3n values), in this order."""
+OUTPUTS = ("tau", "x_hat", "x_tilde", "theta_hat", "sigma_hat", "omega_hat", "nu_ref")
+"""What ``_write_outputs`` writes, in this order; its last block, the inner loop's reference,
+is published as ``nu_ref`` where that is declared (6-DOF) and dropped otherwise."""
 
 
 @jit
@@ -705,14 +702,16 @@ class _L1Controller(Component):
                               self.v("omega_max")]).astype(float)
         q = np.concatenate([[self.n, d["xsel"], d["task"]], d["kp"], d["K_m"].ravel(),
                             d["K_g"].ravel()]).astype(float)
-        sl = self._layout.slices
-        last = "nu_ref" if "nu_ref" in sl else "omega_hat"
-        n_pub = sl[last].stop - sl["tau"].start
+        n_out = 4 * m + 2 * n_x + m * n_x
+        inner = "nu_ref" in self._layout.slices
+        published = self._layout.span(OUTPUTS if inner else OUTPUTS[:-1],
+                                      n_out if inner else n_out - m)
+        n_pub = published.stop - published.start
         pwc = self.options["adaptation"] == "piecewise_constant"
         n_mats = 3 * n_x * n_x + 2 * n_x * m + 2 * m if pwc else 0
         kp = np.concatenate([
             [float(pwc), float(self.options["sample_timing"] == "end"), self.offset("rk4_step"),
-             self.offset("eta"), self.offset("tau"), n_pub, n_pub + (0 if "nu_ref" in sl else m),
+             self._layout.span(INPUTS, 3 * self.n).start, published.start, n_pub, n_out,
              math.nan, len(law), len(q), n_mats], law, q, np.zeros(n_mats)])
         self._p = kp[K_HEADER:K_HEADER + len(law)]
         self._q = kp[K_HEADER + len(law):K_HEADER + len(law) + len(q)]
@@ -722,7 +721,7 @@ class _L1Controller(Component):
     def _initialize(self, t0: float) -> None:
         d = self._design_cache
         n_x, m, pd = self._dims
-        o_in = self.offset("eta")
+        o_in = int(self.p[K_IN])
         xm, ref = np.empty(n_x), np.empty(m)
         _measure_and_reference(self.values[o_in:o_in + 3 * self.n], self._q, xm, ref)
         x = np.concatenate([xm, np.full(m * pd, self.v("theta0")[0]), self.v("sigma0"),
@@ -732,7 +731,7 @@ class _L1Controller(Component):
         self.x = x
         out = np.empty(int(self.p[K_NOUT]))
         _write_outputs(xm, self.x, self.x[:n_x] - xm, ref, self._q, n_x, m, pd, out)
-        o_out, n_pub = self.offset("tau"), int(self.p[K_NPUB])
+        o_out, n_pub = int(self.p[K_OUT]), int(self.p[K_NPUB])
         self.values[o_out:o_out + n_pub] = out[:n_pub]
 
     def _before_step(self, h: float) -> None:
@@ -807,10 +806,10 @@ class L1Controller6(_L1Controller):
                  description="Reference-model stiffness of the position task: outer loop "
                              "ν_ref = J⁻¹ (K_p/−A'_m)(r − η), so η follows s² − A'_m s + K_p"),
     ) + _common_variables(
-        6, 6, _RATE, _FORCE, (6, 6), _FORCE, _POSE, _RATE,
+        6, 6, RATE, FORCE, (6, 6), FORCE, POSE, RATE,
         {"regressor": "nu_inf", "regressor_choices": ("nu_inf", "state"),
          "gamma": (5e5, 5e5, 0.5), "theta_max": 2000.0, "sigma_max": 5000.0}) + (
-        Variable("nu_ref", "output", _RATE, 0.0, (6,),
+        Variable("nu_ref", "output", RATE, 0.0, (6,),
                  description="Velocity reference of the L1 loop (r, or the outer-loop ν_ref)"),
     )
 

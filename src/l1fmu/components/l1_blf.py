@@ -48,13 +48,14 @@ from numba import carray, cfunc
 from ..errors import ConstraintViolation
 from ..math.integrators import make_rk4_into
 from ..math.jit import jit
+from ..math.kinematics import jacobians_into
 from ..math.projection import proj_1, proj_into, proj_scalar
 from .base import RK4_STEP, Component, Inconsistency, Variable
 from .controllers import NOMINAL_DAMPING, NOMINAL_MASS
 from .kernel import (KERNEL_OPTIONS, KERNEL_SIGNATURE, STATUS_BAD_SUBSTEP, STATUS_BARRIER,
                      STATUS_NEEDS_PREPARATION, finite_status, substeps)
+from .units import ACCELERATION, FORCE, INERTIA, POSE, RATE
 
-_ACC = ("m/s2", "m/s2", "m/s2", "rad/s2", "rad/s2", "rad/s2")
 
 TAN_CLAMP = 0.9999 * 0.5 * math.pi
 """Largest tan argument Λe² (or Fe²) used; a crossing of the barrier is counted, not computed."""
@@ -81,6 +82,12 @@ N_RECORD = 4
 VIOLATION_OUTPUTS = ("violation", "violation_time", "violation_bound", "violation_error",
                      "violation_limit")
 """The outputs that say whether, when and where a bound was violated (``x``'s tail)."""
+INPUTS = ("eta", "nu", "r")
+"""The kernel's ``u`` (3n values), in this order."""
+OUTPUTS = ("tau", "e_x", "e_v", "barrier_usage_x", "barrier_usage_v", "theta_hat", "sigma_hat",
+           "mu_hat", "x_ref", "v_ref", "v_d", "u_ad", "v_d_dot", "position_error_coefficient",
+           "V_blf") + VIOLATION_OUTPUTS
+"""What ``_write_outputs`` writes (``_out_size`` values), in this order."""
 
 
 @jit
@@ -94,60 +101,6 @@ def _arr(p, k, i):
     """Element ``i`` of per-axis array ``k`` of ``p``."""
     n = int(p[P_N])
     return p[P_ARR + k * n + i]
-
-
-@jit
-def _kinematics(eta, nu, J, Jinv, dJinv):
-    """Fill ``J(η)``, ``J(η)⁻¹`` and ``d/dt J⁻¹`` (6x6, zyx Euler) for body velocity ``ν``.
-
-    ``J = diag(R, T)``, ``J⁻¹ = diag(Rᵀ, T⁻¹)``; ``d/dt Rᵀ = −S(ω) Rᵀ`` and
-    ``d/dt T⁻¹ = ∂T⁻¹/∂φ φ̇ + ∂T⁻¹/∂θ θ̇`` with ``[φ̇, θ̇, ψ̇] = T ω``. ``cos θ`` is kept away
-    from zero (|cos θ| ≥ 1e-6) so that T stays finite at the Euler singularity.
-    """
-    phi, th, psi = eta[3], eta[4], eta[5]
-    cf, sf = math.cos(phi), math.sin(phi)
-    ct, st = math.cos(th), math.sin(th)
-    cp, sp = math.cos(psi), math.sin(psi)
-    if abs(ct) < 1e-6:
-        ct = 1e-6 if ct >= 0.0 else -1e-6
-    J[:, :] = 0.0
-    Jinv[:, :] = 0.0
-    dJinv[:, :] = 0.0
-    # R (body -> NED), J's upper block; J⁻¹'s upper block is Rᵀ
-    J[0, 0] = cp * ct
-    J[0, 1] = -sp * cf + cp * st * sf
-    J[0, 2] = sp * sf + cp * cf * st
-    J[1, 0] = sp * ct
-    J[1, 1] = cp * cf + sf * st * sp
-    J[1, 2] = -cp * sf + st * sp * cf
-    J[2, 0] = -st
-    J[2, 1] = ct * sf
-    J[2, 2] = ct * cf
-    tt = st / ct
-    # T (body rates -> Euler rates) and its inverse
-    J[3, 3], J[3, 4], J[3, 5] = 1.0, sf * tt, cf * tt
-    J[4, 4], J[4, 5] = cf, -sf
-    J[5, 4], J[5, 5] = sf / ct, cf / ct
-    Jinv[3, 3], Jinv[3, 5] = 1.0, -st
-    Jinv[4, 4], Jinv[4, 5] = cf, sf * ct
-    Jinv[5, 4], Jinv[5, 5] = -sf, cf * ct
-    w0, w1, w2 = nu[3], nu[4], nu[5]
-    phid = w0 + J[3, 4] * w1 + J[3, 5] * w2
-    thd = cf * w1 - sf * w2
-    dJinv[3, 5] = -ct * thd
-    dJinv[4, 4] = -sf * phid
-    dJinv[4, 5] = cf * ct * phid - sf * st * thd
-    dJinv[5, 4] = -cf * phid
-    dJinv[5, 5] = -sf * ct * phid - cf * st * thd
-    for a in range(3):
-        for b in range(3):
-            Jinv[a, b] = J[b, a]
-    # d/dt Rᵀ = −S(ω) Rᵀ, with S(ω) v = ω × v: row a of −S(ω)Rᵀ is −(ω × column) of R row-wise
-    for b in range(3):
-        r0, r1, r2 = J[b, 0], J[b, 1], J[b, 2]
-        dJinv[0, b] = -(w1 * r2 - w2 * r1)
-        dJinv[1, b] = -(w2 * r0 - w0 * r2)
-        dJinv[2, b] = -(w0 * r1 - w1 * r0)
 
 
 @jit
@@ -178,7 +131,7 @@ def _held_terms(u, p, mats, w):
     ``mats``, ``η̇ = J ν`` and the regressor ``φ`` into the work vector ``w``."""
     n = int(p[P_N])
     if p[P_KIN] > 0.0:
-        _kinematics(u[0:n], u[n:2 * n], mats[0], mats[1], mats[2])
+        jacobians_into(u[0:n], u[n:2 * n], mats[0], mats[1], mats[2])
     else:
         for a in range(n):
             for b in range(n):
@@ -570,7 +523,7 @@ def _declare(n: int, pose_unit, rate_unit, force_unit, mass_unit, defaults: dict
         Variable("v_d", "output", rate_unit, 0.0, vec,
                  description="Desired (virtual) velocity ν_d = J⁻¹(η̇_d + k_x e_x)"),
         Variable("u_ad", "output", force_unit, 0.0, vec, description="Adaptive control part u_ad"),
-        Variable("v_d_dot", "output", _ACC if n > 1 else "rad/s2",
+        Variable("v_d_dot", "output", ACCELERATION if n > 1 else "rad/s2",
                  0.0, vec,
                  description="Analytic dν_d/dt (includes d/dt J⁻¹); ξ_a = v_d_dot − A'_m ν"),
         Variable("position_error_coefficient", "output", "", 1.0, vec,
@@ -605,12 +558,8 @@ class _BlfController(Component):
 
     def __init__(self, **parameters: object) -> None:
         super().__init__(**parameters)
-        sl = self._layout.slices
-        self._u_index = np.r_[sl["eta"], sl["nu"], sl["r"]]
-        self._out_slice = slice(sl["tau"].start, sl[VIOLATION_OUTPUTS[-1]].stop)
-        assert (self._out_slice.stop - self._out_slice.start
-                == 13 * self.n + self.n * self.m + 2 + N_RECORD)
-        assert sl["r"].stop - sl["eta"].start == 3 * self.n
+        self._u_index = self._layout.span(INPUTS, 3 * self.n)
+        self._out_slice = self._layout.span(OUTPUTS, 13 * self.n + self.n * self.m + 2 + N_RECORD)
 
     # ---- parameters ---------------------------------------------------------------------
     def check_parameters(self) -> list[Inconsistency]:
@@ -672,8 +621,8 @@ class _BlfController(Component):
         p[P_GTH], p[P_GSI], p[P_GMU] = (float(v(g)[0]) for g in
                                          ("gamma_theta", "gamma_sigma", "gamma_mu"))
         p[P_EPS] = float(v("proj_eps")[0])
-        p[P_RK4], p[P_IN] = self.offset("rk4_step"), self.offset("eta")
-        p[P_OUT] = self.offset("tau")
+        p[P_RK4], p[P_IN] = self.offset("rk4_step"), self._u_index.start
+        p[P_OUT] = self._out_slice.start
         p[P_STOP] = 1.0 if self.options["on_violation"] == "stop" else 0.0
         for k, name in enumerate(_ARRAYS):
             p[P_ARR + k * n:P_ARR + (k + 1) * n] = arrays[name]
@@ -706,7 +655,7 @@ class _BlfController(Component):
         J = np.eye(n)
         if self.kinematics:
             Ji, dJi = np.eye(n), np.zeros((n, n))
-            _kinematics(eta, nu, J, Ji, dJi)
+            jacobians_into(eta, nu, J, Ji, dJi)
         xr = eta + self.v("e_x0")
         if self.options["task"] == "position":
             vr = J @ nu + self.v("dv0")
@@ -781,12 +730,6 @@ class _BlfController(Component):
             "(on_violation = \"stop\")")
 
 
-_POSE = ("m", "m", "m", "rad", "rad", "rad")
-_RATE = ("m/s", "m/s", "m/s", "rad/s", "rad/s", "rad/s")
-_FORCE = ("N", "N", "N", "N.m", "N.m", "N.m")
-_MASS = ("kg", "kg", "kg", "kg.m2", "kg.m2", "kg.m2")
-
-
 class BlfController1(_BlfController):
     """L1 adaptive back-stepping BLF controller for the single link (case study I), J = 1.
 
@@ -820,7 +763,7 @@ class BlfController6(_BlfController):
     type_name = "blf_6dof"
     summary = "L1 adaptive back-stepping controller with barrier Lyapunov functions, 6-DOF ROV"
     n, m, kinematics = 6, 1, 1.0
-    VARIABLES = _declare(6, _POSE, _RATE, _FORCE, _MASS, dict(
+    VARIABLES = _declare(6, POSE, RATE, FORCE, INERTIA, dict(
         regressor="nu_inf", regressor_choices=("nu_inf", "x_inf"), gamma=5e5, A_m=-2.0, K_p=1.0,
         omega_bar=1.1, delta_ex=1.1, delta_ev=0.9, k_x=0.5, k_v=850.0, theta_max=2000.0,
         sigma_max=5000.0, nominal=(NOMINAL_MASS, NOMINAL_DAMPING)), theta_names=6)

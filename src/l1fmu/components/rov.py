@@ -47,11 +47,9 @@ from ..math.integrators import make_rk4
 from .base import RK4_STEP, Component, Variable
 from .vehicles import GRAVITY, PARAMETER_SETS, RovModel, vehicle  # noqa: F401 (re-exported)
 from ..math.jit import jit
+from ..math.kinematics import euler_rate
 from .kernel import KERNEL_OPTIONS, KERNEL_SIGNATURE, STATUS_BAD_SUBSTEP, finite_status, substeps
-
-_FORCE = ("N", "N", "N", "N.m", "N.m", "N.m")
-_POSE = ("m", "m", "m", "rad", "rad", "rad")
-_RATE = ("m/s", "m/s", "m/s", "rad/s", "rad/s", "rad/s")
+from .units import FORCE, POSE, RATE
 
 # Layout of the flat parameter vector p of the compiled kernels.
 P_MINV, P_M, P_DL, P_DQ, P_NET, P_MOM, P_GAIN, P_SIZE = 0, 36, 72, 78, 84, 85, 88, 89
@@ -167,13 +165,9 @@ def _outputs(x, out):
         + 2.0 * (q2 * q3 - q0 * q1) * vw
     out[14] = 2.0 * (q1 * q3 - q0 * q2) * vu + 2.0 * (q2 * q3 + q0 * q1) * vv \
         + (1.0 - 2.0 * (q1 * q1 + q2 * q2)) * vw
-    cphi, sphi = np.cos(phi), np.sin(phi)
-    ctheta = np.cos(theta)
-    if abs(ctheta) < 1e-9:
-        ctheta = 1e-9
-    out[15] = wp + (sphi * wq + cphi * wr) * stheta / ctheta
-    out[16] = cphi * wq - sphi * wr
-    out[17] = (sphi * wq + cphi * wr) / ctheta
+    T = euler_rate(phi, theta)
+    for i in range(3):
+        out[15 + i] = T[i][0] * wp + T[i][1] * wq + T[i][2] * wr
 
 
 @jit
@@ -192,9 +186,13 @@ def advance(t, x, h, n, u, p, out):
     return x
 
 
-# Layout of the kernel's p: offsets of rk4_step, [tau, tau_d] and [eta, nu, eta_dot] in values,
-# then the packed parameters.
+# Layout of the kernel's p: offsets of rk4_step, INPUTS and OUTPUTS in values, then the packed
+# parameters.
 K_RK4, K_U, K_OUT, K_PACKED = 0, 1, 2, 3
+INPUTS = ("tau", "tau_d")
+"""The kernel's ``u`` (12 values), in this order."""
+OUTPUTS = ("eta", "nu", "eta_dot")
+"""What ``_outputs`` writes (18 values), in this order."""
 
 
 @jit
@@ -246,22 +244,22 @@ class RovPlant(Component):
                              "and buoyancy)"),
         Variable("input_gain", "parameter", "", 1.0,
                  description="Input-gain factor omega on tau (actuator effectiveness)"),
-        Variable("eta0", "parameter", _POSE, 0.0, (6,),
+        Variable("eta0", "parameter", POSE, 0.0, (6,),
                  description="Initial NED position and zyx Euler angles "
                              "[x, y, z, phi, theta, psi]"),
-        Variable("nu0", "parameter", _RATE, 0.0, (6,),
+        Variable("nu0", "parameter", RATE, 0.0, (6,),
                  description="Initial body velocity [u, v, w, p, q, r]"),
         RK4_STEP,
-        Variable("tau", "input", _FORCE, 0.0, (6,), optional=True,
+        Variable("tau", "input", FORCE, 0.0, (6,), optional=True,
                  description="Generalised control force in body axes [X, Y, Z, K, M, N]"),
-        Variable("tau_d", "input", _FORCE, 0.0, (6,), optional=True,
+        Variable("tau_d", "input", FORCE, 0.0, (6,), optional=True,
                  description="External disturbance force in body axes, added to omega * tau"),
-        Variable("eta", "output", _POSE, 0.0, (6,),
+        Variable("eta", "output", POSE, 0.0, (6,),
                  description="NED position and zyx Euler angles [x, y, z, phi, theta, psi] "
                              "(theta in [-pi/2, pi/2])"),
-        Variable("nu", "output", _RATE, 0.0, (6,),
+        Variable("nu", "output", RATE, 0.0, (6,),
                  description="Body velocity [u, v, w, p, q, r]"),
-        Variable("eta_dot", "output", _RATE, 0.0, (6,),
+        Variable("eta_dot", "output", RATE, 0.0, (6,),
                  description="NED position rates and Euler-angle rates J(eta) nu (Euler rates "
                              "are unbounded near theta = +-90 deg)"),
     )
@@ -270,14 +268,13 @@ class RovPlant(Component):
     native_kernel = native_kernel
 
     def _prepare(self) -> np.ndarray:
-        slices = self._layout.slices
-        self._u = self.values[slices["tau"].start:slices["tau_d"].stop]
-        self._out = self.values[slices["eta"].start:slices["eta_dot"].stop]
+        u, out = self._layout.span(INPUTS, 12), self._layout.span(OUTPUTS, 18)
+        self._u, self._out = self.values[u], self.values[out]
         self.model = vehicle(str(self.options["parameter_set"]))
         scalar = {name: float(self.v(name)[0]) for name in (
             "added_mass_scale", "linear_damping_scale", "quadratic_damping_scale",
             "net_buoyancy_scale", "buoyancy_offset", "restoring_scale", "input_gain")}
-        p = np.concatenate([[self.offset("rk4_step"), self.offset("tau"), self.offset("eta")],
+        p = np.concatenate([[self.offset("rk4_step"), u.start, out.start],
                             pack_parameters(self.model, **scalar)])
         self._p = p[K_PACKED:]
         return p
