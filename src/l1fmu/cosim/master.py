@@ -61,12 +61,23 @@ CHUNK_STEPS = 1000
 
 @dataclass(frozen=True)
 class Connection:
-    """One scalar connection from an output to an input, by slave index and value reference."""
+    """One scalar connection from an output to an input, by slave index and value reference.
+
+    The input is set to ``factor * output + offset`` (SSP's ``LinearTransformation``; a unit
+    conversion is one too); the identity by default.
+    """
 
     source: int
     source_vr: int
     target: int
     target_vr: int
+    factor: float = 1.0
+    offset: float = 0.0
+
+    @property
+    def transformed(self) -> bool:
+        """Whether the connection changes the value it carries."""
+        return self.factor != 1.0 or self.offset != 0.0
 
 
 REAL_TYPES = ("Real", "Float64", "Float32")
@@ -312,6 +323,8 @@ class Master:
         self._gathers: list[list[tuple[int, np.ndarray, np.ndarray]]] = []
         self._sources: list[list[int]] = []
         self._start_vals: list[np.ndarray] = []
+        # per slave with a transformed connection: (connected positions, factors, offsets)
+        self._in_scale: list[tuple[np.ndarray, np.ndarray, np.ndarray] | None] = []
         for i in range(n):
             conns = [c for c in self.connections if c.target == i]
             in_vrs = [c.target_vr for c in conns]
@@ -326,6 +339,9 @@ class Master:
             self._in_vals.append(np.zeros(len(in_vrs)))
             self._gathers.append(gathers)
             self._sources.append([g[0] for g in gathers])
+            self._in_scale.append(None if not any(c.transformed for c in conns) else (
+                np.array([position[c.target_vr] for c in conns], dtype=np.intp),
+                np.array([c.factor for c in conns]), np.array([c.offset for c in conns])))
         # per slave: input position -> the value an event set (override) or adds (bias)
         self._override: list[dict[int, float]] = [{} for _ in self.slaves]
         self._bias: list[dict[int, float]] = [{} for _ in self.slaves]
@@ -544,6 +560,10 @@ class Master:
         vals[:] = self._start_vals[i]
         for src, slots, pos in self._gathers[i]:
             vals[pos] = self._out_buf[src][slots]
+        scale = self._in_scale[i]
+        if scale is not None:  # the compiled loop computes the same, element by element
+            pos, factor, offset = scale
+            vals[pos] = factor * vals[pos] + offset
         for p, value in self._override[i].items():
             vals[p] = value
         for p, value in self._bias[i].items():

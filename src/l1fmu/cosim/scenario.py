@@ -66,6 +66,7 @@ from .master import (Algorithm, Connection, Event, Master, Recording, dependency
 from .slave import (DirectSlave, Port, Slave, component_dependencies, description_dependencies,
                     ports_of, resolve_ports)
 from .tomlpos import KeyPath, positions, tomllib
+from .transforms import CONNECTION_KEYS, combine, conversion, fmu_units, si_unit, split_names
 
 TOP_KEYS = {"title", "description", "connections", "experiment", "algorithm", "components",
             "events", "record", "metrics"}
@@ -118,6 +119,9 @@ class Scenario:
     decimation: int
     metrics: list[MetricSpec] = field(default_factory=list)
     base_dir: Path = Path(".")
+    transforms: dict[int, tuple[float, float]] = field(default_factory=dict)
+    """Factor and offset of each scalar connection (by index in ``connections``) that is not
+    the identity: its input is ``factor * output + offset``."""
 
     @property
     def component_types(self) -> list[str]:
@@ -144,7 +148,7 @@ class Scenario:
             algorithm["order"] = list(self.order)
         data: dict[str, Any] = {
             "title": self.title,
-            "connections": [f"{s}.{sv} -> {d}.{dv}" for s, sv, d, dv in self.connections],
+            "connections": [self._connection_entry(k) for k in range(len(self.connections))],
             "experiment": {"start": self.start, "stop": self.stop, "step": self.step},
             "algorithm": algorithm,
             "components": comps,
@@ -156,6 +160,16 @@ class Scenario:
                          **m.options} for m in self.metrics],
         }
         return data
+
+    def _connection_entry(self, k: int) -> str | dict[str, Any]:
+        """Scalar connection ``k`` in file form: a string, or a table with its transform (unit
+        conversion included, hence not converted again)."""
+        s, sv, d, dv = self.connections[k]
+        if k not in self.transforms:
+            return f"{s}.{sv} -> {d}.{dv}"
+        factor, offset = self.transforms[k]
+        return {"from": f"{s}.{sv}", "to": f"{d}.{dv}", "gain": factor, "offset": offset,
+                "suppress_unit_conversion": True}
 
 
 def load_scenario(path: str | Path) -> Scenario:
@@ -221,6 +235,7 @@ class _Validator:
         self.invalid: set[str] = set()   # declared but unusable: references to them go unchecked
         self.attempted: set[tuple[str, str]] = set()
         self.maybe_fed: set[str] = set()  # components an unreadable connection may lead into
+        self.transforms: dict[int, tuple[float, float]] = {}
 
     def problem(self, path: KeyPath, message: str) -> None:
         """Record a problem at a key path, placed at the most specific position known."""
@@ -265,7 +280,7 @@ class _Validator:
         assert start is not None and stop is not None and step is not None  # else a problem
         return Scenario(self.source, str(data.get("title", "")), start, stop, step, algorithm,
                         order, comps, connections, events, record, decimation, metrics,
-                        self.base_dir)
+                        self.base_dir, self.transforms)
 
     # ---- sections -----------------------------------------------------------------------
     def _experiment(self, exp: Any) -> tuple[float | None, float | None, float | None]:
@@ -446,57 +461,148 @@ class _Validator:
         return found is not None
 
     def _connections(self, conns: Any, comps) -> list[tuple[str, str, str, str]]:
+        """The scalar connections; their transforms (other than the identity) go to
+        ``self.transforms``, by index in the list returned."""
         out: list[tuple[str, str, str, str]] = []
         if not isinstance(conns, list):
-            self.problem(("connections",), "must be a list of \"a.out -> b.in\" strings")
+            self.problem(("connections",), "must be a list of \"a.out -> b.in\" strings or "
+                         "{ from = ..., to = ... } tables")
             self.maybe_fed.update(comps)
             return out
         seen: dict[tuple[str, str], str] = {}
-        for i, text in enumerate(conns):
-            path = ("connections", i)
-            if not isinstance(text, str) or text.count("->") != 1:
-                self.problem(path, f"{text!r} must read \"a.out -> b.in\"")
+        for i, entry in enumerate(conns):
+            path: KeyPath = ("connections", i)
+            parsed = self._connection_entry(entry, path)
+            if parsed is None:
                 self.maybe_fed.update(comps)
                 continue
-            left, right = text.split("->")
-            src = self._endpoint(left, comps, path)
-            dst = self._endpoint(right, comps, path)
+            (left, lpath), (right, rpath), gain, offset, suppress = parsed
+            src = self._endpoints(left, comps, lpath)
+            dst = self._endpoints(right, comps, rpath)
             if dst is None:
-                target = right.strip().partition(".")[0]
-                if target in comps:
-                    self.maybe_fed.add(target)
-                elif target not in self.invalid:
-                    self.maybe_fed.update(comps)
+                for text in [right] if isinstance(right, str) else right:
+                    target = str(text).strip().partition(".")[0]
+                    if target in comps:
+                        self.maybe_fed.add(target)
+                    elif target not in self.invalid:
+                        self.maybe_fed.update(comps)
                 continue
-            self.attempted.update((dst[0], p.name) for p in dst[2])
+            self.attempted.update((c, p.name) for c, p in dst)
             if src is None:
                 continue
-            (sc, _, sports), (dc, _, dports) = src, dst
-            if len(sports) != len(dports):
-                self.problem(path, f"size mismatch: {left.strip()} has {len(sports)} element(s), "
-                             f"{right.strip()} has {len(dports)}")
+            if len(src) != len(dst):
+                self.problem(path, f"size mismatch: {_named(left)} has {len(src)} element(s), "
+                             f"{_named(right)} has {len(dst)}")
+                continue
+            gains = self._per_element(gain, len(dst), path + ("gain",))
+            offsets = self._per_element(offset, len(dst), path + ("offset",))
+            if gains is None or offsets is None:
                 continue
             problem = None
-            for sp, dp in zip(sports, dports):
+            links = []
+            for (sc, sp), (dc, dp), g, o in zip(src, dst, gains, offsets):
+                converted = None
                 if sp.causality != "output":
                     problem = f"{sc}.{sp.name} is an {sp.causality}, not an output"
                 elif dp.causality != "input":
                     problem = f"{dc}.{dp.name} is an {dp.causality}, not an input"
                 elif sp.type != "Real" or dp.type != "Real":
                     problem = "only Real variables can be connected"
-                elif sp.unit and dp.unit and sp.unit != dp.unit:
-                    problem = (f"unit mismatch: {sc}.{sp.name} is in {sp.unit}, "
-                               f"{dc}.{dp.name} in {dp.unit}")
                 elif (dc, dp.name) in seen:
                     problem = f"input {dc}.{dp.name} is already connected by {seen[(dc, dp.name)]}"
+                elif sp.unit and dp.unit and sp.unit != dp.unit and not suppress:
+                    converted, problem = _unit_conversion(comps[sc], sp, comps[dc], dp)
+                    if problem:
+                        problem = (f"unit mismatch: {sc}.{sp.name} is in {sp.unit}, "
+                                   f"{dc}.{dp.name} in {dp.unit}: {problem}")
                 if problem:
                     self.problem(path, problem)
                     break
+                links.append(((sc, sp.name, dc, dp.name), combine(g, o, converted)))
             else:
-                for sp, dp in zip(sports, dports):
-                    seen[(dc, dp.name)] = f"connections[{i + 1}]"
-                    out.append((sc, sp.name, dc, dp.name))
+                for link, transform in links:
+                    seen[(link[2], link[3])] = f"connections[{i + 1}]"
+                    if transform != (1.0, 0.0):
+                        self.transforms[len(out)] = transform
+                    out.append(link)
         return out
+
+    def _connection_entry(self, entry: Any, path: KeyPath):
+        """A connection's two sides (each with the path of its place), gain, offset and
+        whether to convert units; None (with its problems) when it cannot be read."""
+        if isinstance(entry, str):
+            if entry.count("->") != 1:
+                self.problem(path, f"{entry!r} must read \"a.out -> b.in\"")
+                return None
+            left, right = entry.split("->")
+            return (left, path), (right, path), 1.0, 0.0, False
+        if not isinstance(entry, dict):
+            self.problem(path, f"{entry!r} must be a string \"a.out -> b.in\" or a table "
+                         "{ from = \"a.out\", to = \"b.in\" }")
+            return None
+        self.known_keys(entry, path, CONNECTION_KEYS)
+        ok = True
+        sides = []
+        for key in ("from", "to"):
+            side = entry.get(key)
+            if side is None:
+                self.problem(path, f"missing '{key}'")
+                ok = False
+            elif not (isinstance(side, str) or (isinstance(side, list) and side
+                                                and all(isinstance(s, str) for s in side))):
+                self.problem(path + (key,), f"must be \"component.variable\" or a list of them, "
+                             f"got {side!r}")
+                ok = False
+            sides.append((side, path + (key,)))
+        for key, default in (("gain", 1.0), ("offset", 0.0)):
+            value = entry.get(key, default)
+            if not _is_numbers(value) or value == []:
+                self.problem(path + (key,), f"must be a number or a list of numbers, got "
+                             f"{value!r}")
+                ok = False
+        suppress = entry.get("suppress_unit_conversion", False)
+        if not isinstance(suppress, bool):
+            self.problem(path + ("suppress_unit_conversion",),
+                         f"must be true or false, got {suppress!r}")
+            ok = False
+        if not ok or set(entry) - set(CONNECTION_KEYS):
+            return None
+        return (sides[0], sides[1], entry.get("gain", 1.0), entry.get("offset", 0.0),
+                suppress)
+
+    def _endpoints(self, side: str | list[str], comps, path: KeyPath):
+        """The (component, port) pairs one side of a connection names, in order: a
+        ``comp.var`` (all elements of a vector), a ``comp.[a, b, c]`` list, or a list of
+        either (each placed at its own element); None when any is unknown."""
+        texts = [(side, path)] if isinstance(side, str) else \
+            [(text, path + (j,)) for j, text in enumerate(side)]
+        found: list[tuple[str, Port]] | None = []
+        for text, place in texts:
+            names = split_names(text)
+            if names is None:
+                self.problem(place, f"'{text.strip()}' must be COMPONENT.VARIABLE or "
+                             "COMPONENT.[VARIABLE, ...]")
+                found = None
+                continue
+            comp, variables = names
+            listed = text.strip().partition(".")[2].strip().startswith("[")
+            for var in variables:
+                hit = self._endpoint(f"{comp}.{var}" if listed else text, comps, place)
+                if hit is None:
+                    found = None
+                elif found is not None:
+                    found += [(hit[0], p) for p in hit[2]]
+        return found
+
+    def _per_element(self, value: Any, n: int, path: KeyPath) -> list[float] | None:
+        """A gain or offset as one number per element: a number for all, or a list of ``n``."""
+        if not isinstance(value, list):
+            return [float(value)] * n
+        if len(value) not in (1, n):
+            self.problem(path, f"needs one number or a list of {n} (one per element), got a "
+                         f"list of {len(value)}")
+            return None
+        return [float(v) for v in value] * (n if len(value) == 1 else 1)
 
     def _feedthrough_loop(self, comps: dict[str, ComponentSpec], connections) -> None:
         """An algebraic loop (``l1fmu.cosim.master.feedthrough_loop``), from the dependencies
@@ -708,7 +814,7 @@ def to_toml(data: dict[str, Any]) -> str:
     for key, value in data.items():
         if key in tables or key in arrays_of_tables or value == []:
             continue
-        if isinstance(value, list) and all(isinstance(v, str) for v in value):
+        if isinstance(value, list) and all(isinstance(v, (str, dict)) for v in value):
             lines += [f"{_toml_key(key)} = [", *(f"    {_toml_value(v)}," for v in value), "]"]
         else:
             lines.append(f"{_toml_key(key)} = {_toml_value(value)}")
@@ -744,6 +850,9 @@ def _toml_value(value: Any) -> str:
         return json.dumps(value, ensure_ascii=False).replace("\x7f", "\\u007f")
     if isinstance(value, (list, tuple, np.ndarray)):
         return "[" + ", ".join(_toml_value(v) for v in value) + "]"
+    if isinstance(value, dict):
+        return "{ " + ", ".join(f"{_toml_key(k)} = {_toml_value(v)}" for k, v in value.items()) \
+            + " }"
     raise TypeError(f"cannot write {value!r} as TOML")
 
 
@@ -779,6 +888,29 @@ def _spec_dependencies(spec: ComponentSpec):
     from fmpy import read_model_description
 
     return description_dependencies(read_model_description(str(spec.fmu)))
+
+
+def _unit_conversion(src: ComponentSpec, sp: Port, dst: ComponentSpec, dp: Port
+                     ) -> tuple[tuple[float, float] | None, str | None]:
+    """Factor and offset from ``sp``'s unit to ``dp``'s and None, or None and why there are
+    none (``l1fmu.cosim.transforms``)."""
+    units = []
+    for spec, port in ((src, sp), (dst, dp)):
+        unit = fmu_units(spec.fmu).get(port.unit) if spec.fmu is not None else None
+        unit = unit or si_unit(port.unit)
+        if unit is None:
+            return None, (f"{spec.name} defines no unit '{port.unit}' (UnitDefinitions) and it "
+                          "is no SI symbol, so it cannot be converted")
+        units.append(unit)
+    try:
+        return conversion(units[0], units[1]), None
+    except ValueError as exc:
+        return None, f"they cannot be converted: {exc}"
+
+
+def _named(side: str | list[str]) -> str:
+    """One side of a connection as written, for messages."""
+    return side.strip() if isinstance(side, str) else "[" + ", ".join(side) + "]"
 
 
 def _place(path: KeyPath) -> str:
@@ -851,8 +983,9 @@ def build_master(scenario: Scenario, engine: str = "direct", fmu_dir: Path | Non
             spec = scenario.components[name]
             slave.set_start(spec.parameters)
         conns = [Connection(index[s], scenario.components[s].ports[sv].value_reference,
-                            index[d], scenario.components[d].ports[dv].value_reference)
-                 for s, sv, d, dv in scenario.connections]
+                            index[d], scenario.components[d].ports[dv].value_reference,
+                            *scenario.transforms.get(k, (1.0, 0.0)))
+                 for k, (s, sv, d, dv) in enumerate(scenario.connections)]
         events = []
         for ev in scenario.events:
             ports = ev["ports"]

@@ -8,6 +8,10 @@
   ``ssd:DefaultExperiment`` with the start and stop time;
 * ``resources/*.fmu``: the FMUs (l1fmu component types exported when missing or stale,
   FMU-file components copied byte for byte);
+* a connection's transform (gain, offset, unit conversion) as one ``ssc:LinearTransformation``
+  (``factor``, ``offset``: the input is ``factor * output + offset``) on a connection marked
+  ``suppressUnitConversion="true"``: the factor already holds the unit conversion, so a host
+  that converts units itself (SSP lets it) must not convert again; libcosim applies it;
 * the scenario's parameter values as one inline ``ssd:ParameterBinding`` per component
   (``ssd:ParameterValues`` holding an ``ssv:ParameterSet`` named ``PARAMETER_SET``), vector
   parameters expanded to their elements (``eta0`` → ``eta0[1]`` … ``eta0[6]``);
@@ -88,6 +92,7 @@ from ..fmi.folder import ensure_fmus
 from ..paths import write_atomically
 from .scenario import ComponentSpec, Scenario, initialization_order
 from .slave import Port
+from .transforms import BASE_UNITS, UnitDefinition, fmu_units, si_unit
 
 NS = {
     "ssd": "http://ssp-standard.org/SSP1/SystemStructureDescription",
@@ -332,18 +337,22 @@ def _format_value(port: Port, value: Any) -> tuple[str, str]:
     return "ssv:String", str(value)
 
 
-def _unit_element(units: ET.Element, defined: set[str], unit: str) -> bool:
-    """Add an ``ssc:Unit`` for a unit symbol once; False when it cannot be expressed."""
-    from ..fmi.model_description import base_units
-
+def _unit_element(units: ET.Element, defined: set[str], spec: ComponentSpec, unit: str) -> bool:
+    """Add an ``ssc:Unit`` for a unit symbol once (as the component's FMU defines it, else as
+    an SI symbol); False when it cannot be expressed."""
     if unit in defined:
         return True
-    try:
-        exponents = base_units(unit)
-    except ValueError:
+    definition: UnitDefinition | None = fmu_units(spec.fmu).get(unit) \
+        if spec.fmu is not None else None
+    definition = definition or si_unit(unit)
+    if definition is None:
         return False
-    u = _el(units, "ssc:Unit", name=unit)
-    _el(u, "ssc:BaseUnit", **{k: str(v) for k, v in exponents.items()})
+    attrib = {b: str(e) for b, e in zip(BASE_UNITS, definition.exponents) if e}
+    if definition.factor != 1.0:
+        attrib["factor"] = repr(definition.factor)
+    if definition.offset != 0.0:
+        attrib["offset"] = repr(definition.offset)
+    _el(_el(units, "ssc:Unit", name=unit), "ssc:BaseUnit", **attrib)
     defined.add(unit)
     return True
 
@@ -384,7 +393,8 @@ def ssd_xml(scenario: Scenario, sources: dict[str, str]) -> bytes:
                 continue
             conn = _el(connectors, "ssd:Connector", name=port.name, kind=kind)
             attrib = {}
-            if port.type == "Real" and port.unit and _unit_element(units, defined, port.unit):
+            if port.type == "Real" and port.unit and _unit_element(units, defined, spec,
+                                                                   port.unit):
                 attrib["unit"] = port.unit
             _el(conn, f"ssc:{port.type}", **attrib)
         if not len(connectors):
@@ -400,9 +410,13 @@ def ssd_xml(scenario: Scenario, sources: dict[str, str]) -> bytes:
                     tag, text = _format_value(port, value)
                     _el(_el(plist, "ssv:Parameter", name=port.name), tag, value=text)
     connections = _el(system, "ssd:Connections")
-    for src, src_var, dst, dst_var in scenario.connections:
-        _el(connections, "ssd:Connection", startElement=src, startConnector=src_var,
-            endElement=dst, endConnector=dst_var)
+    for k, (src, src_var, dst, dst_var) in enumerate(scenario.connections):
+        conn = _el(connections, "ssd:Connection", startElement=src, startConnector=src_var,
+                   endElement=dst, endConnector=dst_var)
+        if k in scenario.transforms:
+            factor, offset = scenario.transforms[k]
+            conn.set("suppressUnitConversion", "true")
+            _el(conn, "ssc:LinearTransformation", factor=repr(factor), offset=repr(offset))
     if not len(connections):
         system.remove(connections)
     if defined:

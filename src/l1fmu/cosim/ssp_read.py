@@ -16,8 +16,13 @@ experiment nor annotations; those few attributes are read here:
 
 The FMUs are extracted into a temporary folder of this process, removed when it exits (or by
 the next l1fmu command, if it was killed). What SSP allows but the master cannot run (nested
-systems, system-level connectors, transformations on connections, parameter mappings, FMUs
-outside the package) is listed as problems, every one with its place, before anything runs.
+systems, system-level connectors, mapping transformations on connections, parameter mappings,
+FMUs outside the package) is listed as problems, every one with its place, before anything runs.
+
+A connection's ``ssc:LinearTransformation`` becomes a connection table with its ``gain``
+(factor) and ``offset``, and ``suppressUnitConversion`` its ``suppress_unit_conversion``: read
+from the SSD itself, because fmpy (0.3) looks for the transformation in the ``ssd`` namespace,
+not in ``ssc`` where SSP 1.0 puts it.
 """
 
 from __future__ import annotations
@@ -92,18 +97,16 @@ def read_ssp(path: str | Path) -> Scenario:
             data["components"][element.name] = {"fmu": element.source,
                                                 "parameters": _parameters(element, place,
                                                                           problems)}
-    for c in system.connections:
+    raw = root.findall("ssd:System/ssd:Connections/ssd:Connection", NS)
+    for c, element in zip(system.connections, raw):
         place = (f"{SSD_NAME}: connection {c.startElement}.{c.startConnector} -> "
                  f"{c.endElement}.{c.endConnector}")
         if c.startElement is None or c.endElement is None:
             problems.append(Problem(place, "system-level connectors cannot run in l1fmu's "
                                            "master: connect component to component"))
-        elif getattr(c, "linearTransformation", None) is not None:
-            problems.append(Problem(place, "transformations on connections cannot run in "
-                                           "l1fmu's master yet"))
-        else:
-            data["connections"].append(f"{c.startElement}.{c.startConnector} -> "
-                                       f"{c.endElement}.{c.endConnector}")
+            continue
+        text = f"{c.startElement}.{c.startConnector} -> {c.endElement}.{c.endConnector}"
+        data["connections"].append(_transformed(text, element, place, problems))
     data.update(_l1fmu_settings(root, problems))
     if problems:
         raise ScenarioError(str(path), problems)
@@ -117,6 +120,29 @@ def read_ssp(path: str | Path) -> Scenario:
                 target.parent.mkdir(parents=True, exist_ok=True)
                 target.write_bytes(zf.read(spec["fmu"]))
     return parse_scenario(data, source=str(path), base_dir=folder)
+
+
+def _transformed(text: str, element: ET.Element, place: str, problems: list[Problem]):
+    """A connection as the scenario writes it: ``text``, or a table with the connection's
+    ``ssc:LinearTransformation`` (a mapping transformation is a problem)."""
+    for kind in ("Boolean", "Integer", "Enumeration"):
+        if element.find(f"ssc:{kind}MappingTransformation", NS) is not None:
+            problems.append(Problem(place, f"{kind}MappingTransformation cannot run in l1fmu's "
+                                           "master: it connects Real variables only"))
+    linear = element.find("ssc:LinearTransformation", NS)
+    suppress = _boolean(element.get("suppressUnitConversion", "false"))
+    if linear is None and not suppress:
+        return text
+    left, _, right = text.partition(" -> ")
+    entry: dict[str, Any] = {"from": left, "to": right, "suppress_unit_conversion": suppress}
+    for key, attribute, default in (("gain", "factor", "1"), ("offset", "offset", "0")):
+        value = default if linear is None else linear.get(attribute, default)
+        try:
+            entry[key] = float(value)
+        except ValueError:
+            problems.append(Problem(place, f"LinearTransformation {attribute} is not a number: "
+                                           f"{value!r}"))
+    return entry
 
 
 def _experiment(root: ET.Element, problems: list[Problem]) -> tuple[dict, dict]:

@@ -6,7 +6,8 @@
  * Master's Python loop does, call for call and value for value, so the two give the same bits:
  *
  *   per step k, per slave i in the Gauss-Seidel order (Jacobi: all gathers, then all steps):
- *     if k % m_i == 0: inputs = start values, then connected outputs, then overrides, then
+ *     if k % m_i == 0: inputs = start values, then connected outputs (factor * output + offset
+ *                      where the slave has a transformed connection), then overrides, then
  *                      biases; fmi2SetReal(inputs); fmi2DoStep(t_k, m_i h)
  *     if (k+1) % m_i == 0: fmi2GetReal of every output anyone reads (at recorded steps and for
  *                      multi-rate slaves) or of the hot ones only, each checked finite
@@ -40,6 +41,8 @@ typedef struct {
     double *in_val;            /* the values set, in the same order */
     const double *in_start;    /* start values (unconnected inputs keep them) */
     const int64_t *in_source;  /* per input: index into the shared outputs array, or -1 */
+    const double *in_factor;   /* per input: the connection's factor and offset, or NULL */
+    const double *in_offset;   /* (both) where no connection into this slave transforms */
     const uint8_t *override_on;
     const double *override_value;
     const uint8_t *bias_on;
@@ -86,8 +89,11 @@ static int gather_and_set(Plan *plan, SlavePlan *s) {
         return 0;
     for (int64_t q = 0; q < s->in_n; q++) {
         double v = s->in_start[q];
-        if (s->in_source[q] >= 0)
+        if (s->in_source[q] >= 0) {
             v = plan->outputs[s->in_source[q]];
+            if (s->in_factor != NULL) /* the Master's Python loop computes the same */
+                v = s->in_factor[q] * v + s->in_offset[q];
+        }
         if (s->override_on[q])
             v = s->override_value[q];
         if (s->bias_on[q])

@@ -47,8 +47,8 @@ class SlavePlan(ctypes.Structure):
         ("do_step", ctypes.c_void_p), ("get_real", ctypes.c_void_p),
         ("multiple", ctypes.c_int64),
         ("in_vr", _PU), ("in_n", ctypes.c_int64), ("in_val", _PD), ("in_start", _PD),
-        ("in_source", _PI), ("override_on", _PB), ("override_value", _PD), ("bias_on", _PB),
-        ("bias_value", _PD),
+        ("in_source", _PI), ("in_factor", _PD), ("in_offset", _PD), ("override_on", _PB),
+        ("override_value", _PD), ("bias_on", _PB), ("bias_value", _PD),
         ("out_vr", _PU), ("out_n", ctypes.c_int64), ("out_val", _PD),
         ("hot_vr", _PU), ("hot_n", ctypes.c_int64), ("hot_slot", _PI), ("hot_val", _PD),
     ]
@@ -115,8 +115,10 @@ def _build() -> Path:
         raise OSError("no C compiler (cc or gcc) on PATH")
     cache.mkdir(parents=True, exist_ok=True)
     return write_atomically(target, lambda tmp: subprocess.run(
-        [cc, "-shared", "-fPIC", "-O2", "-std=c99", "-Wall", "-Wextra", "-Werror",
-         "-fvisibility=hidden", str(_SOURCE), "-o", str(tmp)], check=True, capture_output=True),
+        # no fused multiply-add: a transformed input must be the Python loop's bits
+        [cc, "-shared", "-fPIC", "-O2", "-std=c99", "-ffp-contract=off", "-Wall", "-Wextra",
+         "-Werror", "-fvisibility=hidden", str(_SOURCE), "-o", str(tmp)], check=True,
+        capture_output=True),
         ".so.tmp", 0o755)
 
 
@@ -153,6 +155,10 @@ class NativeLoop:
             source = np.full(len(in_vr), -1, dtype=np.int64)
             for src, slots, pos in master._gathers[i]:
                 source[pos] = base[src] + slots
+            factor, offset = np.ones(len(in_vr)), np.zeros(len(in_vr))
+            scale = master._in_scale[i]
+            if scale is not None:
+                factor[scale[0]], offset[scale[0]] = scale[1], scale[2]
             on = np.zeros((2, len(in_vr)), dtype=np.uint8)
             value = np.zeros((2, len(in_vr)))
             start = np.ascontiguousarray(master._start_vals[i], dtype=float)
@@ -161,15 +167,16 @@ class NativeLoop:
             hot_vr = np.ascontiguousarray(master._hot_vrs[i], dtype=np.uint32)
             hot_slot = np.ascontiguousarray(master._hot_slots[i], dtype=np.int64)
             hot_val = np.zeros(len(hot_vr))
-            self._keep += [in_vr, source, on, value, start, in_val, out_vr, hot_vr, hot_slot,
-                           hot_val]
+            self._keep += [in_vr, source, factor, offset, on, value, start, in_val, out_vr,
+                           hot_vr, hot_slot, hot_val]
             self._overrides.append((on, value))
             plans[i] = SlavePlan(
                 component, set_real, do_step, get_real, master.multiples[i],
                 _ptr(in_vr, _PU), len(in_vr), _ptr(in_val, _PD), _ptr(start, _PD),
-                _ptr(source, _PI), _ptr(on[0], _PB), _ptr(value[0], _PD), _ptr(on[1], _PB),
-                _ptr(value[1], _PD), _ptr(out_vr, _PU), len(out_vr),
-                _ptr(master._out_buf[i], _PD), _ptr(hot_vr, _PU), len(hot_vr),
+                _ptr(source, _PI), None if scale is None else _ptr(factor, _PD),
+                None if scale is None else _ptr(offset, _PD), _ptr(on[0], _PB),
+                _ptr(value[0], _PD), _ptr(on[1], _PB), _ptr(value[1], _PD), _ptr(out_vr, _PU),
+                len(out_vr), _ptr(master._out_buf[i], _PD), _ptr(hot_vr, _PU), len(hot_vr),
                 _ptr(hot_slot, _PI), _ptr(hot_val, _PD))
         order = np.ascontiguousarray(master.order, dtype=np.int64)
         record_source = np.array([base[i] + s for i, slots in master._record_plan for s in slots],
