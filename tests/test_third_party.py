@@ -219,7 +219,8 @@ def test_wiring_mistakes_with_an_fmu_are_all_reported_with_their_place(c_plant, 
     expected = [
         ("connections[5]", "ctrl.tau[1] is an output, not an input"),
         ("connections[6]", "component 'plant' has no variable 'angel'"),
-        ("connections[7]", "unit mismatch: plant.rate is in rad/s, ctrl.eta[1] in rad"),
+        ("connections[7]", "unit mismatch: plant.rate is in rad/s, ctrl.eta[1] in rad: they "
+                           "cannot be converted: different base units (rad/s and rad)"),
     ]
     with pytest.raises(ScenarioError) as info:
         parse_scenario(data, source="wiring")

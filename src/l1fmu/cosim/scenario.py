@@ -4,7 +4,12 @@ a master from them.
 A scenario is a TOML file (or the same structure as a dict)::
 
     title = "ROV released with an initial velocity"
-    connections = ["ref.r -> ctrl.r", "rov.eta -> ctrl.eta"]   # vector shorthand
+    connections = [
+        "ref.r -> ctrl.r",
+        "rov.eta -> ctrl.eta",                          # vector shorthand: every element
+        "rov.[nu[1], nu[2], nu[3], nu[4], nu[5], nu[6]] -> ctrl.nu",     # listed elements
+        { from = "ctrl.tau", to = "rov.tau", gain = 1.0, offset = 0.0 },  # gain * u + offset
+    ]                            # units of one base unit are converted (cosim.transforms)
 
     [experiment]
     start = 0.0          # s
@@ -501,20 +506,20 @@ class _Validator:
             problem = None
             links = []
             for (sc, sp), (dc, dp), g, o in zip(src, dst, gains, offsets):
-                converted = None
+                converted, why = None, None
+                if sp.unit and dp.unit and sp.unit != dp.unit and not suppress:
+                    converted, why = _unit_conversion(comps[sc], sp, comps[dc], dp)
                 if sp.causality != "output":
                     problem = f"{sc}.{sp.name} is an {sp.causality}, not an output"
                 elif dp.causality != "input":
                     problem = f"{dc}.{dp.name} is an {dp.causality}, not an input"
                 elif sp.type != "Real" or dp.type != "Real":
                     problem = "only Real variables can be connected"
+                elif why:
+                    problem = (f"unit mismatch: {sc}.{sp.name} is in {sp.unit}, "
+                               f"{dc}.{dp.name} in {dp.unit}: {why}")
                 elif (dc, dp.name) in seen:
                     problem = f"input {dc}.{dp.name} is already connected by {seen[(dc, dp.name)]}"
-                elif sp.unit and dp.unit and sp.unit != dp.unit and not suppress:
-                    converted, problem = _unit_conversion(comps[sc], sp, comps[dc], dp)
-                    if problem:
-                        problem = (f"unit mismatch: {sc}.{sp.name} is in {sp.unit}, "
-                                   f"{dc}.{dp.name} in {dp.unit}: {problem}")
                 if problem:
                     self.problem(path, problem)
                     break
