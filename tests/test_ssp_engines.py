@@ -169,6 +169,7 @@ def test_a_package_the_master_cannot_run_lists_every_problem_with_its_place(
         experiment.remove(experiment.find("ssd:Annotations", NS))  # no step, no settings
         system = root.find("ssd:System", NS)
         connection = system.find("ssd:Connections/ssd:Connection", NS)
+        ET.SubElement(connection, f"{{{NS['ssc']}}}IntegerMappingTransformation")
         ET.SubElement(connection, f"{{{NS['ssd']}}}LinearTransformation", factor="2.0")
         component = system.find("ssd:Elements/ssd:Component[@name='link']", NS)
         component.set("source", "elsewhere/plant.fmu")
@@ -183,7 +184,10 @@ def test_a_package_the_master_cannot_run_lists_every_problem_with_its_place(
     assert "SystemStructure.ssd: DefaultExperiment: the package gives no communication step" in err
     assert "SystemStructure.ssd: component 'link': source 'elsewhere/plant.fmu' is not in " \
            "the package" in err
-    assert "transformations on connections cannot run in l1fmu's master yet" in err
+    assert "IntegerMappingTransformation cannot run in l1fmu's master: it connects Real " \
+           "variables only" in err
+    assert "LinearTransformation in the ssd namespace is not SSP 1.0 (it is " \
+           "ssc:LinearTransformation)" in err
     assert "not a Real value: 'fast'" in err
     assert "Traceback" not in err
     assert not any((tmp_path / "out").glob("*"))  # nothing ran

@@ -21,7 +21,7 @@ import pytest
 from c_fixtures import AXES6_INPUTS, AXES6_POSE, AXES6_RATE, build_axes6, build_feedthrough
 from c_plant import SOURCE_DIR, build_c_fmu, build_c_plant, stage_scenario
 from l1fmu.cli import main
-from l1fmu.cosim.scenario import parse_scenario, to_toml
+from l1fmu.cosim.scenario import load_scenario, parse_scenario, to_toml
 from l1fmu.cosim.ssp import write_ssp
 from l1fmu.cosim.ssp_read import read_ssp
 from l1fmu.cosim.transforms import UnitDefinition, conversion
@@ -147,6 +147,19 @@ def test_gain_and_offset_are_the_system_wired_through_an_adapter(stage, adapter,
     untouched = simulate(parse_scenario(plain), "direct")
     assert np.abs(e_x - untouched["ctrl.e_x[1]"]).max() > 1e-3
     assert ours["plant.angle"][-1] > 0.1
+
+
+def test_the_canonical_file_keeps_each_transform(stage, tmp_path):
+    """``Scenario.to_dict`` writes a transformed connection as a table whose factor holds the
+    unit conversion too (so it is not converted again), and reads back the same scenario."""
+    data = _gain_offset(stage)
+    data["connections"][2] = {"from": "plant.rate", "to": "ctrl.nu", "gain": [0.5]}
+    scenario = parse_scenario(data)
+    path = tmp_path / "canonical.toml"
+    path.write_text(to_toml(scenario.to_dict()))
+    back = load_scenario(path)
+    assert back.connections == scenario.connections and back.transforms == scenario.transforms
+    assert sorted(back.transforms.values()) == [(0.5, 0.0), (1.0, SENSOR_OFFSET), (GEAR, 0.0)]
 
 
 # ---- unit conversion ------------------------------------------------------------------------

@@ -129,6 +129,9 @@ def _transformed(text: str, element: ET.Element, place: str, problems: list[Prob
         if element.find(f"ssc:{kind}MappingTransformation", NS) is not None:
             problems.append(Problem(place, f"{kind}MappingTransformation cannot run in l1fmu's "
                                            "master: it connects Real variables only"))
+    if element.find("ssd:LinearTransformation", NS) is not None:
+        problems.append(Problem(place, "LinearTransformation in the ssd namespace is not SSP 1.0 "
+                                       "(it is ssc:LinearTransformation)"))
     linear = element.find("ssc:LinearTransformation", NS)
     suppress = _boolean(element.get("suppressUnitConversion", "false"))
     if linear is None and not suppress:
