@@ -272,6 +272,8 @@ MISTAKES = [  # connection line, place, message
      "unit mismatch: plant.rate is in rad/s, ctrl.eta[1] in rad: they cannot be converted: "
      "different base units (rad/s and rad)"),
     ("42", "connections[2]", "42 must be a string \"a.out -> b.in\" or a table"),
+    ('{ from = ["plant.angle", "plant.angle"], to = ["ctrl.eta", "ctrl.eta"] }', "connections[2]",
+     "input ctrl.eta[1] is listed twice"),
 ]
 
 

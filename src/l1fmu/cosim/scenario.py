@@ -520,6 +520,8 @@ class _Validator:
                                f"{dc}.{dp.name} in {dp.unit}: {why}")
                 elif (dc, dp.name) in seen:
                     problem = f"input {dc}.{dp.name} is already connected by {seen[(dc, dp.name)]}"
+                elif any(link[2:] == (dc, dp.name) for link, _ in links):
+                    problem = f"input {dc}.{dp.name} is listed twice"
                 if problem:
                     self.problem(path, problem)
                     break
