@@ -227,8 +227,8 @@ def test_six_scalars_in_one_line_are_the_eighteen_line_wiring(axes6):
 
 # ---- SSP ------------------------------------------------------------------------------------
 @pytest.mark.parametrize("case", ["gain_offset", "units"])
-def test_transforms_survive_the_ssp_round_trip_and_run_in_libcosim(case, stage, stage_deg,
-                                                                   fmu_dir, tmp_path):
+def test_transforms_survive_the_ssp_round_trip_and_run_in_libcosim_and_ecos(
+        case, stage, stage_deg, fmu_dir, tmp_path):
     data = _gain_offset(stage) if case == "gain_offset" else _deg_data(stage_deg)
     data["algorithm"] = {"kind": "jacobi"}
     scenario = parse_scenario(data)
@@ -243,6 +243,10 @@ def test_transforms_survive_the_ssp_round_trip_and_run_in_libcosim(case, stage, 
     # master, whose transforms change these signals (the tests above), gives its bits
     _, _, lib = run_libcosim(ssp, scenario, SIGNALS)
     np.testing.assert_array_equal(lib, _columns(run_master_on_libcosim_grid(scenario, fmu_dir))[1:])
+    # so does Ecos: the system is time-invariant, so its t += h changes nothing, and it gives
+    # the bits of our Jacobi master
+    from test_ssp_engines import run_ecos   # needs ecospy's native library (libtbb12)
+    np.testing.assert_array_equal(run_ecos(ssp, scenario, SIGNALS), _columns(ours)[1:])
 
 
 # ---- mistakes -------------------------------------------------------------------------------
