@@ -11,7 +11,8 @@
 * a connection's transform (gain, offset, unit conversion) as one ``ssc:LinearTransformation``
   (``factor``, ``offset``: the input is ``factor * output + offset``) on a connection marked
   ``suppressUnitConversion="true"``: the factor already holds the unit conversion, so a host
-  that converts units itself (SSP lets it) must not convert again; libcosim applies it;
+  that converts units itself (SSP lets it) must not convert again; libcosim and Ecos apply it
+  (tests/test_transforms.py);
 * the scenario's parameter values as one inline ``ssd:ParameterBinding`` per component
   (``ssd:ParameterValues`` holding an ``ssv:ParameterSet`` named ``PARAMETER_SET``), vector
   parameters expanded to their elements (``eta0`` → ``eta0[1]`` … ``eta0[6]``);
