@@ -149,6 +149,23 @@ def test_gain_and_offset_are_the_system_wired_through_an_adapter(stage, adapter,
     assert ours["plant.angle"][-1] > 0.1
 
 
+def test_an_events_bias_adds_to_the_transformed_value(stage, fmu_dir):
+    """A bias b on the input from t = 0 is the connection's offset raised by b (to rounding),
+    in both loops alike."""
+    bias = 0.02
+    data = _gain_offset(stage)
+    data["events"] = [{"time": 0.0, "variable": "ctrl.eta", "action": "bias", "value": bias}]
+    biased = parse_scenario(data)
+    ours = simulate(biased, "direct")
+    np.testing.assert_array_equal(ours.data, simulate(biased, "fmi", fmu_dir).data)
+    raised = _gain_offset(stage)
+    raised["connections"][1]["offset"] = SENSOR_OFFSET + bias
+    shifted = _columns(simulate(parse_scenario(raised), "direct"))
+    np.testing.assert_allclose(_columns(ours), shifted, rtol=0, atol=1e-11)
+    assert np.abs(_columns(ours) - _columns(simulate(parse_scenario(_gain_offset(stage)),
+                                                     "direct"))).max() > 1e-3
+
+
 def test_the_canonical_file_keeps_each_transform(stage, tmp_path):
     """``Scenario.to_dict`` writes a transformed connection as a table whose factor holds the
     unit conversion too (so it is not converted again), and reads back the same scenario."""
