@@ -13,8 +13,10 @@ from __future__ import annotations
 
 import math
 import warnings
+import zipfile
 from pathlib import Path
 
+import fmpy
 import numpy as np
 import pytest
 
@@ -22,7 +24,7 @@ from c_fixtures import AXES6_INPUTS, AXES6_POSE, AXES6_RATE, build_axes6, build_
 from c_plant import SOURCE_DIR, build_c_fmu, build_c_plant, stage_scenario
 from l1fmu.cli import main
 from l1fmu.cosim.scenario import load_scenario, parse_scenario, to_toml
-from l1fmu.cosim.ssp import write_ssp
+from l1fmu.cosim.ssp import SSD_NAME, write_ssp
 from l1fmu.cosim.ssp_read import read_ssp
 from l1fmu.cosim.transforms import UnitDefinition, conversion
 from l1fmu.runner import simulate
@@ -252,6 +254,12 @@ def test_transforms_survive_the_ssp_round_trip_and_run_in_libcosim_and_ecos(
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         ssp = write_ssp(scenario, tmp_path / f"{case}.ssp", fmu_dir)
+    from lxml import etree
+
+    schema = etree.XMLSchema(file=str(Path(fmpy.__file__).parent / "ssp" / "schema"
+                                      / "SystemStructureDescription.xsd"))
+    with zipfile.ZipFile(ssp) as z:   # the SSP 1.0 schema accepts the transformed connections
+        assert schema.validate(etree.fromstring(z.read(SSD_NAME))), schema.error_log
     back = read_ssp(ssp)
     assert back.connections == scenario.connections and back.transforms == scenario.transforms
     ours = simulate(scenario, "fmi", fmu_dir)
