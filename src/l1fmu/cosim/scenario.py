@@ -504,7 +504,7 @@ class _Validator:
             if gains is None or offsets is None:
                 continue
             problem = None
-            links = []
+            links: list[tuple[tuple[str, str, str, str], tuple[float, float]]] = []
             for (sc, sp), (dc, dp), g, o in zip(src, dst, gains, offsets):
                 converted, why = None, None
                 if sp.unit and dp.unit and sp.unit != dp.unit and not suppress:
