@@ -119,3 +119,23 @@ def test_an_unusable_cache_folder_keeps_the_python_loop_with_a_note(monkeypatch,
     monkeypatch.setenv(steploop.LOOP_VARIABLE, "python")
     monkeypatch.setattr(steploop, "_LIBRARY", [])
     assert steploop.library() is None and capsys.readouterr().err == ""
+
+
+@pytest.mark.parametrize("engine", ["direct", "fmi"])
+def test_stepping_in_pieces_gives_the_bits_of_one_run(fmu_dir, engine):
+    """initialize + advance_to in uneven pieces (across events and chunk ends) is ``run``."""
+    scenario = parse_scenario(_disturbed("gauss-seidel"))
+    whole = build_master(scenario, engine, fmu_dir).run()
+    master = build_master(scenario, engine, fmu_dir)
+    try:
+        master.initialize()
+        for k in (1, 8, 200, 201, 1199, 1500):
+            master.advance_to(k)
+            assert master.step_index == k
+            assert master.results().full.time[-1] == pytest.approx(k * scenario.step)
+        with pytest.raises(ValueError, match="cannot step from step 1500 to step 1501"):
+            master.advance_to(1501)
+        pieces = master.results()
+    finally:
+        master.close()
+    _same(pieces, whole)

@@ -270,6 +270,7 @@ class Master:
         self.compiled_loop = compiled_loop
         self.timing = Timing()
         self._build_inputs()
+        self._allocate()
 
     def _build_inputs(self) -> None:
         """Index tables built once: per slave, the outputs anyone reads, its inputs, and where
@@ -335,7 +336,8 @@ class Master:
             on_rows: Callable[[Result], None] | None = None) -> Result:
         """Initialise, step from start to stop, and return the recorded signals.
 
-        Every slave is closed on every path (also on errors and interrupts).
+        Built on ``initialize``, ``advance_to``, ``results`` and ``close``. Every slave is
+        closed on every path (also on errors and interrupts).
 
         Parameters
         ----------
@@ -361,99 +363,165 @@ class Master:
     def _run(self, progress: Callable[[float], None] | None,
              on_rows: Callable[[Result], None] | None) -> Result:
         wall0 = _time.perf_counter()
-        rec = self.recording
-        n_rows = self.n_steps // rec.decimation + 1
-        data = np.full((n_rows, len(rec.names)), np.nan)
-        times = self.start + (np.arange(n_rows) * rec.decimation) * self.h
-        full_cols = np.array([rec.names.index(n) for n in rec.full_rate], dtype=np.intp)
-        full = np.full((self.n_steps + 1, len(full_cols)), np.nan)
-        full_times = self.start + np.arange(self.n_steps + 1) * self.h
-        row_values = np.zeros(len(rec.names))
-        row = done = 0
-
-        def results() -> Result:
-            return Result(rec.names, times[:row], data[:row],
-                          Result(list(rec.full_rate), full_times[:done], full[:done]))
 
         def report(fraction: float) -> None:
             if progress is not None:
                 progress(fraction)
             if on_rows is not None:
-                on_rows(results())
+                on_rows(self.results())
 
         try:
-            self._initialize()
-            self._record(row_values, typed=True)
-            data[0], full[0] = row_values, row_values[full_cols]
-            row = done = 1
-            ev = 0
-            loop = self._native_loop(full, data, full_cols)
-            k = 0
-            while k < self.n_steps:
-                signum = SIGNALS.take()
-                if signum is not None:
-                    raise Interrupted(signum, results(), float(full_times[k]))
-                while ev < len(self.events) and self.events[ev].step <= k:
-                    self._apply_event(self.events[ev])
-                    ev += 1
-                if loop is not None:
-                    end = min(self.n_steps, k + CHUNK_STEPS,
-                              self.events[ev].step if ev < len(self.events) else self.n_steps)
-                    loop.sync_events(self._override, self._bias)
-                    reached = loop.run(k, end, row)
-                    row += reached // rec.decimation - k // rec.decimation
-                    done = reached + 1
-                    self.timing.set_real, self.timing.do_step, self.timing.get_real = loop.times()
-                    if reached < end:
-                        self._native_failure(loop.stop)
-                    k = end
-                    report(k / self.n_steps)
-                    continue
-                t = self.start + k * self.h
-                record_step = (k + 1) % rec.decimation == 0
-                if self.algorithm == "jacobi":
-                    due = [i for i in range(len(self.slaves)) if k % self.multiples[i] == 0]
-                    for i in due:
-                        self._gather(i)
-                    for i in due:
-                        self._step_slave(i, t)
-                    for i in range(len(self.slaves)):
-                        if (k + 1) % self.multiples[i] == 0:
-                            self._refresh(i, record_step or self.multiples[i] > 1)
-                else:
-                    for i in self.order:
-                        if k % self.multiples[i] == 0:
-                            self._gather(i)
-                            self._step_slave(i, t)
-                        if (k + 1) % self.multiples[i] == 0:
-                            self._refresh(i, record_step or self.multiples[i] > 1)
-                self._record(row_values, typed=record_step)
-                full[k + 1] = row_values[full_cols]
-                done = k + 2
-                if record_step:
-                    data[row] = row_values
-                    row += 1
-                if k % 1000 == 0:
-                    report((k + 1) / self.n_steps)
-                k += 1
+            self.initialize()
+            self._advance(self.n_steps, report)
         except SlaveError as err:
-            raise SimulationFailed(err, results()) from err
+            raise SimulationFailed(err, self.results()) from err
         except Interrupted as exc:
             if exc.result is None:  # noted during the initialisation: stop at the start time
-                exc.result, exc.t = results(), float(full_times[done - 1]) if done else None
+                exc.result, exc.t = self.results(), self._reached_time()
             raise
         except KeyboardInterrupt as exc:  # Python's default SIGINT handler, inside a call
-            t_stop = float(full_times[done - 1]) if done else self.start
-            raise Interrupted(_signal.SIGINT, results(), t_stop) from exc
+            t_stop = self._reached_time()
+            raise Interrupted(_signal.SIGINT, self.results(),
+                              self.start if t_stop is None else t_stop) from exc
         finally:
             self.close()
             self.timing.total = _time.perf_counter() - wall0
         signum = SIGNALS.take()
         if signum is not None:  # noted during the last step or the closing
-            raise Interrupted(signum, results(), self.stop)
+            raise Interrupted(signum, self.results(), self.stop)
         if progress is not None:
             progress(1.0)
-        return results()
+        return self.results()
+
+    def _allocate(self) -> None:
+        """The run's recording arrays, empty (``results`` has no row yet)."""
+        rec = self.recording
+        n_rows = self.n_steps // rec.decimation + 1
+        self._data = np.full((n_rows, len(rec.names)), np.nan)
+        self._times = self.start + (np.arange(n_rows) * rec.decimation) * self.h
+        self._full_cols = np.array([rec.names.index(n) for n in rec.full_rate], dtype=np.intp)
+        self._full = np.full((self.n_steps + 1, len(self._full_cols)), np.nan)
+        self._full_times = self.start + np.arange(self.n_steps + 1) * self.h
+        self._row_values = np.zeros(len(rec.names))
+        self._row = self._done = self._k = self._ev = 0
+        self._loop: steploop.NativeLoop | None = None
+
+    def _reached_time(self) -> float | None:
+        """Time of the last recorded communication point (s), None before the first."""
+        return float(self._full_times[self._done - 1]) if self._done else None
+
+    @property
+    def step_index(self) -> int:
+        """Steps completed since ``initialize``: the master is at ``start + step_index * h``."""
+        return self._k
+
+    def results(self) -> Result:
+        """Everything recorded since ``initialize`` (views: later steps do not change them).
+
+        Returns
+        -------
+        Result
+            The recorded rows up to the current time, with ``full`` at every communication
+            point reached."""
+        rec = self.recording
+        return Result(rec.names, self._times[:self._row], self._data[:self._row],
+                      Result(list(rec.full_rate), self._full_times[:self._done],
+                             self._full[:self._done]))
+
+    def initialize(self) -> None:
+        """Initialise every slave in dependency order (``_initialize``) and record the start
+        time; then ``advance_to`` steps. ``run`` does all of it; a caller stepping itself
+        (e.g. an FMU around the master) calls ``close`` at the end.
+
+        Raises
+        ------
+        SlaveError
+            When a slave fails to initialise.
+        """
+        self._initialize()
+        self._record(self._row_values, typed=True)
+        self._data[0], self._full[0] = self._row_values, self._row_values[self._full_cols]
+        self._row = self._done = 1
+        self._loop = self._native_loop(self._full, self._data, self._full_cols)
+
+    def advance_to(self, k_end: int) -> None:
+        """Step from the current step index to ``k_end`` (time ``start + k_end * h``), events
+        applied at the start of their steps, through the compiled loop where it serves.
+
+        Raises
+        ------
+        ValueError
+            If ``k_end`` is before the current step or past the stop time.
+        SlaveError
+            When a slave fails; ``results`` still holds every step completed before.
+        Interrupted
+            On a signal noted by ``handle_signal``, at the next step boundary.
+        """
+        if not self._k <= k_end <= self.n_steps:
+            raise ValueError(f"cannot step from step {self._k} to step {k_end} (the run has "
+                             f"{self.n_steps} steps)")
+        self._advance(k_end, None)
+
+    def _advance(self, k_end: int, report: Callable[[float], None] | None) -> None:
+        """``advance_to`` with progress reports (``report(fraction)``), as ``run`` gives them."""
+        rec = self.recording
+        loop, k = self._loop, self._k
+        try:
+            while k < k_end:
+                signum = SIGNALS.take()
+                if signum is not None:
+                    raise Interrupted(signum, self.results(), float(self._full_times[k]))
+                while self._ev < len(self.events) and self.events[self._ev].step <= k:
+                    self._apply_event(self.events[self._ev])
+                    self._ev += 1
+                if loop is not None:
+                    end = min(k_end, k + CHUNK_STEPS, self.events[self._ev].step
+                              if self._ev < len(self.events) else self.n_steps)
+                    loop.sync_events(self._override, self._bias)
+                    reached = loop.run(k, end, self._row)
+                    self._row += reached // rec.decimation - k // rec.decimation
+                    self._done = reached + 1
+                    self.timing.set_real, self.timing.do_step, self.timing.get_real = loop.times()
+                    if reached < end:
+                        k = reached
+                        self._native_failure(loop.stop)
+                    k = end
+                    if report is not None:
+                        report(k / self.n_steps)
+                    continue
+                self._python_step(k)
+                if k % 1000 == 0 and report is not None:
+                    report((k + 1) / self.n_steps)
+                k += 1
+        finally:
+            self._k = k
+
+    def _python_step(self, k: int) -> None:
+        """Step ``k`` of the Python loop: every due slave steps, the outputs are recorded."""
+        t = self.start + k * self.h
+        record_step = (k + 1) % self.recording.decimation == 0
+        if self.algorithm == "jacobi":
+            due = [i for i in range(len(self.slaves)) if k % self.multiples[i] == 0]
+            for i in due:
+                self._gather(i)
+            for i in due:
+                self._step_slave(i, t)
+            for i in range(len(self.slaves)):
+                if (k + 1) % self.multiples[i] == 0:
+                    self._refresh(i, record_step or self.multiples[i] > 1)
+        else:
+            for i in self.order:
+                if k % self.multiples[i] == 0:
+                    self._gather(i)
+                    self._step_slave(i, t)
+                if (k + 1) % self.multiples[i] == 0:
+                    self._refresh(i, record_step or self.multiples[i] > 1)
+        self._record(self._row_values, typed=record_step)
+        self._full[k + 1] = self._row_values[self._full_cols]
+        self._done = k + 2
+        if record_step:
+            self._data[self._row] = self._row_values
+            self._row += 1
 
     def close(self) -> None:
         """Close every slave; a failing close does not keep the others open (nor does a
