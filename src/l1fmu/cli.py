@@ -121,6 +121,13 @@ def _cmd_export(args: argparse.Namespace) -> int:
     from .fmi.export import export
     from .paths import output_folder
 
+    if args.scenario is not None:
+        from .cosim.scenario_export import export_scenario
+
+        if args.names:
+            raise L1fmuError("give either component types or --scenario, not both")
+        print(export_scenario(args.scenario, output_folder(args.out, "--out")))
+        return 0
     for fmu in export(args.names or None, output_folder(args.out, "--out")):
         print(f"{fmu.path}  {fmu.guid}")
     return 0
@@ -218,6 +225,9 @@ def build_parser() -> argparse.ArgumentParser:
     exp.add_argument("names", nargs="*",
                      help="component types (default: all; see `l1fmu components`)")
     exp.add_argument("--out", default="fmus", help="destination folder (default: fmus)")
+    exp.add_argument("--scenario", metavar="FILE",
+                     help="build one FMU of this scenario file instead: its own master inside, "
+                          "stepped by the host (docs/scenario-fmu.md)")
     exp.set_defaults(func=_cmd_export)
 
     chk = sub.add_parser("check", help="check FMU files (FMI 2.0 or 3.0) against their "

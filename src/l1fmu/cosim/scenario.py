@@ -860,7 +860,7 @@ def build_master(scenario: Scenario, engine: str = "direct", fmu_dir: Path | Non
             values = ev["values"]
             if ev["action"] == "reset" and not is_input:
                 spec = scenario.components[ev["component"]]
-                values = np.array([_start_value(spec, p) for p in ports])
+                values = np.array([start_value(spec, p) for p in ports])
             events.append(Event(event_step(ev["time"], scenario.start, scenario.step),
                                 index[ev["component"]], tuple(p.value_reference for p in ports),
                                 ev["action"], tuple(float(v) for v in values), is_input))
@@ -900,7 +900,7 @@ def build_master(scenario: Scenario, engine: str = "direct", fmu_dir: Path | Non
         raise
 
 
-def _start_value(spec: ComponentSpec, port: Port) -> float:
+def start_value(spec: ComponentSpec, port: Port) -> float:
     """A parameter's value at the start of a run: the scenario's, else the declared start."""
     if port.name in spec.parameters:
         return float(spec.parameters[port.name])

@@ -147,9 +147,19 @@ def _imports(rel: str, source: bytes) -> tuple[set[str], set[str]]:
     return relative, absolute
 
 
-def carried_files(root: Path = _PACKAGE) -> dict[str, bytes]:
+def carried_files(root: Path = _PACKAGE, roots: tuple[str, ...] = _CARRIED_ROOTS,
+                  allowed: frozenset[str] = frozenset()) -> dict[str, bytes]:
     """The files of the l1fmu package (at ``root``) that an FMU runs: the adapter, every
     component module and what they import, with their packages' ``__init__.py``.
+
+    Parameters
+    ----------
+    root : path
+        The l1fmu package folder.
+    roots : tuple of str
+        Modules (paths relative to ``root``) the FMU imports, besides every component module.
+    allowed : frozenset of str
+        Third-party packages the code may import besides ``RUNTIME_REQUIREMENTS``.
 
     Raises
     ------
@@ -157,7 +167,7 @@ def carried_files(root: Path = _PACKAGE) -> dict[str, bytes]:
         If one of them imports ``l1fmu`` absolutely (the carried copy would then run the
         installed package) or a third-party package outside ``RUNTIME_REQUIREMENTS``.
     """
-    todo = list(_CARRIED_ROOTS) + sorted(p.relative_to(root).as_posix()
+    todo = list(roots) + sorted(p.relative_to(root).as_posix()
                                          for p in (root / "components").glob("*.py"))
     files: dict[str, bytes] = {}
     while todo:
@@ -170,7 +180,7 @@ def carried_files(root: Path = _PACKAGE) -> dict[str, bytes]:
         relative, absolute = _imports(rel, files[rel])
         todo += sorted(relative)
         foreign = absolute - set(sys.stdlib_module_names) - set(RUNTIME_REQUIREMENTS) - {
-            "__future__", "pythonfmu"}
+            "__future__", "pythonfmu"} - allowed
         if foreign:
             raise L1fmuError(f"the FMUs cannot carry l1fmu/{rel}: it imports "
                              f"{', '.join(sorted(foreign))} (import l1fmu's own modules "
@@ -197,23 +207,26 @@ def _boot_name(root: Path = _PACKAGE) -> str:
     return "l1fmu_boot_" + _digest((root / "fmi" / "boot.py").read_bytes())[:16]
 
 
-def build_digest(root: Path = _PACKAGE) -> str:
+def build_digest(root: Path = _PACKAGE, files: dict[str, bytes] | None = None) -> str:
     """Digest of what an FMU exported from the l1fmu package at ``root`` runs: the carried
     code, the loader, the native layer's source, this module (the entry module,
     post-processing, documentation), pythonfmu's version and Python's minor version. The
     exporting environment is not part of it: an FMU exported from another environment runs
-    the same and is not rebuilt."""
-    files = carried_files(root)
+    the same and is not rebuilt. ``files``: the carried code, if not ``carried_files(root)``."""
+    files = carried_files(root) if files is None else files
     return _digest(code_package(files).encode(), *(
         (root / rel).read_bytes()
         for rel in ("fmi/boot.py", "fmi/native/layer.c", "fmi/export.py")),
         importlib.metadata.version("pythonfmu").encode(), ("%d.%d" % sys.version_info[:2]).encode())
 
 
-def build_info(digest: str, package: str) -> dict:
-    """The build record written as ``resources/l1fmu_build.json``."""
+def build_info(digest: str, package: str,
+               requirements: dict[str, str] | None = None) -> dict:
+    """The build record written as ``resources/l1fmu_build.json``; ``requirements``: the
+    packages (name → minimum version) the code needs, default ``RUNTIME_REQUIREMENTS``."""
+    needed = RUNTIME_REQUIREMENTS if requirements is None else requirements
     return {"build": digest, "package": package, "python": "%d.%d" % sys.version_info[:2],
-            "requirements": list(RUNTIME_REQUIREMENTS.items()), "exported_with": sys.executable,
+            "requirements": list(needed.items()), "exported_with": sys.executable,
             "l1fmu": __version__}
 
 
@@ -263,7 +276,7 @@ def export(names: list[str] | None = None, out: Path = DEFAULT_FOLDER) -> list[E
     return results
 
 
-def _load_carried(resources: Path, package: str):
+def load_carried(resources: Path, package: str):
     """The carried ``components`` package, imported (under its own name) from the FMU code
     cache, as the FMUs will import it; None if the cache cannot be used (the FMUs then compile
     their kernels at every instantiation, which is said on stderr)."""
@@ -279,29 +292,104 @@ def _load_carried(resources: Path, package: str):
     return sys.modules[package + ".components"]
 
 
-def _build_into(names: list[str], out: Path, tmp: Path, results: list[ExportedFmu]):
-    """Build the FMUs of ``names`` in ``tmp`` and write them into ``out``; returns the
-    ``components`` package they carry (or the installed one when the cache is unusable)."""
+def forget_carried(package: str) -> None:
+    """Remove the carried package ``package`` (imported by ``load_carried``) from
+    ``sys.modules``."""
+    for module in [m for m in sys.modules if m == package or m.startswith(package + ".")]:
+        del sys.modules[module]
+
+
+def native_layer(tmp: Path) -> bytes:
+    """The FMUs' binary, the native layer, compiled in the folder ``tmp``.
+
+    Raises
+    ------
+    L1fmuError
+        Without a C compiler or Python's headers.
+    """
     from fmpy import __file__ as fmpy_init
-    from pythonfmu import FmuBuilder
 
     try:
-        layer = build_layer(tmp / "layer.so", Path(fmpy_init).parent / "c-code").read_bytes()
+        return build_layer(tmp / "layer.so", Path(fmpy_init).parent / "c-code").read_bytes()
     except BuildError as exc:
         raise L1fmuError(f"cannot export FMUs: {exc}") from None
-    files = carried_files()
+
+
+def stage_code(staging: Path, files: dict[str, bytes],
+               requirements: dict[str, str] | None = None) -> tuple[str, dict[str, bytes]]:
+    """Write the resources every l1fmu FMU has into ``staging``: the carried code ``files`` as
+    their package, the loader and the build record.
+
+    Returns
+    -------
+    (str, dict)
+        The package name, and the resources (path in ``resources/`` → bytes).
+    """
     package = code_package(files)
-    info = json.dumps(build_info(build_digest(), package), indent=1, sort_keys=True) + "\n"
+    info = json.dumps(build_info(build_digest(files=files), package, requirements), indent=1,
+                      sort_keys=True) + "\n"
     resources = {f"{package}/{rel}": data for rel, data in files.items()}
     resources[BOOT_FILE] = (_PACKAGE / "fmi" / "boot.py").read_bytes()
     resources[boot.BUILD_INFO] = info.encode()
-    staging = tmp / "resources"
     for rel, data in resources.items():
         (staging / rel).parent.mkdir(parents=True, exist_ok=True)
         (staging / rel).write_bytes(data)
-    carried = _load_carried(staging, package)
+    return package, resources
+
+
+def build_fmu(script: Path, work: Path, target: Path, description: bytes, layer: bytes,
+              resources: dict[str, bytes], project_files: tuple[Path, ...] = ()) -> None:
+    """Build the FMU of the entry module ``script`` with pythonfmu and write it, post-processed,
+    as ``target``.
+
+    Parameters
+    ----------
+    script : path
+        The entry module, in the staging folder beside the carried code.
+    work : path
+        An empty folder for the build; its ``documentation/`` (if any) goes into the FMU.
+    target : path
+        The FMU file written (atomically, deterministically).
+    description : bytes
+        The ``modelDescription.xml`` that replaces pythonfmu's.
+    layer : bytes
+        The native layer (``native_layer``), the FMU's binary.
+    resources : dict
+        Files of ``resources/`` (path → bytes), added after pythonfmu's.
+    project_files : tuple of path
+        Files pythonfmu copies beside the entry module while it builds (those its dummy
+        instance reads).
+
+    Raises
+    ------
+    L1fmuError
+        When pythonfmu fails.
+    """
+    from pythonfmu import FmuBuilder
+
+    mid = script.stem
+    docs = work / "documentation"
+    try:
+        with deferred_signals():  # an interrupt inside zipfile's writing is garbled
+            built = FmuBuilder.build_FMU(script, dest=work / "build", project_files=project_files,
+                                         documentation_folder=docs if docs.is_dir() else None)
+        check_signals()
+    except Exception as exc:
+        raise L1fmuError(f"pythonfmu could not build {mid}: {exc}") from exc
+    finally:
+        sys.modules.pop(mid, None)
+    _post_process(Path(built), target, description, mid, layer, resources)
+
+
+def _build_into(names: list[str], out: Path, tmp: Path, results: list[ExportedFmu]):
+    """Build the FMUs of ``names`` in ``tmp`` and write them into ``out``; returns the
+    ``components`` package they carry (or the installed one when the cache is unusable)."""
+    layer = native_layer(tmp)
+    staging = tmp / "resources"
+    package, resources = stage_code(staging, carried_files())
+    carried = load_carried(staging, package)
     if carried is not None:
-        _compile_kernels(carried, names)
+        compile_kernels(carried, names)
     for name in names:
         mid = model_identifier(name)
         cls = (carried or components).get(name)
@@ -311,28 +399,22 @@ def _build_into(names: list[str], out: Path, tmp: Path, results: list[ExportedFm
         docs.mkdir(parents=True)
         # the entry module beside the carried code, as in the FMU: pythonfmu imports it
         script = staging / f"{mid}.py"
-        script.write_text(_script(name, mid, package))
+        script.write_text(entry_script(
+            mid, package, f"FMU entry module generated by `l1fmu export` for the component "
+            f"'{name}'", "_adapter.ComponentSlave",
+            f"l1fmu component '{name}' as an FMI 2.0 co-simulation slave.",
+            [f'component_type = "{name}"']))
         (docs / "index.html").write_text(_index_html(cls, mid))
-        (docs / "externalDependencies.txt").write_text(_external_dependencies(package))
-        try:
-            with deferred_signals():  # an interrupt inside zipfile's writing is garbled
-                built = FmuBuilder.build_FMU(script, dest=work / "build",
-                                             documentation_folder=docs)
-            check_signals()
-        except Exception as exc:
-            raise L1fmuError(f"pythonfmu could not build {mid}: {exc}") from exc
-        finally:
-            sys.modules.pop(mid, None)
+        (docs / "externalDependencies.txt").write_text(external_dependencies(package))
         target = fmu_path(name, out)
-        _post_process(Path(built), target, cls, mid, layer, resources)
+        build_fmu(script, work, target, model_description_xml(cls, mid), layer, resources)
         results.append(ExportedFmu(name, target, guid))
     if carried is None:
-        for module in [m for m in sys.modules if m == package or m.startswith(package + ".")]:
-            del sys.modules[module]
+        forget_carried(package)
     return carried or components
 
 
-def _compile_kernels(carried, names: list[str]) -> None:
+def compile_kernels(carried, names: list[str]) -> None:
     """Initialise and step each component of the carried package once, so that numba compiles
     (or loads) everything the FMUs run into its cache, beside the cached copy."""
     for name in names:
@@ -344,25 +426,32 @@ def _compile_kernels(carried, names: list[str]) -> None:
             comp.step(0.0, comp.default_step)
 
 
-def _script(name: str, mid: str, package: str) -> str:
-    return (f'"""FMU entry module generated by `l1fmu export` for the component \'{name}\': '
-            f"it loads\nthe FMU's own code (resources/{package}) with resources/{BOOT_FILE}."
-            '"""\n\n'
-            "import importlib.util as _util\nimport os as _os\nimport sys as _sys\n\n"
-            f'_BOOT = "{_boot_name()}"\n'
-            "_boot = _sys.modules.get(_BOOT)\n"
-            "if _boot is None:\n"
-            "    _spec = _util.spec_from_file_location(\n"
-            f'        _BOOT, _os.path.join(_os.path.dirname(__file__), "{BOOT_FILE}"))\n'
-            "    _boot = _util.module_from_spec(_spec)\n"
-            "    _spec.loader.exec_module(_boot)\n"
-            "    _boot = _sys.modules.setdefault(_BOOT, _boot)\n"
-            f'_adapter = _boot.load(__file__, "{mid}", "{package}")\n'
-            "_adapter.hold_namespace(globals())\n\n\n"
-            f"class {mid}(_adapter.ComponentSlave):\n"
-            f'    """l1fmu component \'{name}\' as an FMI 2.0 co-simulation slave."""\n\n'
-            f'    component_type = "{name}"\n'
-            "    boot_notes = tuple(_boot.NOTES)\n")
+def entry_script(mid: str, package: str, doc: str, base: str, class_doc: str,
+                 body: list[str], imports: tuple[str, ...] = ()) -> str:
+    """The source of an FMU's entry module ``mid``: it loads the carried code ``package`` with
+    the FMU's loader (``_adapter`` is its ``fmi.adapter``; each of ``imports``, a module of the
+    package, is imported as ``_`` + its last part) and defines class ``mid`` from ``base``
+    with the class attribute lines ``body``."""
+    lines = [f'"""{doc}: it loads\nthe FMU\'s own code (resources/{package}) with '
+             f'resources/{BOOT_FILE}."""', "",
+             "import importlib.util as _util\nimport os as _os\nimport sys as _sys", "",
+             f'_BOOT = "{_boot_name()}"',
+             "_boot = _sys.modules.get(_BOOT)",
+             "if _boot is None:",
+             "    _spec = _util.spec_from_file_location(",
+             f'        _BOOT, _os.path.join(_os.path.dirname(__file__), "{BOOT_FILE}"))',
+             "    _boot = _util.module_from_spec(_spec)",
+             "    _spec.loader.exec_module(_boot)",
+             "    _boot = _sys.modules.setdefault(_BOOT, _boot)",
+             f'_adapter = _boot.load(__file__, "{mid}", "{package}")',
+             "_adapter.hold_namespace(globals())"]
+    if imports:
+        lines.append("import importlib as _importlib  # noqa: E402 (after the loader)")
+    lines += [f'_{m.rsplit(".", 1)[-1]} = _importlib.import_module("{package}.{m}")'
+              for m in imports]
+    lines += ["", "", f"class {mid}({base}):", f'    """{class_doc}"""', ""]
+    lines += [f"    {line}" for line in body] + ["    boot_notes = tuple(_boot.NOTES)"]
+    return "\n".join(lines) + "\n"
 
 
 def _index_html(cls, mid: str) -> str:
@@ -382,14 +471,17 @@ def _index_html(cls, mid: str) -> str:
             "</th><th>description</th></tr>\n" + "\n".join(rows) + "\n</table>\n</body></html>\n")
 
 
-def _external_dependencies(package: str) -> str:
+def external_dependencies(package: str, requirements: dict[str, str] | None = None) -> str:
+    """``documentation/externalDependencies.txt``: what the FMU carrying ``package`` needs
+    (``requirements``: its packages, default ``RUNTIME_REQUIREMENTS``)."""
+    needed = RUNTIME_REQUIREMENTS if requirements is None else requirements
     versions = []
-    for dist in RUNTIME_REQUIREMENTS:
+    for dist in needed:
         try:
             found = f"exported with {importlib.metadata.version(dist)}"
         except importlib.metadata.PackageNotFoundError:
             found = "not installed at export"
-        versions.append(f"  {dist} >= {RUNTIME_REQUIREMENTS[dist]} ({found})")
+        versions.append(f"  {dist} >= {needed[dist]} ({found})")
     minor = "%d.%d" % sys.version_info[:2]
     return "\n".join([
         "This FMU runs Python code: l1fmu " + __version__ + "'s modules it needs, carried in",
@@ -489,14 +581,14 @@ def readme_text(package=components) -> str:
     return "\n".join(lines) + "\n"
 
 
-def _post_process(built: Path, target: Path, cls, mid: str, layer: bytes,
+def _post_process(built: Path, target: Path, description: bytes, mid: str, layer: bytes,
                   resources: dict[str, bytes]) -> None:
     with zipfile.ZipFile(built) as zin:
         entries = {info.filename: zin.read(info) for info in zin.infolist()
                    if not info.is_dir() and (not info.filename.startswith("binaries/")
                                              or info.filename.startswith("binaries/linux64/"))}
     entries.update((f"resources/{rel}", data) for rel, data in resources.items())
-    entries["modelDescription.xml"] = model_description_xml(cls, mid)
+    entries["modelDescription.xml"] = description
     binary = f"binaries/linux64/{mid}.so"
     entries[f"binaries/linux64/{WRAPPED_LIBRARY}"] = entries.pop(binary)
     entries[binary] = layer

@@ -1,0 +1,358 @@
+"""A whole scenario as one FMI 2.0 co-simulation slave: the scenario's own master inside.
+
+``l1fmu export --scenario FILE`` (``l1fmu.cosim.scenario_export``) builds an FMU whose entry
+module subclasses ``ScenarioSlave``. The FMU carries the scenario in canonical form
+(``resources/l1fmu_scenario.toml``), every third-party FMU it names (``resources/l1fmu_inner/``)
+and the l1fmu code the master runs. At ``fmi2EnterInitializationMode`` the slave builds the
+scenario's master (``build_master``, engine ``direct``: l1fmu components in-process, FMU files
+through the FMU backend); ``fmi2ExitInitializationMode`` initialises it and every
+``fmi2DoStep(t, H)`` advances it by ``H``, a whole multiple of the scenario's step ``h``
+(``Master.advance_to``): the scenario's algorithm, order, multi-rate and timed events run inside
+unchanged, so the outputs at ``t_k`` are the bits ``l1fmu run`` records there.
+
+The interface (``interface``), in this order of value references:
+
+* parameters: the Real parameters the scenario sets, as ``component.parameter[i]``, with the
+  scenario's value as start; ``tunable`` where the component's is (changed between steps as a
+  timed event would), else ``fixed`` (until initialisation);
+* inputs: the Real inputs no connection and no event sets, start the component's;
+* outputs: the recorded Real variables (``[record] variables``, default every output), each the
+  value the master publishes at the current time.
+
+Statuses go through the native layer (``l1fmu.fmi.native``): a refused or failed call logs one
+line with status Error and returns fmi2Error; after a failure every doStep is refused. A failing
+component inside is named in the log with its call and time (``SlaveError``).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import math
+import uuid
+import xml.etree.ElementTree as ET
+from dataclasses import dataclass
+from pathlib import Path
+from typing import ClassVar
+
+import numpy as np
+from pythonfmu import Fmi2Slave
+from pythonfmu.enums import Fmi2Status
+
+from .. import __version__, components
+from ..errors import L1fmuError, SlaveError
+from ..fmi.adapter import fmi_text
+from ..fmi.model_description import LOG_CATEGORIES, base_units
+from ..fmi.native import CTL_ERROR, Registration
+from .master import REAL_TYPES, Master
+from .scenario import Scenario, build_master, load_scenario, start_value
+
+SCENARIO_FILE = "l1fmu_scenario.toml"
+"""The scenario inside the FMU's ``resources/``, in canonical form."""
+INNER_FOLDER = "l1fmu_inner"
+"""Folder of ``resources/`` with the third-party FMUs of the scenario."""
+_TIME_EPS = 1e-9
+
+
+@dataclass(frozen=True)
+class ExposedVariable:
+    """One scalar variable of a scenario FMU.
+
+    Attributes
+    ----------
+    name : str
+        ``component.variable`` (``ctrl.k_x[1]``).
+    component, port : str
+        The scenario component and its variable's element name.
+    causality : {"parameter", "input", "output"}
+    variability : {"fixed", "tunable", "continuous"}
+    unit : str
+        Unit symbol, empty if none.
+    start : float
+        Start value (NaN for outputs).
+    description : str
+    """
+
+    name: str
+    component: str
+    port: str
+    causality: str
+    variability: str
+    unit: str
+    start: float
+    description: str
+
+
+def _description(scenario: Scenario, component: str, port: str) -> str:
+    spec = scenario.components[component]
+    if spec.type is None:
+        return f"{port} of the FMU {spec.fmu.name if spec.fmu else component}"
+    base = port.split("[", 1)[0]
+    return components.get(spec.type).variable(base).description or port
+
+
+def interface(scenario: Scenario) -> list[ExposedVariable]:
+    """The variables a scenario FMU exposes, in value reference order (see the module)."""
+    connected = {(d, dv) for _, _, d, dv in scenario.connections}
+    evented = {(e["component"], p.name) for e in scenario.events for p in e["ports"]}
+    params, inputs, outputs = [], [], []
+    for name, spec in scenario.components.items():
+        given = set(spec.parameters)
+        for port in spec.ports.values():
+            if port.type not in REAL_TYPES:
+                continue
+            what = (scenario, name, port.name)
+            if port.causality == "parameter" and (
+                    port.name in given or port.name.split("[", 1)[0] in given):
+                params.append(ExposedVariable(
+                    f"{name}.{port.name}", name, port.name, "parameter",
+                    "tunable" if port.variability == "tunable" else "fixed", port.unit,
+                    start_value(spec, port), _description(*what)))
+            elif port.causality == "input" and (name, port.name) not in connected | evented:
+                inputs.append(ExposedVariable(
+                    f"{name}.{port.name}", name, port.name, "input", "continuous", port.unit,
+                    float(port.start if port.start is not None else 0.0), _description(*what)))
+    for full in scenario.record:
+        name, _, port_name = full.partition(".")
+        port = scenario.components[name].ports[port_name]
+        if port.type in REAL_TYPES:
+            outputs.append(ExposedVariable(full, name, port_name, "output", "continuous",
+                                           port.unit, math.nan,
+                                           _description(scenario, name, port_name)))
+    return params + inputs + outputs
+
+
+def scenario_guid(model_identifier: str, variables: list[ExposedVariable], text: str) -> str:
+    """Stable GUID of a scenario FMU: a UUID-5 of its interface and its scenario text."""
+    items = [model_identifier, hashlib.sha256(text.encode()).hexdigest(),
+             [dataclasses.astuple(v) for v in variables]]
+    digest = hashlib.sha256(json.dumps(items, default=str).encode()).hexdigest()
+    return "{" + str(uuid.uuid5(uuid.NAMESPACE_URL, f"l1fmu-scenario:{digest}")) + "}"
+
+
+def model_description_xml(model_identifier: str, scenario: Scenario, text: str) -> bytes:
+    """``modelDescription.xml`` of the scenario FMU (deterministic)."""
+    variables = interface(scenario)
+    root = ET.Element("fmiModelDescription", {
+        "fmiVersion": "2.0", "modelName": model_identifier,
+        "guid": scenario_guid(model_identifier, variables, text),
+        "description": scenario.title or model_identifier,
+        "generationTool": f"l1fmu {__version__} (scenario FMU, pythonfmu wrapper)",
+        "version": __version__, "variableNamingConvention": "structured",
+        "numberOfEventIndicators": "0"})
+    ET.SubElement(root, "CoSimulation", {
+        "modelIdentifier": model_identifier, "needsExecutionTool": "true",
+        "canHandleVariableCommunicationStepSize": "true", "canInterpolateInputs": "false",
+        "maxOutputDerivativeOrder": "0", "canRunAsynchronuously": "false",
+        "canBeInstantiatedOnlyOncePerProcess": "false",
+        "canNotUseMemoryManagementFunctions": "true", "canGetAndSetFMUstate": "false",
+        "canSerializeFMUstate": "false", "providesDirectionalDerivative": "false"})
+    units = sorted({v.unit for v in variables if v.unit})
+    if units:
+        defs = ET.SubElement(root, "UnitDefinitions")
+        for unit in units:
+            node = ET.SubElement(defs, "Unit", {"name": unit})
+            try:
+                ET.SubElement(node, "BaseUnit", {k: str(e) for k, e in base_units(unit).items()})
+            except ValueError:  # a third-party FMU's unit outside SI: named only
+                pass
+    cats = ET.SubElement(root, "LogCategories")
+    for name, text_ in LOG_CATEGORIES.items():
+        ET.SubElement(cats, "Category", {"name": name, "description": text_})
+    ET.SubElement(root, "DefaultExperiment", {
+        "startTime": repr(scenario.start), "stopTime": repr(scenario.stop),
+        "stepSize": repr(scenario.step)})
+    model_vars = ET.SubElement(root, "ModelVariables")
+    knowns, outputs = [], []
+    for vr, v in enumerate(variables):
+        attrib = {"name": v.name, "valueReference": str(vr), "description": v.description,
+                  "causality": v.causality, "variability": v.variability}
+        real: dict[str, str] = {}
+        if v.causality == "output":
+            attrib["initial"] = "calculated"
+            outputs.append(vr + 1)
+        else:
+            if v.causality == "parameter":
+                attrib["initial"] = "exact"
+            real["start"] = repr(float(v.start))
+            knowns.append(vr + 1)
+        if v.unit:
+            real["unit"] = v.unit
+        ET.SubElement(ET.SubElement(model_vars, "ScalarVariable", attrib), "Real", real)
+    structure = ET.SubElement(root, "ModelStructure")
+    if outputs:
+        out_node = ET.SubElement(structure, "Outputs")
+        for i in outputs:  # published at the end of a step: no input reaches them within one
+            ET.SubElement(out_node, "Unknown", {"index": str(i), "dependencies": ""})
+        init_node = ET.SubElement(structure, "InitialUnknowns")
+        for i in outputs:
+            ET.SubElement(init_node, "Unknown",
+                          {"index": str(i), "dependencies": " ".join(map(str, knowns))})
+    ET.indent(root)
+    return b'<?xml version="1.0" encoding="UTF-8"?>\n' + ET.tostring(root, encoding="utf-8") + b"\n"
+
+
+class ScenarioSlave(Fmi2Slave):
+    """A scenario's master as an FMI 2.0 co-simulation slave (see the module).
+
+    Subclasses (the generated entry module) set ``boot_notes``, the loader's warnings.
+    """
+
+    boot_notes: ClassVar[tuple[str, ...]] = ()
+    log_categories = LOG_CATEGORIES
+
+    def __init__(self, **kwargs):
+        super().__init__(**kwargs)
+        self.modelName = type(self).__name__
+        path = Path(self.resources) / SCENARIO_FILE
+        self._text = path.read_text(encoding="utf-8")
+        self.scenario = load_scenario(path)
+        self.variables = interface(self.scenario)
+        self.guid = scenario_guid(self.modelName, self.variables, self._text)
+        none = np.zeros(0, dtype=np.int64)
+        self._plane = Registration(self.resources, self.modelName, none, none, none, none, {})
+        self._ctl = self._plane.ctl
+        self._values = np.array([v.start for v in self.variables])
+        self._outputs = [vr for vr, v in enumerate(self.variables) if v.causality == "output"]
+        self._changed: set[int] = set()
+        self._master: Master | None = None
+        self._slave_of: dict[str, int] = {n: i for i, n in enumerate(self.scenario.components)}
+        self._columns = np.zeros(0, dtype=np.intp)
+        self._t0, self._stop = self.scenario.start, self.scenario.stop
+        self._failure: str | None = None
+        for note in self.boot_notes:
+            self.log(fmi_text(note), status=Fmi2Status.warning, category="logStatusWarning")
+
+    def to_xml(self, model_options=None):
+        """The modelDescription element (``model_description_xml``)."""
+        return ET.fromstring(model_description_xml(self.modelName, self.scenario, self._text))
+
+    # ---- statuses -----------------------------------------------------------------------
+    def _log_error(self, message: str) -> bool:
+        """Log ``message`` with status Error; the current call returns fmi2Error."""
+        self._ctl[CTL_ERROR] = 1.0
+        self.log(fmi_text(message), status=Fmi2Status.error, category="logStatusError")
+        return False
+
+    def _fail(self, message: str) -> bool:
+        """Enter the failed state (every later doStep is refused) and log why."""
+        if self._failure is None:
+            self._failure = message
+        return self._log_error(message)
+
+    # ---- life cycle ---------------------------------------------------------------------
+    def setup_experiment(self, start_time, stop_time, tolerance):
+        self._t0 = float(start_time)
+        self._stop = float(stop_time) if stop_time is not None else self.scenario.stop
+
+    def enter_initialization_mode(self):
+        if abs(self._t0 - self.scenario.start) > _TIME_EPS * max(1.0, abs(self._t0)):
+            return self._fail(f"enterInitializationMode refused: the scenario starts at t = "
+                              f"{self.scenario.start!r}, the host asked for {self._t0!r}")
+        scenario = dataclasses.replace(
+            self.scenario, stop=self._stop, decimation=1, metrics=[],
+            record=[v.name for v in self.variables if v.causality == "output"])
+        try:
+            self._master = build_master(scenario, "direct")
+        except (L1fmuError, ValueError) as exc:
+            return self._fail(f"building the scenario's master failed: {exc}")
+        names = self._master.recording.names
+        self._columns = np.array([names.index(self.variables[vr].name) for vr in self._outputs],
+                                 dtype=np.intp)
+        return True
+
+    def exit_initialization_mode(self):
+        master = self._master
+        if master is None:
+            return self._fail("exitInitializationMode refused: the scenario's master was not "
+                              "built (see the log of enterInitializationMode)")
+        try:
+            for vr in sorted(self._changed):
+                self._push(vr)
+            master.initialize()
+        except SlaveError as exc:
+            return self._fail(f"initialisation failed: {exc}")
+        self._publish()
+        return True
+
+    def do_step(self, current_time, step_size):
+        master = self._master
+        if self._failure is not None or master is None or not self._initialised():
+            return self._log_error(f"doStep at t = {current_time!r} refused: "
+                                   + (f"the FMU failed earlier: {self._failure}"
+                                      if self._failure else "the FMU is not initialised"))
+        h = master.h
+        m = round(step_size / h)
+        if m < 1 or abs(m * h - step_size) > _TIME_EPS * max(h, abs(step_size)):
+            return self._log_error(f"doStep at t = {current_time!r} refused: the step "
+                                   f"{step_size!r} s is not a whole multiple of the scenario's "
+                                   f"step {h!r} s")
+        now = master.start + master.step_index * h
+        if abs(current_time - now) > _TIME_EPS * max(1.0, abs(now)):
+            return self._log_error(f"doStep refused: it starts at t = {current_time!r} but the "
+                                   f"scenario is at t = {now!r}")
+        if master.step_index + m > master.n_steps:
+            return self._log_error(f"doStep refused: t + h = {current_time + step_size!r} is "
+                                   f"past the stop time {master.stop!r}")
+        try:
+            master.advance_to(master.step_index + m)
+        except SlaveError as exc:
+            self._publish()
+            return self._fail(f"doStep at t = {current_time!r} failed: {exc}")
+        self._publish()
+        return True
+
+    def terminate(self):
+        """Close every component of the scenario."""
+        if self._master is not None:
+            try:
+                self._master.close()
+            except SlaveError as exc:
+                self._log_error(f"terminate: {exc}")
+
+    # ---- values -------------------------------------------------------------------------
+    def _initialised(self) -> bool:
+        """Whether the master has left initialisation (it has recorded the start time)."""
+        return self._master is not None and len(self._master.results().time) > 0
+
+    def _publish(self) -> None:
+        """Outputs from the master's last recorded row (the published values at its time)."""
+        data = self._master.results().data if self._master is not None else np.zeros((0, 0))
+        if len(data):
+            self._values[self._outputs] = data[-1][self._columns]
+
+    def _push(self, vr: int) -> None:
+        """Hand the value of parameter or input ``vr`` to its component."""
+        v = self.variables[vr]
+        master = self._master
+        assert master is not None, "values reach the components once the master is built"
+        slave = master.slaves[self._slave_of[v.component]]
+        port = slave.ports[v.port]
+        slave.set_real(np.array([port.value_reference], dtype=np.intp),
+                       np.array([self._values[vr]]))
+
+    def get_real(self, vrs):
+        return self._values[list(vrs)].tolist()
+
+    def set_real(self, vrs, values):
+        vrs = list(vrs)
+        bad = [self.variables[vr].name for vr in vrs if self.variables[vr].causality == "output"]
+        if bad:
+            self._log_error(f"setting {', '.join(bad)} refused: outputs cannot be set")
+            return
+        running = self._initialised()
+        fixed = [self.variables[vr].name for vr in vrs if self.variables[vr].variability == "fixed"]
+        if running and fixed:
+            self._log_error(f"setting {', '.join(fixed)} refused: fixed parameters cannot change "
+                            "after initialisation")
+            return
+        for vr, value in zip(vrs, values):
+            self._values[vr] = float(value)
+            if running:
+                try:
+                    self._push(vr)
+                except SlaveError as exc:
+                    self._log_error(f"setting {self.variables[vr].name} failed: {exc}")
+            else:
+                self._changed.add(vr)
