@@ -5,8 +5,8 @@ The FMU (``l1fmu_scenario_<file stem>.fmu``) is built like the component FMUs
 entry module that subclasses ``l1fmu.cosim.scenario_fmu.ScenarioSlave``. Its resources hold the
 scenario in canonical form (``Scenario.to_dict``: connections and records expanded), each
 third-party FMU of the scenario (its ``fmu`` path rewritten to the copy) and the l1fmu code the
-master runs: what the component FMUs carry plus the master, the scenario loader and the FMU
-backend (``carried_files`` from ``cosim/scenario_fmu.py``), and the compiled loop's C source.
+master runs: the package every l1fmu FMU carries (``carried_files``), which holds the master,
+the scenario loader and the FMU backend too.
 """
 
 from __future__ import annotations
@@ -25,8 +25,6 @@ from .scenario_fmu import INNER_FOLDER, SCENARIO_FILE, interface, model_descript
 SCENARIO_PREFIX = "l1fmu_scenario_"
 FMPY_MINIMUM = "0.3.20"
 """fmpy version a scenario FMU with third-party FMUs inside needs (pyproject.toml's minimum)."""
-_ROOTS = ("fmi/adapter.py", "components/__init__.py", "cosim/scenario_fmu.py")
-_ALLOWED = frozenset({"fmpy", "tomli"})  # tomli: tomllib's stand-in on Python 3.10 only
 
 
 def scenario_identifier(path: Path) -> str:
@@ -69,9 +67,6 @@ def export_scenario(path: str | Path, out: str | Path = ".") -> Path:
     text = own[SCENARIO_FILE].decode()
     third_party = any(spec.fmu is not None for spec in scenario.components.values())
     requirements = dict(RUNTIME_REQUIREMENTS, **({"fmpy": FMPY_MINIMUM} if third_party else {}))
-    files = carried_files(roots=_ROOTS, allowed=_ALLOWED)
-    steploop_c = "cosim/steploop.c"
-    files[steploop_c] = Path(__file__).with_name("steploop.c").read_bytes()
     out = Path(out)
     target = out / f"{mid}.fmu"
     with folder_lock(out):
@@ -79,7 +74,7 @@ def export_scenario(path: str | Path, out: str | Path = ".") -> Path:
         try:
             layer = native_layer(tmp)
             staging = tmp / "resources"
-            package, resources = stage_code(staging, dict(sorted(files.items())), requirements)
+            package, resources = stage_code(staging, carried_files(), requirements)
             for rel, data in own.items():
                 (staging / rel).parent.mkdir(parents=True, exist_ok=True)
                 (staging / rel).write_bytes(data)

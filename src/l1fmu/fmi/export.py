@@ -1,7 +1,7 @@
 """``l1fmu export``: build every component into a self-contained FMI 2.0 co-simulation FMU.
 
-Each FMU carries the l1fmu code it runs: the modules the adapter and the components import
-(``carried_files``), as a package named by their digest, ``l1fmu_code_<digest>``, in
+Each FMU carries the l1fmu code it runs: the modules the adapter, the components and the
+scenario FMU's slave import (``carried_files``; the same package in every l1fmu FMU), as a package named by their digest, ``l1fmu_code_<digest>``, in
 ``resources/``, with the loader ``resources/l1fmu_boot.py`` (``boot``) and the build record
 ``resources/l1fmu_build.json``. It never imports an l1fmu installed elsewhere: from its host it
 needs only CPython of the export's minor version with numpy, scipy and numba
@@ -63,7 +63,11 @@ RUNTIME_REQUIREMENTS = {"numpy": "1.26", "scipy": "1.11", "numba": "0.59"}
 """What the carried code imports besides the standard library and pythonfmu (which the FMU
 carries), with the minimum versions of pyproject.toml."""
 _PACKAGE = Path(__file__).resolve().parents[1]
-_CARRIED_ROOTS = ("fmi/adapter.py", "components/__init__.py")
+_CARRIED_ROOTS = ("fmi/adapter.py", "components/__init__.py", "cosim/scenario_fmu.py")
+_CARRIED_DATA = ("cosim/steploop.c",)
+_CARRIED_THIRD_PARTY = frozenset({"fmpy", "tomli"})
+"""What the scenario FMU's code may import besides ``RUNTIME_REQUIREMENTS``: fmpy (for the
+third-party FMUs inside it; required only then) and tomli (tomllib's stand-in on Python 3.10)."""
 _ZIP_DATE = (1980, 1, 1, 0, 0, 0)
 
 
@@ -147,19 +151,11 @@ def _imports(rel: str, source: bytes) -> tuple[set[str], set[str]]:
     return relative, absolute
 
 
-def carried_files(root: Path = _PACKAGE, roots: tuple[str, ...] = _CARRIED_ROOTS,
-                  allowed: frozenset[str] = frozenset()) -> dict[str, bytes]:
+def carried_files(root: Path = _PACKAGE) -> dict[str, bytes]:
     """The files of the l1fmu package (at ``root``) that an FMU runs: the adapter, every
-    component module and what they import, with their packages' ``__init__.py``.
-
-    Parameters
-    ----------
-    root : path
-        The l1fmu package folder.
-    roots : tuple of str
-        Modules (paths relative to ``root``) the FMU imports, besides every component module.
-    allowed : frozenset of str
-        Third-party packages the code may import besides ``RUNTIME_REQUIREMENTS``.
+    component module, the scenario FMU's slave (``cosim/scenario_fmu.py``: every l1fmu FMU
+    carries the same package, so numba compiles its kernels once for all) and what they
+    import, with their packages' ``__init__.py``, and the compiled loop's C source.
 
     Raises
     ------
@@ -167,7 +163,7 @@ def carried_files(root: Path = _PACKAGE, roots: tuple[str, ...] = _CARRIED_ROOTS
         If one of them imports ``l1fmu`` absolutely (the carried copy would then run the
         installed package) or a third-party package outside ``RUNTIME_REQUIREMENTS``.
     """
-    todo = list(roots) + sorted(p.relative_to(root).as_posix()
+    todo = list(_CARRIED_ROOTS) + sorted(p.relative_to(root).as_posix()
                                          for p in (root / "components").glob("*.py"))
     files: dict[str, bytes] = {}
     while todo:
@@ -180,11 +176,12 @@ def carried_files(root: Path = _PACKAGE, roots: tuple[str, ...] = _CARRIED_ROOTS
         relative, absolute = _imports(rel, files[rel])
         todo += sorted(relative)
         foreign = absolute - set(sys.stdlib_module_names) - set(RUNTIME_REQUIREMENTS) - {
-            "__future__", "pythonfmu"} - allowed
+            "__future__", "pythonfmu"} - _CARRIED_THIRD_PARTY
         if foreign:
             raise L1fmuError(f"the FMUs cannot carry l1fmu/{rel}: it imports "
                              f"{', '.join(sorted(foreign))} (import l1fmu's own modules "
                              "relatively; other packages must be in RUNTIME_REQUIREMENTS)")
+    files.update((rel, (root / rel).read_bytes()) for rel in _CARRIED_DATA)
     return dict(sorted(files.items()))
 
 
