@@ -17,7 +17,7 @@ from c_plant import FAILURES, build_c_plant, stage_scenario
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def _disturbed(algorithm: str, stop: float = 1.5) -> dict:
+def disturbed_scenario(algorithm: str, stop: float = 1.5) -> dict:
     """The disturbed ROV position task, shortened, with a slow disturbance (step multiple 3),
     timed events on an input and on a tunable parameter, and a decimated recording."""
     import tomllib
@@ -64,7 +64,7 @@ def _same(a, b) -> None:
 
 @pytest.mark.parametrize("algorithm", ["gauss-seidel", "jacobi"])
 def test_the_compiled_loop_gives_the_python_loops_bits(fmu_dir, monkeypatch, algorithm):
-    scenario = parse_scenario(_disturbed(algorithm))
+    scenario = parse_scenario(disturbed_scenario(algorithm))
     compiled, chunks = _run(scenario, fmu_dir, True, monkeypatch)
     python, none = _run(scenario, fmu_dir, False, monkeypatch)
     assert chunks >= 5 and none == 0, "the events and the chunk size cut the run in chunks"
@@ -82,7 +82,7 @@ def test_a_paper_scenario_is_the_same_through_the_compiled_loop(fmu_dir, monkeyp
 
 
 def test_in_process_components_keep_the_python_loop(monkeypatch):
-    scenario = parse_scenario(_disturbed("gauss-seidel"))
+    scenario = parse_scenario(disturbed_scenario("gauss-seidel"))
     calls = []
     monkeypatch.setattr(steploop.NativeLoop, "run", lambda *a: calls.append(a))
     build_master(scenario, "direct").run()
@@ -124,7 +124,7 @@ def test_an_unusable_cache_folder_keeps_the_python_loop_with_a_note(monkeypatch,
 @pytest.mark.parametrize("engine", ["direct", "fmi"])
 def test_stepping_in_pieces_gives_the_bits_of_one_run(fmu_dir, engine):
     """initialize + advance_to in uneven pieces (across events and chunk ends) is ``run``."""
-    scenario = parse_scenario(_disturbed("gauss-seidel"))
+    scenario = parse_scenario(disturbed_scenario("gauss-seidel"))
     whole = build_master(scenario, engine, fmu_dir).run()
     master = build_master(scenario, engine, fmu_dir)
     try:

@@ -1,11 +1,12 @@
 """``l1fmu export``: build every component into a self-contained FMI 2.0 co-simulation FMU.
 
 Each FMU carries the l1fmu code it runs: the modules the adapter, the components and the
-scenario FMU's slave import (``carried_files``; the same package in every l1fmu FMU), as a package named by their digest, ``l1fmu_code_<digest>``, in
-``resources/``, with the loader ``resources/l1fmu_boot.py`` (``boot``) and the build record
-``resources/l1fmu_build.json``. It never imports an l1fmu installed elsewhere: from its host it
-needs only CPython of the export's minor version with numpy, scipy and numba
-(``RUNTIME_REQUIREMENTS``; pythonfmu's Python side is in the FMU too).
+scenario FMU's slave import (``carried_files``; the same package in every l1fmu FMU), as a
+package named by their digest, ``l1fmu_code_<digest>``, in ``resources/``, with the loader
+``resources/l1fmu_boot.py`` (``boot``) and the build record ``resources/l1fmu_build.json``.
+It never imports an l1fmu installed elsewhere: from its host it needs only CPython of the
+export's minor version with numpy, scipy and numba (``RUNTIME_REQUIREMENTS``; pythonfmu's
+Python side is in the FMU too; a scenario FMU with third-party FMUs inside needs fmpy).
 
 An FMU is built by pythonfmu's ``FmuBuilder`` from a generated entry module ``l1fmu_<type>``
 (module, class and identifier unique per FMU, so any set of them loads in one process), then

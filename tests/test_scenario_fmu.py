@@ -1,0 +1,176 @@
+"""The scenario FMU (``l1fmu export --scenario``): a whole scenario's master inside one FMI 2.0
+co-simulation FMU, run by fmpy and by the plain C host, against ``l1fmu run`` of the same
+scenario (the FMU engine, which records every output at every point here)."""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+
+import numpy as np
+import pytest
+from fmpy import read_model_description
+from fmpy.fmi1 import FMICallException
+
+from c_plant import build_c_plant, stage_scenario
+from fmu_helpers import close_fmu, host_process, log_capture, native_env, open_fmu
+from test_steploop import disturbed_scenario
+
+from l1fmu.cli import main
+from l1fmu.cosim.scenario import load_scenario, to_toml
+from l1fmu.cosim.scenario_export import export_scenario
+from l1fmu.fmi.check import check_fmu
+from l1fmu.runner import simulate
+
+ROOT = Path(__file__).resolve().parents[1]
+PAPER = ["rov_position_blf", "rov_xy_sequence_blf", "single_link_blf", "single_link_l1"]
+STOP = {"disturbed": 1.2, "stage": 0.6}   # s: past every event of the disturbed scenario
+DEFAULT_STOP = 0.4                        # s, of the paper scenarios (shortened by the host)
+
+
+@pytest.fixture(scope="module")
+def scenario_files(tmp_path_factory) -> dict[str, Path]:
+    """The paper scenarios, the disturbed ROV task with multi-rate and timed events, and the
+    C rotary stage under the BLF controller (plant failure switched off: fail_at past stop)."""
+    folder = tmp_path_factory.mktemp("scenarios")
+    files = {name: ROOT / "scenarios" / f"{name}.toml" for name in PAPER}
+    plant = build_c_plant(folder)
+    own = {"disturbed": disturbed_scenario("gauss-seidel", stop=STOP["disturbed"]),
+           "stage": stage_scenario(plant, stop=1.0,
+                                   plant_parameters={"fail_at": 100.0, "fail_mode": 2})}
+    for name, data in own.items():
+        files[name] = folder / f"{name}.toml"
+        files[name].write_text(to_toml(data))
+    return files
+
+
+@pytest.fixture(scope="module")
+def scenario_fmus(scenario_files, fmu_dir, tmp_path_factory) -> dict[str, Path]:
+    """Each scenario exported as one FMU (after the component FMUs: same numba cache)."""
+    folder = tmp_path_factory.mktemp("scenario-fmus")
+    return {name: export_scenario(path, folder) for name, path in scenario_files.items()}
+
+
+def _reference(path: Path, stop: float, fmu_dir: Path):
+    """``l1fmu run`` of the scenario up to ``stop``, every point recorded."""
+    scenario = dataclasses.replace(load_scenario(path), stop=stop, decimation=1)
+    return simulate(scenario, "fmi", fmu_dir)
+
+
+def _outputs(fmu: Path) -> tuple[list[str], list[int]]:
+    md = read_model_description(str(fmu))
+    outs = [v for v in md.modelVariables if v.causality == "output"]
+    return [v.name for v in outs], [v.valueReference for v in outs]
+
+
+def _vr(fmu: Path, name: str) -> int:
+    md = read_model_description(str(fmu))
+    return next(v.valueReference for v in md.modelVariables if v.name == name)
+
+
+def _host_run(fmu: Path, stop: float, h: float, sets: dict[int, float] | None = None):
+    """fmpy as the host: outputs at t = 0 and after each step of ``h``."""
+    _, vrs = _outputs(fmu)
+    slave, unzipped = open_fmu(fmu)
+    try:
+        slave.setupExperiment(startTime=0.0, stopTime=stop)
+        slave.enterInitializationMode()
+        for vr, value in (sets or {}).items():
+            slave.setReal([vr], [value])
+        slave.exitInitializationMode()
+        rows = [slave.getReal(vrs)]
+        for k in range(int(round(stop / h))):
+            slave.doStep(k * h, h)
+            rows.append(slave.getReal(vrs))
+    finally:
+        close_fmu(slave, unzipped)
+    return np.array(rows)
+
+
+@pytest.mark.parametrize("name", PAPER + ["disturbed"])
+def test_the_scenario_fmu_is_l1fmu_run_bit_for_bit_at_1_and_10_ms(name, scenario_fmus,
+                                                                   scenario_files, fmu_dir):
+    stop = STOP.get(name, DEFAULT_STOP)
+    ref = _reference(scenario_files[name], stop, fmu_dir)
+    names, _ = _outputs(scenario_fmus[name])
+    assert set(names) <= set(ref.columns) and len(names) > 0
+    expected = np.column_stack([ref[n] for n in names])
+    assert len(expected) == round(stop / 1e-3) + 1 and np.ptp(expected, axis=0).max() > 0
+    np.testing.assert_array_equal(_host_run(scenario_fmus[name], stop, 1e-3), expected)
+    np.testing.assert_array_equal(_host_run(scenario_fmus[name], stop, 1e-2), expected[::10])
+
+
+def test_a_third_party_fmu_inside_matches_l1fmu_run(scenario_fmus, scenario_files, fmu_dir):
+    stop = STOP["stage"]
+    ref = _reference(scenario_files["stage"], stop, fmu_dir)
+    names, _ = _outputs(scenario_fmus["stage"])
+    assert "plant.angle" in names
+    expected = np.column_stack([ref[n] for n in names])
+    np.testing.assert_array_equal(_host_run(scenario_fmus["stage"], stop, 1e-3), expected)
+
+
+def test_a_failing_inner_fmu_is_an_error_naming_it_and_stops_the_fmu(native_host,
+                                                                     scenario_fmus, tmp_path):
+    """The C host (fmpy's logger proxy is one per process: the inner FMU's takes it over)."""
+    fmu = scenario_fmus["stage"]
+    proc = host_process(native_host, fmu, tmp_path / "stage", 100,
+                        {_vr(fmu, "plant.fail_at"): 0.05}, [], native_env())
+    assert proc.returncode == 3, "a doStep returns Error"
+    failure = next(line for line in proc.stderr.splitlines() if "doStep at t =" in line)
+    assert " 3 logStatusError] doStep at t = 0.05 failed: component 'plant' failed in " \
+        "fmi2DoStep at t = 0.05 s" in failure
+
+
+def test_a_host_step_that_is_not_a_multiple_of_the_scenario_step_is_refused(scenario_fmus):
+    fmu = scenario_fmus["single_link_l1"]
+    callbacks, lines = log_capture()
+    slave, unzipped = open_fmu(fmu, callbacks=callbacks)
+    try:
+        slave.setupExperiment(startTime=0.0, stopTime=1.0)
+        slave.enterInitializationMode()
+        slave.exitInitializationMode()
+        with pytest.raises(FMICallException) as info:
+            slave.doStep(0.0, 0.0015)
+        slave.doStep(0.0, 0.002)   # nothing changed by the refusal: a good step goes on
+    finally:
+        close_fmu(slave, unzipped)
+    assert info.value.status == 3
+    assert any("the step 0.0015 s is not a whole multiple of the scenario's step 0.001 s" in line
+               for line in lines)
+
+
+def test_the_c_host_runs_it_without_preload_and_names_a_failing_component(
+        native_host, scenario_fmus, scenario_files, fmu_dir, tmp_path):
+    fmu = scenario_fmus["single_link_blf"]
+    names, vrs = _outputs(fmu)
+    ref = _reference(scenario_files["single_link_blf"], 0.3, fmu_dir)
+    proc = host_process(native_host, fmu, tmp_path / "ok", 300, {}, vrs, native_env())
+    assert proc.returncode == 0, proc.stderr
+    got = np.array([float(line) for line in proc.stdout.split()])
+    np.testing.assert_array_equal(got, [ref[n][-1] for n in names])
+    outside = {_vr(scenario_fmus["stage"], "ctrl.e_x0[1]"): 0.6}   # the barrier is 0.5 rad
+    proc = host_process(native_host, scenario_fmus["stage"], tmp_path / "bad", 10, outside, [],
+                        native_env())
+    assert proc.returncode == 3, "exitInitializationMode returns Error"
+    assert "3 logStatusError] initialisation failed: component 'ctrl' failed in getReal at " \
+        "t = 0 s" in proc.stderr
+    assert "start is outside the barrier constraints: |e_x0[1]| = 0.6" in proc.stderr
+
+
+def test_l1fmu_check_finds_no_problem_and_the_export_is_deterministic(scenario_fmus,
+                                                                      scenario_files, tmp_path):
+    for fmu in scenario_fmus.values():
+        found = check_fmu(fmu)
+        assert (found.fmi_version, found.problems) == ("2.0", []), fmu.name
+    again = export_scenario(scenario_files["stage"], tmp_path)
+    assert again.read_bytes() == scenario_fmus["stage"].read_bytes()
+
+
+def test_the_command_exports_and_refuses_a_bad_scenario_with_every_problem(tmp_path, capsys):
+    bad = tmp_path / "bad.toml"
+    bad.write_text('[experiment]\nstop = -1.0\nstep = 0.0\n[components.a]\ntype = "nope"\n')
+    assert main(["export", "--scenario", str(bad), "--out", str(tmp_path)]) == 2
+    err = capsys.readouterr().err
+    assert "Traceback" not in err and "line 3" in err and "line 5" in err and "nope" in err
+    assert main(["export", "rov", "--scenario", str(bad)]) == 2
+    assert "either component types or --scenario" in capsys.readouterr().err
