@@ -174,3 +174,44 @@ def test_the_command_exports_and_refuses_a_bad_scenario_with_every_problem(tmp_p
     assert "Traceback" not in err and "line 3" in err and "line 5" in err and "nope" in err
     assert main(["export", "rov", "--scenario", str(bad)]) == 2
     assert "either component types or --scenario" in capsys.readouterr().err
+
+
+def test_rollback_and_a_fresh_instance_restore_are_exact(scenario_fmus):
+    """The disturbed task (multi-rate, events at 0.5, 0.8 and 1.0 s after the saved 0.3 s)."""
+    fmu = scenario_fmus["disturbed"]
+    _, vrs = _outputs(fmu)
+    stop, h = STOP["disturbed"], 0.01
+
+    def steps(slave, k0: int, k1: int = int(round(stop / h))) -> np.ndarray:
+        rows = []
+        for k in range(k0, k1):
+            slave.doStep(k * h, h)
+            rows.append(slave.getReal(vrs))
+        return np.array(rows)
+
+    first, unzipped = open_fmu(fmu)
+    try:
+        first.setupExperiment(startTime=0.0, stopTime=stop)
+        first.enterInitializationMode()
+        first.exitInitializationMode()
+        steps_before = steps(first, 0, 30)
+        state = first.getFMUstate()
+        data = first.serializeFMUstate(state)
+        after = steps(first, 30)
+        first.setFMUstate(state)
+        rolled_back = steps(first, 30)
+        first.freeFMUstate(state)
+    finally:
+        close_fmu(first, unzipped)
+    fresh, unzipped = open_fmu(fmu, "fresh")
+    try:
+        fresh.setFMUstate(fresh.deSerializeFMUstate(data))
+        restored = steps(fresh, 30)
+    finally:
+        close_fmu(fresh, unzipped)
+    expected = _host_run(fmu, stop, h)
+    np.testing.assert_array_equal(np.vstack([steps_before, after]), expected[1:])
+    np.testing.assert_array_equal(rolled_back, after)
+    np.testing.assert_array_equal(restored, after)
+    stage = read_model_description(str(scenario_fmus["stage"])).coSimulation
+    assert not stage.canGetAndSetFMUstate, "a third-party FMU inside: no state"

@@ -462,6 +462,32 @@ class Master:
                              f"{self.n_steps} steps)")
         self._advance(k_end, None)
 
+    def get_state(self) -> dict:
+        """Exact snapshot of the run so far: every slave's (``Slave.get_state``), the step,
+        the events applied, the published outputs and everything recorded (picklable)."""
+        return {"slaves": [s.get_state() for s in self.slaves], "k": self._k, "ev": self._ev,
+                "override": [dict(o) for o in self._override],
+                "bias": [dict(b) for b in self._bias], "outputs": self._outputs.copy(),
+                "start_vals": [v.copy() for v in self._start_vals],
+                "row_values": self._row_values.copy(), "row": self._row, "done": self._done,
+                "data": self._data[:self._row].copy(), "full": self._full[:self._done].copy()}
+
+    def set_state(self, state: dict) -> None:
+        """Continue from a snapshot of ``get_state``, taken by this master or by one of the
+        same scenario and stop time (e.g. in a fresh process); ``initialize`` is not called."""
+        for slave, slave_state in zip(self.slaves, state["slaves"]):
+            slave.set_state(slave_state)
+        self._k, self._ev = state["k"], state["ev"]
+        self._override = [dict(o) for o in state["override"]]
+        self._bias = [dict(b) for b in state["bias"]]
+        self._outputs[:] = state["outputs"]  # in place: the slaves' buffers are views of it
+        self._start_vals[:] = [v.copy() for v in state["start_vals"]]
+        self._row_values[:] = state["row_values"]
+        self._row, self._done = state["row"], state["done"]
+        self._data[:self._row], self._full[:self._done] = state["data"], state["full"]
+        if self._loop is None and self._done:
+            self._loop = self._native_loop(self._full, self._data, self._full_cols)
+
     def _advance(self, k_end: int, report: Callable[[float], None] | None) -> None:
         """``advance_to`` with progress reports (``report(fraction)``), as ``run`` gives them."""
         rec = self.recording

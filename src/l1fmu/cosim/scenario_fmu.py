@@ -19,6 +19,10 @@ The interface (``interface``), in this order of value references:
 * outputs: the recorded Real variables (``[record] variables``, default every output), each the
   value the master publishes at the current time.
 
+FMU state (get, set, serialize) is the master's ``get_state`` with the FMU's own values: a
+rollback, or a restore into a fresh instance (even in another process), continues with the same
+bits. Only where every component is in-process (``has_state``).
+
 Statuses go through the native layer (``l1fmu.fmi.native``): a refused or failed call logs one
 line with status Error and returns fmi2Error; after a failure every doStep is refused. A failing
 component inside is named in the log with its call and time (``SlaveError``).
@@ -30,6 +34,7 @@ import dataclasses
 import hashlib
 import json
 import math
+import pickle
 import uuid
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass
@@ -42,7 +47,7 @@ from pythonfmu.enums import Fmi2Status
 
 from .. import __version__, components
 from ..errors import L1fmuError, SlaveError
-from ..fmi.adapter import fmi_text
+from ..fmi.adapter import fmi_text, state_from_bytes, state_to_bytes
 from ..fmi.model_description import LOG_CATEGORIES, base_units
 from ..fmi.native import CTL_ERROR, Registration
 from .master import REAL_TYPES, Master
@@ -131,9 +136,16 @@ def scenario_guid(model_identifier: str, variables: list[ExposedVariable], text:
     return "{" + str(uuid.uuid5(uuid.NAMESPACE_URL, f"l1fmu-scenario:{digest}")) + "}"
 
 
+def has_state(scenario: Scenario) -> bool:
+    """Whether the scenario FMU can get and set its state: every component is in-process (the
+    state of a third-party FMU inside is not taken)."""
+    return all(spec.fmu is None for spec in scenario.components.values())
+
+
 def model_description_xml(model_identifier: str, scenario: Scenario, text: str) -> bytes:
     """``modelDescription.xml`` of the scenario FMU (deterministic)."""
     variables = interface(scenario)
+    state = "true" if has_state(scenario) else "false"
     root = ET.Element("fmiModelDescription", {
         "fmiVersion": "2.0", "modelName": model_identifier,
         "guid": scenario_guid(model_identifier, variables, text),
@@ -146,8 +158,8 @@ def model_description_xml(model_identifier: str, scenario: Scenario, text: str) 
         "canHandleVariableCommunicationStepSize": "true", "canInterpolateInputs": "false",
         "maxOutputDerivativeOrder": "0", "canRunAsynchronuously": "false",
         "canBeInstantiatedOnlyOncePerProcess": "false",
-        "canNotUseMemoryManagementFunctions": "true", "canGetAndSetFMUstate": "false",
-        "canSerializeFMUstate": "false", "providesDirectionalDerivative": "false"})
+        "canNotUseMemoryManagementFunctions": "true", "canGetAndSetFMUstate": state,
+        "canSerializeFMUstate": state, "providesDirectionalDerivative": "false"})
     units = sorted({v.unit for v in variables if v.unit})
     if units:
         defs = ET.SubElement(root, "UnitDefinitions")
@@ -356,3 +368,45 @@ class ScenarioSlave(Fmi2Slave):
                     self._log_error(f"setting {self.variables[vr].name} failed: {exc}")
             else:
                 self._changed.add(vr)
+
+    # ---- state --------------------------------------------------------------------------
+    def _get_fmu_state(self):
+        if not has_state(self.scenario):
+            self._log_error("getFMUstate refused: a third-party FMU inside has no state here")
+            return (None, b"")
+        master = self._master.get_state() if self._master is not None and \
+            self._initialised() else None
+        return (self.guid, pickle.dumps((master, self._values.copy(), sorted(self._changed),
+                                         self._failure, self._t0, self._stop),
+                                        protocol=pickle.HIGHEST_PROTOCOL))
+
+    def _set_fmu_state(self, state):
+        guid, payload = state if isinstance(state, tuple) and len(state) == 2 else (None, b"")
+        if guid != self.guid:
+            self._log_error("setFMUstate refused: the state was not saved by this FMU "
+                            f"({self.modelName}, interface {self.guid})")
+            return
+        master_state, values, changed, failure, t0, stop = pickle.loads(payload)
+        if master_state is not None:
+            if self._master is not None and self._stop != stop:
+                self.terminate()
+                self._master = None
+            self._t0, self._stop = t0, stop
+            if self._master is None and not self.enter_initialization_mode():
+                return
+            assert self._master is not None, "built by enter_initialization_mode"
+            try:
+                self._master.set_state(master_state)
+            except (SlaveError, ValueError) as exc:
+                self._fail(f"setFMUstate failed: {exc}")
+                return
+        self._values[:] = values
+        self._changed, self._failure = set(changed), failure
+
+    @staticmethod
+    def _fmu_state_to_bytes(state) -> bytes:
+        return state_to_bytes(state)
+
+    @staticmethod
+    def _fmu_state_from_bytes(data: bytes):
+        return state_from_bytes(data)

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 
@@ -162,6 +162,15 @@ class Slave(ABC):
         only slaves that expose their FMI calls (``l1fmu.cosim.steploop``)."""
         raise NotImplementedError(f"{type(self).__name__} does not run in the compiled loop")
 
+    def get_state(self) -> object:
+        """An exact snapshot of the slave, for ``Master.get_state`` (picklable)."""
+        raise NotImplementedError(f"{type(self).__name__} gives no state snapshot")
+
+    def set_state(self, state: object) -> None:
+        """Restore a snapshot of ``get_state`` into this slave (or a fresh one of the same
+        component)."""
+        raise NotImplementedError(f"{type(self).__name__} takes no state snapshot")
+
     @abstractmethod
     def close(self) -> None:
         """Terminate and free; safe to call more than once and after a failure."""
@@ -259,6 +268,15 @@ class DirectSlave(Slave):
         """The component's Integer or Boolean parameters (its options) as numbers."""
         names = {p.value_reference: p.name for p in self.ports.values() if p.type == kind}
         return np.array([float(self.component.options[names[int(vr)]]) for vr in vrs])
+
+    def get_state(self) -> object:
+        """The component's snapshot (``Component.get_state``) and the slave's time."""
+        return self.component.get_state(), self._time
+
+    def set_state(self, state: object) -> None:
+        component_state, time = cast(tuple, state)
+        self._time = float(time)
+        self.component.set_state(component_state)
 
     def close(self) -> None:
         """Nothing to free in-process."""

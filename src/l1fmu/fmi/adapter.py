@@ -303,14 +303,23 @@ class ComponentSlave(Fmi2Slave):
 
     @staticmethod
     def _fmu_state_to_bytes(state) -> bytes:
-        guid, payload = state
-        return _STATE_MAGIC + guid.encode() + b"\n" + payload
+        return state_to_bytes(state)
 
     @staticmethod
     def _fmu_state_from_bytes(data: bytes):
-        """The (guid, payload) of a serialized state; anything else gives a state that
-        ``_set_fmu_state`` refuses (nothing is unpickled before its GUID matches)."""
-        if not data.startswith(_STATE_MAGIC) or b"\n" not in data[len(_STATE_MAGIC):]:
-            return (None, None)
-        guid, payload = data[len(_STATE_MAGIC):].split(b"\n", 1)
-        return (guid.decode(errors="replace"), payload)
+        return state_from_bytes(data)
+
+
+def state_to_bytes(state: tuple[str, bytes]) -> bytes:
+    """A serialized FMU state: the ``(guid, payload)`` of an l1fmu slave's ``_get_fmu_state``."""
+    guid, payload = state
+    return _STATE_MAGIC + guid.encode() + b"\n" + payload
+
+
+def state_from_bytes(data: bytes) -> tuple[str | None, bytes | None]:
+    """The (guid, payload) of a serialized state; anything else gives a state that the slaves'
+    ``_set_fmu_state`` refuse (nothing is unpickled before its GUID matches)."""
+    if not data.startswith(_STATE_MAGIC) or b"\n" not in data[len(_STATE_MAGIC):]:
+        return (None, None)
+    guid, payload = data[len(_STATE_MAGIC):].split(b"\n", 1)
+    return (guid.decode(errors="replace"), payload)
