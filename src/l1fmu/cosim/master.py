@@ -179,13 +179,18 @@ class Recording:
 
     ``typed`` lists non-Real variables as (slave index, FMI type, value references); their
     columns come last in ``names``, are read at recorded points only (``Slave.get_typed``,
-    as numbers) and make the master step in Python."""
+    as numbers) and make the master step in Python.
+
+    ``live``: fetch every recorded Real variable after every step, recorded there or not, so
+    that ``Master.current`` is up to date between steps (the scenario FMU reads its outputs so,
+    and keeps only two rows)."""
 
     vrs: dict[int, np.ndarray] = field(default_factory=dict)
     names: list[str] = field(default_factory=list)
     decimation: int = 1
     full_rate: list[str] = field(default_factory=list)
     typed: list[tuple[int, str, np.ndarray]] = field(default_factory=list)
+    live: bool = False
 
 
 class SimulationFailed(Exception):
@@ -290,7 +295,7 @@ class Master:
         for i, vrs in self.recording.vrs.items():
             for v in vrs:
                 needed[i].add(int(v))
-                if next(names) in full_rate:
+                if next(names) in full_rate or self.recording.live:
                     hot[i].add(int(v))
         self._out_vrs = [np.array(sorted(v), dtype=np.intp) for v in needed]
         # every slave's output buffer is a view into one array, which the compiled loop reads
@@ -409,6 +414,13 @@ class Master:
     def _reached_time(self) -> float | None:
         """Time of the last recorded communication point (s), None before the first."""
         return float(self._full_times[self._done - 1]) if self._done else None
+
+    def current(self) -> np.ndarray:
+        """The recorded Real variables at the current time, in ``recording.names`` order (up
+        to date between steps for every variable only with ``recording.live``)."""
+        row = np.zeros(len(self.recording.names))
+        self._record(row)
+        return row
 
     @property
     def step_index(self) -> int:

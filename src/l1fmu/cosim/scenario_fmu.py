@@ -262,11 +262,12 @@ class ScenarioSlave(Fmi2Slave):
         if abs(self._t0 - self.scenario.start) > _TIME_EPS * max(1.0, abs(self._t0)):
             return self._fail(f"enterInitializationMode refused: the scenario starts at t = "
                               f"{self.scenario.start!r}, the host asked for {self._t0!r}")
-        scenario = dataclasses.replace(
-            self.scenario, stop=self._stop, decimation=1, metrics=[],
+        n_steps = max(1, round((self._stop - self.scenario.start) / self.scenario.step))
+        scenario = dataclasses.replace(  # two rows kept: the outputs are read live
+            self.scenario, stop=self._stop, decimation=n_steps, metrics=[],
             record=[v.name for v in self.variables if v.causality == "output"])
         try:
-            self._master = build_master(scenario, "direct")
+            self._master = build_master(scenario, "direct", live=True)
         except (L1fmuError, ValueError) as exc:
             return self._fail(f"building the scenario's master failed: {exc}")
         names = self._master.recording.names
@@ -329,10 +330,9 @@ class ScenarioSlave(Fmi2Slave):
         return self._master is not None and len(self._master.results().time) > 0
 
     def _publish(self) -> None:
-        """Outputs from the master's last recorded row (the published values at its time)."""
-        data = self._master.results().data if self._master is not None else np.zeros((0, 0))
-        if len(data):
-            self._values[self._outputs] = data[-1][self._columns]
+        """Outputs: the values the master publishes at its current time."""
+        if self._master is not None:
+            self._values[self._outputs] = self._master.current()[self._columns]
 
     def _push(self, vr: int) -> None:
         """Hand the value of parameter or input ``vr`` to its component."""
