@@ -423,6 +423,11 @@ class Master:
         return row
 
     @property
+    def initialised(self) -> bool:
+        """Whether ``initialize`` (or ``set_state``) has run: ``advance_to`` may step."""
+        return self._done > 0
+
+    @property
     def step_index(self) -> int:
         """Steps completed since ``initialize``: the master is at ``start + step_index * h``."""
         return self._k

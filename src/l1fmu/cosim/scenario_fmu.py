@@ -327,7 +327,7 @@ class ScenarioSlave(Fmi2Slave):
     # ---- values -------------------------------------------------------------------------
     def _initialised(self) -> bool:
         """Whether the master has left initialisation (it has recorded the start time)."""
-        return self._master is not None and len(self._master.results().time) > 0
+        return self._master is not None and self._master.initialised
 
     def _publish(self) -> None:
         """Outputs: the values the master publishes at its current time."""

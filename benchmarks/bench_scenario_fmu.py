@@ -1,0 +1,154 @@
+"""The 100 s x/y mission (``scenarios/rov_xy_sequence_blf.toml``) as one FMU, side by side.
+
+Measured, each as real-time factor (simulated seconds per wall second) over ``--stop`` seconds:
+
+* the scenario FMU (``l1fmu export --scenario``) driven by fmpy at a 1 ms and a 10 ms host
+  step, reading every output after every step (one fmi2GetReal of all of them);
+* ``l1fmu run``'s master on the same scenario: in-process engine and FMU engine;
+* fmpy's container FMU (``fmpy.container_fmu``) of the same three component FMUs, Jacobi as
+  the container steps, connection types written as the container's loader wants them
+  (``Float64``: fmpy writes FMI 2 ``Real``, which it then refuses), reading the same outputs,
+  at both host steps; where it cannot be built or run, the reason is printed instead.
+
+The issue's targets: the scenario FMU within 1.2x of the in-process engine at a 10 ms host
+step, and faster than the container at every step. Wall times include instantiation and
+initialisation. Run with ``python benchmarks/bench_scenario_fmu.py [--stop SECONDS]``; on a
+loaded machine label the figures "measured under load".
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import tempfile
+import time
+import zipfile
+from pathlib import Path
+
+from fmpy import extract, read_model_description
+from fmpy.fmi2 import FMU2Slave
+
+from l1fmu.cosim.scenario import build_master, load_scenario
+from l1fmu.cosim.scenario_export import export_scenario
+from l1fmu.fmi.export import export, fmu_path
+
+ROOT = Path(__file__).resolve().parents[1]
+SCENARIO = ROOT / "scenarios" / "rov_xy_sequence_blf.toml"
+
+
+def host_rtf(fmu: Path, model_identifier: str, stop: float, h: float) -> float:
+    """fmpy stepping ``fmu`` by ``h`` to ``stop``, reading every output after every step."""
+    md = read_model_description(str(fmu))
+    outputs = [v.valueReference for v in md.modelVariables if v.causality == "output"]
+    unzipped = extract(str(fmu))
+    wall = time.perf_counter()
+    slave = FMU2Slave(guid=md.guid, unzipDirectory=unzipped, modelIdentifier=model_identifier,
+                      instanceName="bench")
+    slave.instantiate(loggingOn=False)
+    slave.setupExperiment(startTime=0.0, stopTime=stop)
+    slave.enterInitializationMode()
+    slave.exitInitializationMode()
+    for k in range(int(round(stop / h))):
+        slave.doStep(k * h, h)
+        slave.getReal(outputs)
+    slave.terminate()
+    slave.freeInstance()
+    return stop / (time.perf_counter() - wall)
+
+
+def master_rtf(engine: str, stop: float, fmu_dir: Path) -> float:
+    """``l1fmu run``'s master on the scenario (recording as the scenario says)."""
+    scenario = dataclasses.replace(load_scenario(SCENARIO), stop=stop)
+    wall = time.perf_counter()
+    build_master(scenario, engine, fmu_dir).run()
+    return stop / (time.perf_counter() - wall)
+
+
+def build_container(fmu_dir: Path, out: Path) -> Path:
+    """fmpy's container FMU of the scenario's component FMUs, every recorded output exposed,
+    stepping them at the scenario's step (a host step of 10 ms is 10 of them)."""
+    from fmpy.container_fmu import Configuration
+    from fmpy.container_fmu.cli import create_container_fmu
+    from fmpy.container_fmu.config import Component, Connection
+    from fmpy.model_description import CoSimulation, DefaultExperiment, ModelDescription
+
+    scenario = load_scenario(SCENARIO)
+    comps, variables = {}, {}
+    for name, spec in scenario.components.items():
+        path = fmu_path(spec.component_type, fmu_dir)
+        md = read_model_description(str(path))
+        comps[name] = Component(name=name, filename=path, modelDescription=md)
+        variables[name] = {v.name: v for v in md.modelVariables}
+    container = ModelDescription()
+    container.fmiVersion, container.modelName = "2.0", "container"
+    container.guid = "{00000000-0000-0000-0000-000000000017}"
+    container.coSimulation = CoSimulation()
+    container.coSimulation.modelIdentifier = "container_fmu"
+    container.coSimulation.fixedInternalStepSize = scenario.step
+    container.defaultExperiment = DefaultExperiment(startTime="0", stopTime=str(scenario.stop),
+                                                    stepSize=str(scenario.step))
+    units = {u.name: u for c in comps.values() for u in c.modelDescription.unitDefinitions}
+    container.unitDefinitions = [units[n] for n in sorted(units)]
+    mappings = {}
+    for full in scenario.record:
+        name, _, port = full.partition(".")
+        inner = variables[name][port]
+        outer = dataclasses.replace(inner, name=full, causality="output") \
+            if dataclasses.is_dataclass(inner) else inner
+        container.modelVariables.append(outer)
+        mappings[outer] = [(comps[name], inner)]
+    connections = [Connection(comps[s], [variables[s][sv]], comps[d], [variables[d][dv]])
+                   for s, sv, d, dv in scenario.connections]
+    config = Configuration(parallelDoStep=False, modelDescription=container,
+                           components=list(comps.values()), connections=connections,
+                           variableMappings=mappings)
+    target = out / "container.fmu"
+    (out / "unzipped").mkdir(exist_ok=True)
+    create_container_fmu(config, out / "unzipped", target)
+    _patch_types(target)
+    return target
+
+
+def _patch_types(fmu: Path) -> None:
+    """Connection types ``Real`` -> ``Float64`` in ``resources/container.json`` (the loader of
+    fmpy 0.3.32 accepts only FMI 3 names)."""
+    with zipfile.ZipFile(fmu) as zf:
+        entries = {i.filename: zf.read(i) for i in zf.infolist() if not i.is_dir()}
+    config = json.loads(entries["resources/container.json"])
+    for c in config["connections"]:
+        c["variableType"] = {"Real": "Float64"}.get(c["variableType"], c["variableType"])
+    entries["resources/container.json"] = json.dumps(config, indent=1).encode()
+    with zipfile.ZipFile(fmu, "w", zipfile.ZIP_DEFLATED) as zf:
+        for name, data in entries.items():
+            zf.writestr(name, data)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--stop", type=float, default=100.0, help="simulated seconds")
+    args = parser.parse_args()
+    with tempfile.TemporaryDirectory() as tmp:
+        folder = Path(tmp)
+        export(["reference_6", "rov", "blf_6dof"], folder)
+        fmu = export_scenario(SCENARIO, folder)
+        mid = read_model_description(str(fmu)).coSimulation.modelIdentifier
+        rows = [("l1fmu run, in-process engine", master_rtf("direct", args.stop, folder)),
+                ("l1fmu run, FMU engine", master_rtf("fmi", args.stop, folder))]
+        for h in (1e-3, 1e-2):
+            rows.append((f"scenario FMU in fmpy, host step {h * 1000:g} ms",
+                         host_rtf(fmu, mid, args.stop, h)))
+        try:
+            container = build_container(folder, folder)
+            for h in (1e-3, 1e-2):
+                rows.append((f"fmpy container, host step {h * 1000:g} ms",
+                             host_rtf(container, "container_fmu", args.stop, h)))
+        except Exception as exc:  # the container is fmpy's: report how it fails
+            print(f"fmpy container: failed: {type(exc).__name__}: {exc}")
+        print(f"\n{args.stop:g} s of the x/y mission; real-time factor (higher is faster)")
+        for label, rtf in rows:
+            print(f"  {label:48s} {rtf:8.1f}x")
+
+
+if __name__ == "__main__":
+    main()
