@@ -215,3 +215,27 @@ def test_rollback_and_a_fresh_instance_restore_are_exact(scenario_fmus):
     np.testing.assert_array_equal(restored, after)
     stage = read_model_description(str(scenario_fmus["stage"])).coSimulation
     assert not stage.canGetAndSetFMUstate, "a third-party FMU inside: no state"
+
+
+def test_an_export_table_chooses_the_outputs_and_its_mistakes_have_places():
+    import tomllib
+
+    from l1fmu.cosim.scenario import parse_scenario
+    from l1fmu.cosim.scenario_fmu import interface
+    from l1fmu.errors import ScenarioError
+
+    data = tomllib.loads((ROOT / "scenarios" / "single_link_blf.toml").read_text())
+    data["export"] = {"outputs": ["link.eta", "ctrl.tau[1]"]}
+    scenario = parse_scenario(data)
+    outputs = [v.name for v in interface(scenario) if v.causality == "output"]
+    assert outputs == ["link.eta[1]", "ctrl.tau[1]"]
+    assert parse_scenario(scenario.to_dict()).export_outputs == outputs, "kept in canonical form"
+    data["export"] = {"outputs": ["link.nope", "ctrl.task", "ghost.x"], "inputs": []}
+    with pytest.raises(ScenarioError) as info:
+        parse_scenario(data)
+    text = str(info.value)
+    for expected in ("export.inputs: unknown key",
+                     "export.outputs[1]: component 'link' has no variable 'nope'",
+                     "export.outputs[2]: ctrl.task is a String",
+                     "export.outputs[3]: unknown component 'ghost'"):
+        assert expected in text

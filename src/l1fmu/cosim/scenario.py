@@ -31,6 +31,9 @@ A scenario is a TOML file (or the same structure as a dict)::
     variables = ["rov.eta"]        # default: every output of every component
     decimation = 10                # keep every 10th communication point
 
+    [export]
+    outputs = ["rov.eta"]          # outputs of the scenario's FMU (default: the recorded ones)
+
     [[metrics]]
     name = "surge"
     signal = "rov.eta[1]"
@@ -60,7 +63,7 @@ from ..interrupts import deferred_signals
 from ..metrics.evaluate import MetricSpec
 from ..metrics.measures import METRICS, OPTIONS, problems
 from ..names import split_element
-from .master import (Algorithm, Connection, Event, Master, Recording, dependency_order,
+from .master import (REAL_TYPES, Algorithm, Connection, Event, Master, Recording, dependency_order,
                      event_step, feedthrough_loop, initial_strength, loop_message,
                      variable_namer)
 from .slave import (DirectSlave, Port, Slave, component_dependencies, description_dependencies,
@@ -68,7 +71,7 @@ from .slave import (DirectSlave, Port, Slave, component_dependencies, descriptio
 from .tomlpos import KeyPath, positions, tomllib
 
 TOP_KEYS = {"title", "description", "connections", "experiment", "algorithm", "components",
-            "events", "record", "metrics"}
+            "events", "record", "metrics", "export"}
 COMPONENT_KEYS = {"type", "fmu", "parameters", "step_multiple"}
 EVENT_ACTIONS = ("override", "bias", "reset")
 ALGORITHMS = ("gauss-seidel", "jacobi")
@@ -118,6 +121,9 @@ class Scenario:
     decimation: int
     metrics: list[MetricSpec] = field(default_factory=list)
     base_dir: Path = Path(".")
+    export_outputs: list[str] = field(default_factory=list)
+    """``[export] outputs``: the outputs of the scenario's FMU (docs/scenario-fmu.md); empty:
+    the recorded Real variables."""
 
     @property
     def component_types(self) -> list[str]:
@@ -155,6 +161,8 @@ class Scenario:
                          **({"reference": m.reference} if m.reference is not None else {}),
                          **m.options} for m in self.metrics],
         }
+        if self.export_outputs:
+            data["export"] = {"outputs": list(self.export_outputs)}
         return data
 
 
@@ -260,12 +268,13 @@ class _Validator:
         events = self._events(data.get("events", []), comps, span)
         record, decimation = self._record(data.get("record", {}), comps)
         metrics = self._metrics(data.get("metrics", []), comps, record)
+        exported = self._export(data.get("export", {}), comps)
         if self.problems:
             raise ScenarioError(self.source, self.problems)
         assert start is not None and stop is not None and step is not None  # else a problem
         return Scenario(self.source, str(data.get("title", "")), start, stop, step, algorithm,
                         order, comps, connections, events, record, decimation, metrics,
-                        self.base_dir)
+                        self.base_dir, exported)
 
     # ---- sections -----------------------------------------------------------------------
     def _experiment(self, exp: Any) -> tuple[float | None, float | None, float | None]:
@@ -617,6 +626,26 @@ class _Validator:
                     found = self._endpoint(str(text), comps, ("record", ctype, i))
                     names += self._recordable(found, text, ("record", ctype, i))
         return list(dict.fromkeys(names)), decimation
+
+    def _export(self, table: Any, comps) -> list[str]:
+        """``[export] outputs``: Real variables of the components, as element names."""
+        if not isinstance(table, dict):
+            self.problem(("export",), "must be a table")
+            return []
+        self.known_keys(table, ("export",), ("outputs",))
+        requested = table.get("outputs", [])
+        if not isinstance(requested, list):
+            self.problem(("export", "outputs"), "must be a list of variable names")
+            return []
+        names: list[str] = []
+        for i, text in enumerate(requested):
+            found = self._endpoint(str(text), comps, ("export", "outputs", i))
+            if found is not None and any(p.type not in REAL_TYPES for p in found[2]):
+                self.problem(("export", "outputs", i), f"{str(text).strip()} is a "
+                             f"{found[2][0].type}: the scenario FMU exposes Real variables")
+            elif found is not None:
+                names += [f"{found[0]}.{p.name}" for p in found[2]]
+        return list(dict.fromkeys(names))
 
     def _recordable(self, found, text: object, path: KeyPath) -> list[str]:
         """The recorded names of an endpoint (``_endpoint``): numbers only, a String is a

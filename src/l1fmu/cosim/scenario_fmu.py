@@ -16,8 +16,8 @@ The interface (``interface``), in this order of value references:
   scenario's value as start; ``tunable`` where the component's is (changed between steps as a
   timed event would), else ``fixed`` (until initialisation);
 * inputs: the Real inputs no connection and no event sets, start the component's;
-* outputs: the recorded Real variables (``[record] variables``, default every output), each the
-  value the master publishes at the current time.
+* outputs: ``[export] outputs`` if given, else the recorded Real variables (``[record]
+  variables``, default every output), each the value the master publishes at the current time.
 
 FMU state (get, set, serialize) is the master's ``get_state`` with the FMU's own values: a
 rollback, or a restore into a fresh instance (even in another process), continues with the same
@@ -118,7 +118,7 @@ def interface(scenario: Scenario) -> list[ExposedVariable]:
                 inputs.append(ExposedVariable(
                     f"{name}.{port.name}", name, port.name, "input", "continuous", port.unit,
                     float(port.start if port.start is not None else 0.0), _description(*what)))
-    for full in scenario.record:
+    for full in scenario.export_outputs or scenario.record:
         name, _, port_name = full.partition(".")
         port = scenario.components[name].ports[port_name]
         if port.type in REAL_TYPES:
