@@ -17,7 +17,7 @@ from c_plant import FAILURES, build_c_plant, stage_scenario
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def _disturbed(algorithm: str, stop: float = 1.5) -> dict:
+def disturbed_scenario(algorithm: str, stop: float = 1.5) -> dict:
     """The disturbed ROV position task, shortened, with a slow disturbance (step multiple 3),
     timed events on an input and on a tunable parameter, and a decimated recording."""
     import tomllib
@@ -64,7 +64,7 @@ def _same(a, b) -> None:
 
 @pytest.mark.parametrize("algorithm", ["gauss-seidel", "jacobi"])
 def test_the_compiled_loop_gives_the_python_loops_bits(fmu_dir, monkeypatch, algorithm):
-    scenario = parse_scenario(_disturbed(algorithm))
+    scenario = parse_scenario(disturbed_scenario(algorithm))
     compiled, chunks = _run(scenario, fmu_dir, True, monkeypatch)
     python, none = _run(scenario, fmu_dir, False, monkeypatch)
     assert chunks >= 5 and none == 0, "the events and the chunk size cut the run in chunks"
@@ -82,7 +82,7 @@ def test_a_paper_scenario_is_the_same_through_the_compiled_loop(fmu_dir, monkeyp
 
 
 def test_in_process_components_keep_the_python_loop(monkeypatch):
-    scenario = parse_scenario(_disturbed("gauss-seidel"))
+    scenario = parse_scenario(disturbed_scenario("gauss-seidel"))
     calls = []
     monkeypatch.setattr(steploop.NativeLoop, "run", lambda *a: calls.append(a))
     build_master(scenario, "direct").run()
@@ -119,3 +119,45 @@ def test_an_unusable_cache_folder_keeps_the_python_loop_with_a_note(monkeypatch,
     monkeypatch.setenv(steploop.LOOP_VARIABLE, "python")
     monkeypatch.setattr(steploop, "_LIBRARY", [])
     assert steploop.library() is None and capsys.readouterr().err == ""
+
+
+@pytest.mark.parametrize("engine", ["direct", "fmi"])
+def test_stepping_in_pieces_gives_the_bits_of_one_run(fmu_dir, engine):
+    """initialize + advance_to in uneven pieces (across events and chunk ends) is ``run``."""
+    scenario = parse_scenario(disturbed_scenario("gauss-seidel"))
+    whole = build_master(scenario, engine, fmu_dir).run()
+    master = build_master(scenario, engine, fmu_dir)
+    try:
+        master.initialize()
+        for k in (1, 8, 200, 201, 1199, 1500):
+            master.advance_to(k)
+            assert master.step_index == k
+            assert master.results().full.time[-1] == pytest.approx(k * scenario.step)
+        with pytest.raises(ValueError, match="cannot step from step 1500 to step 1501"):
+            master.advance_to(1501)
+        pieces = master.results()
+    finally:
+        master.close()
+    _same(pieces, whole)
+
+
+def test_a_state_rolls_back_and_restores_into_a_fresh_master_exactly():
+    """get_state at a step between events; rollback and a fresh master (state pickled) both
+    continue with the bits of one run."""
+    import pickle
+
+    scenario = parse_scenario(disturbed_scenario("gauss-seidel"))
+    whole = build_master(scenario, "direct").run()
+    master = build_master(scenario, "direct")
+    master.initialize()
+    master.advance_to(650)
+    saved = pickle.dumps(master.get_state())
+    master.advance_to(1100)
+    master.set_state(pickle.loads(saved))
+    assert master.step_index == 650 and len(master.results().full.time) == 651
+    master.advance_to(1500)
+    _same(master.results(), whole)
+    fresh = build_master(scenario, "direct")
+    fresh.set_state(pickle.loads(saved))
+    fresh.advance_to(1500)
+    _same(fresh.results(), whole)

@@ -36,6 +36,9 @@ A scenario is a TOML file (or the same structure as a dict)::
     variables = ["rov.eta"]        # default: every output of every component
     decimation = 10                # keep every 10th communication point
 
+    [export]
+    outputs = ["rov.eta"]          # outputs of the scenario's FMU (default: the recorded ones)
+
     [[metrics]]
     name = "surge"
     signal = "rov.eta[1]"
@@ -66,7 +69,7 @@ from ..metrics.evaluate import MetricSpec
 from ..metrics.measures import METRICS, OPTIONS, problems
 from ..names import split_element
 from ..timegrid import TIME_TOLERANCE
-from .master import (Algorithm, Connection, Event, Master, Recording, dependency_order,
+from .master import (REAL_TYPES, Algorithm, Connection, Event, Master, Recording, dependency_order,
                      event_step, feedthrough_loop, initial_strength, loop_message,
                      variable_namer)
 from .slave import (DirectSlave, Port, Slave, component_dependencies, ports_of,
@@ -75,7 +78,7 @@ from .tomlpos import KeyPath, positions, tomllib
 from .transforms import CONNECTION_KEYS, combine, conversion, fmu_units, si_unit, split_names
 
 TOP_KEYS = {"title", "description", "connections", "experiment", "algorithm", "components",
-            "events", "record", "metrics"}
+            "events", "record", "metrics", "export"}
 COMPONENT_KEYS = {"type", "fmu", "parameters", "step_multiple"}
 EVENT_ACTIONS = ("override", "bias", "reset")
 ALGORITHMS = ("gauss-seidel", "jacobi")
@@ -128,6 +131,9 @@ class Scenario:
     transforms: dict[int, tuple[float, float]] = field(default_factory=dict)
     """Factor and offset of each scalar connection (by index in ``connections``) that is not
     the identity: its input is ``factor * output + offset``."""
+    export_outputs: list[str] = field(default_factory=list)
+    """``[export] outputs``: the outputs of the scenario's FMU (docs/scenario-fmu.md); empty:
+    the recorded Real variables."""
 
     @property
     def component_types(self) -> list[str]:
@@ -165,6 +171,8 @@ class Scenario:
                          **({"reference": m.reference} if m.reference is not None else {}),
                          **m.options} for m in self.metrics],
         }
+        if self.export_outputs:
+            data["export"] = {"outputs": list(self.export_outputs)}
         return data
 
     def _connection_entry(self, k: int) -> str | dict[str, Any]:
@@ -281,12 +289,13 @@ class _Validator:
         events = self._events(data.get("events", []), comps, span)
         record, decimation = self._record(data.get("record", {}), comps)
         metrics = self._metrics(data.get("metrics", []), comps, record)
+        exported = self._export(data.get("export", {}), comps)
         if self.problems:
             raise ScenarioError(self.source, self.problems)
         assert start is not None and stop is not None and step is not None  # else a problem
         return Scenario(self.source, str(data.get("title", "")), start, stop, step, algorithm,
                         order, comps, connections, events, record, decimation, metrics,
-                        self.base_dir, self.transforms)
+                        self.base_dir, self.transforms, exported)
 
     # ---- sections -----------------------------------------------------------------------
     def _experiment(self, exp: Any) -> tuple[float | None, float | None, float | None]:
@@ -732,6 +741,26 @@ class _Validator:
                     names += self._recordable(found, text, ("record", ctype, i))
         return list(dict.fromkeys(names)), decimation
 
+    def _export(self, table: Any, comps) -> list[str]:
+        """``[export] outputs``: Real variables of the components, as element names."""
+        if not isinstance(table, dict):
+            self.problem(("export",), "must be a table")
+            return []
+        self.known_keys(table, ("export",), ("outputs",))
+        requested = table.get("outputs", [])
+        if not isinstance(requested, list):
+            self.problem(("export", "outputs"), "must be a list of variable names")
+            return []
+        names: list[str] = []
+        for i, text in enumerate(requested):
+            found = self._endpoint(str(text), comps, ("export", "outputs", i))
+            if found is not None and any(p.type not in REAL_TYPES for p in found[2]):
+                self.problem(("export", "outputs", i), f"{str(text).strip()} is a "
+                             f"{found[2][0].type}: the scenario FMU exposes Real variables")
+            elif found is not None:
+                names += [f"{found[0]}.{p.name}" for p in found[2]]
+        return list(dict.fromkeys(names))
+
     def _recordable(self, found, text: object, path: KeyPath) -> list[str]:
         """The recorded names of an endpoint (``_endpoint``): numbers only, a String is a
         problem."""
@@ -958,8 +987,8 @@ def _whole_steps(start: float, stop: float, step: float) -> int:
 
 def build_master(scenario: Scenario, engine: str = "direct", fmu_dir: Path | None = None, *,
                  fmus: dict[str, Path] | None = None,
-                 slave_factory: Callable[[ComponentSpec, dict[str, Path]], Slave] | None = None
-                 ) -> Master:
+                 slave_factory: Callable[[ComponentSpec, dict[str, Path]], Slave] | None = None,
+                 live: bool = False) -> Master:
     """Create the slaves of a scenario on an engine and wire them into a master.
 
     Parameters
@@ -975,6 +1004,8 @@ def build_master(scenario: Scenario, engine: str = "direct", fmu_dir: Path | Non
         ``ensure_fmus``).
     slave_factory : callable, optional
         ``factory(spec, fmus) -> Slave`` instead of ``create_slave`` (e.g. to reuse instances).
+    live : bool
+        ``Recording.live``: every recorded variable fetched after every step.
     """
     names = list(scenario.components)
     if engine not in ("direct", "fmi"):
@@ -1003,14 +1034,14 @@ def build_master(scenario: Scenario, engine: str = "direct", fmu_dir: Path | Non
             values = ev["values"]
             if ev["action"] == "reset" and not is_input:
                 spec = scenario.components[ev["component"]]
-                values = np.array([_start_value(spec, p) for p in ports])
+                values = np.array([start_value(spec, p) for p in ports])
             events.append(Event(event_step(ev["time"], scenario.start, scenario.step),
                                 index[ev["component"]], tuple(p.value_reference for p in ports),
                                 ev["action"], tuple(float(v) for v in values), is_input))
         metric_signals = [m.signal for m in scenario.metrics]
         metric_signals += [m.reference for m in scenario.metrics if isinstance(m.reference, str)]
         recording = Recording(decimation=scenario.decimation,
-                              full_rate=list(dict.fromkeys(metric_signals)))
+                              full_rate=list(dict.fromkeys(metric_signals)), live=live)
         guarded = [f"{n}.{v}" for n, spec in scenario.components.items() if spec.type
                    for v in components.get(spec.type).violation_outputs]
         recording.full_rate = list(dict.fromkeys(recording.full_rate + guarded))
@@ -1043,7 +1074,7 @@ def build_master(scenario: Scenario, engine: str = "direct", fmu_dir: Path | Non
         raise
 
 
-def _start_value(spec: ComponentSpec, port: Port) -> float:
+def start_value(spec: ComponentSpec, port: Port) -> float:
     """A parameter's value at the start of a run: the scenario's, else the declared start."""
     if port.name in spec.parameters:
         return float(spec.parameters[port.name])
