@@ -47,7 +47,7 @@ from pythonfmu.enums import Fmi2Status
 
 from .. import __version__, components
 from ..errors import L1fmuError, SlaveError
-from ..fmi.adapter import fmi_text, state_from_bytes, state_to_bytes
+from ..fmi.adapter import StateBytes, fmi_text
 from ..fmi.model_description import LOG_CATEGORIES, base_units
 from ..fmi.native import CTL_ERROR, Registration
 from .master import REAL_TYPES, Master
@@ -205,7 +205,7 @@ def model_description_xml(model_identifier: str, scenario: Scenario, text: str) 
     return b'<?xml version="1.0" encoding="UTF-8"?>\n' + ET.tostring(root, encoding="utf-8") + b"\n"
 
 
-class ScenarioSlave(Fmi2Slave):
+class ScenarioSlave(StateBytes, Fmi2Slave):
     """A scenario's master as an FMI 2.0 co-simulation slave (see the module).
 
     Subclasses (the generated entry module) set ``boot_notes``, the loader's warnings.
@@ -402,11 +402,3 @@ class ScenarioSlave(Fmi2Slave):
                 return
         self._values[:] = values
         self._changed, self._failure = set(changed), failure
-
-    @staticmethod
-    def _fmu_state_to_bytes(state) -> bytes:
-        return state_to_bytes(state)
-
-    @staticmethod
-    def _fmu_state_from_bytes(data: bytes):
-        return state_from_bytes(data)

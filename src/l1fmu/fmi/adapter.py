@@ -63,7 +63,20 @@ def hold_namespace(namespace: dict) -> None:
     _HELD_NAMESPACES.append(namespace)
 
 
-class ComponentSlave(Fmi2Slave):
+class StateBytes:
+    """pythonfmu's serialisation hooks for an l1fmu slave's ``(guid, payload)`` FMU states
+    (``state_to_bytes``, ``state_from_bytes``); a base class before ``Fmi2Slave``."""
+
+    @staticmethod
+    def _fmu_state_to_bytes(state) -> bytes:
+        return state_to_bytes(state)
+
+    @staticmethod
+    def _fmu_state_from_bytes(data: bytes):
+        return state_from_bytes(data)
+
+
+class ComponentSlave(StateBytes, Fmi2Slave):
     """An FMI 2.0 co-simulation slave around one l1fmu component.
 
     Subclasses set ``component_type`` (a registered component name) and ``boot_notes``
@@ -300,14 +313,6 @@ class ComponentSlave(Fmi2Slave):
             self._activate()
         else:
             self._ctl[CTL_FAST] = 0.0
-
-    @staticmethod
-    def _fmu_state_to_bytes(state) -> bytes:
-        return state_to_bytes(state)
-
-    @staticmethod
-    def _fmu_state_from_bytes(data: bytes):
-        return state_from_bytes(data)
 
 
 def state_to_bytes(state: tuple[str, bytes]) -> bytes:
