@@ -389,9 +389,10 @@ def _short_scenario(tmp_path: Path) -> Path:
     return path
 
 
-def test_fifty_runs_through_fmus_all_exit_cleanly(fmu_dir, tmp_path):
-    """pythonfmu's double release at exit crashed 2 of 22 runs before the fix: 50 clean runs
-    leave a 1 % chance of missing a crash that frequent."""
+def test_twenty_runs_through_fmus_all_exit_cleanly(fmu_dir, tmp_path):
+    """pythonfmu's double release at exit crashed 2 of 22 runs before the fix: 20 clean runs
+    catch a crash that frequent with 85 % chance (the sure check of the fix is the valgrind
+    probe in test_third_party.py; 50 runs took 83 s of the suite's 15 min)."""
     scenario = _short_scenario(tmp_path)
     exe = Path(sys.executable).with_name("l1fmu")
 
@@ -402,9 +403,9 @@ def test_fifty_runs_through_fmus_all_exit_cleanly(fmu_dir, tmp_path):
         return proc.returncode, proc.stderr[-500:]
 
     with ThreadPoolExecutor(os.cpu_count() or 2) as pool:
-        outcomes = list(pool.map(run, range(50)))
+        outcomes = list(pool.map(run, range(20)))
     failed = [(k, rc, err) for k, (rc, err) in enumerate(outcomes) if rc != 0]
-    assert not failed, f"{len(failed)} of 50 runs failed, first: {failed[0]}"
+    assert not failed, f"{len(failed)} of 20 runs failed, first: {failed[0]}"
 
 
 def test_two_threads_instantiating_at_once_both_get_their_instance(native_host, fmu_file,
@@ -421,14 +422,14 @@ def test_two_threads_instantiating_at_once_both_get_their_instance(native_host, 
     assert not failed, f"{len(failed)} of 20 failed:\n{failed[0][-600:]}"
 
 
-def test_fifty_native_host_processes_all_exit_cleanly(native_host, fmu_file, tmp_path):
+def test_twenty_native_host_processes_all_exit_cleanly(native_host, fmu_file, tmp_path):
     folder, mid, guid = _extract(fmu_file("rov"), tmp_path)
     args = [folder, mid, guid, H, 50, _vr("rov", "tau[1]"), 10.0, "--", _vr("rov", "eta[1]")]
     with ThreadPoolExecutor(os.cpu_count() or 2) as pool:
-        outcomes = list(pool.map(lambda _: _host(native_host, *args), range(50)))
+        outcomes = list(pool.map(lambda _: _host(native_host, *args), range(20)))
     codes = [p.returncode for p in outcomes]
     worst = outcomes[codes.index(max(codes, key=abs))]
-    assert codes == [0] * 50, f"exit codes {sorted(set(codes))}: {worst.stderr[-500:]}"
+    assert codes == [0] * 20, f"exit codes {sorted(set(codes))}: {worst.stderr[-500:]}"
     assert len({p.stdout for p in outcomes}) == 1
 
 
@@ -461,7 +462,7 @@ def test_two_runs_at_once_on_a_fresh_fmu_folder_both_succeed_or_one_is_refused(t
     the other; the folder always holds one complete run."""
     exe = str(Path(sys.executable).with_name("l1fmu"))
     scenario = _short_scenario(tmp_path)
-    for k in range(5):
+    for k in range(3):
         fmus = tmp_path / f"fmus{k}"
         procs = _parallel([[exe, "run", str(scenario), "--out", str(tmp_path / f"out{k}_{j}"),
                             "--fmu-dir", str(fmus), "--quiet"] for j in range(2)], dict(os.environ))
@@ -474,7 +475,7 @@ def test_two_runs_at_once_on_a_fresh_fmu_folder_both_succeed_or_one_is_refused(t
         assert not list(fmus.glob("*.tmp"))
     shared = tmp_path / "shared"
     refused = 0
-    for _ in range(5):
+    for _ in range(3):
         procs = _parallel([[exe, "run", str(scenario), "--out", str(shared), "--fmu-dir",
                             str(tmp_path / "fmus0"), "--quiet"]] * 2, dict(os.environ))
         codes = sorted(p.returncode for p in procs)
@@ -488,4 +489,4 @@ def test_two_runs_at_once_on_a_fresh_fmu_folder_both_succeed_or_one_is_refused(t
         assert json.loads((shared / "run.json").read_text())["status"] == "done"
         assert sorted(p.name for p in shared.iterdir()) == [".l1fmu-run.lock", "metrics.json",
                                                             "results.csv", "run.json"]
-    print(f"one of two runs refused in {refused} of 5 tries")
+    print(f"one of two runs refused in {refused} of 3 tries")

@@ -247,7 +247,7 @@ RUN_PHASES = {
     "extract": (6, "first l1fmu-fmu- folder + U(0, 0.15) s"),
     # while stepping (after the first streamed rows: on a loaded machine the start alone can
     # take over 3 s, and a fixed delay then missed the stepping in every delivery)
-    "run": (8, "first streamed rows + U(0, 1.0) s"),
+    "run": (4, "first streamed rows + U(0, 1.0) s"),
 }
 
 

@@ -390,10 +390,11 @@ def _lag_stage_expected() -> np.ndarray:
     return np.array(rows, dtype=float)
 
 
-def test_forty_runs_with_a_third_party_pythonfmu_plant_never_abort_at_exit(pythonfmu_plant,
-                                                                           tmp_path):
+def test_twenty_runs_with_a_third_party_pythonfmu_plant_never_abort_at_exit(pythonfmu_plant,
+                                                                            tmp_path):
     """Before the exit fix was armed for pythonfmu FMUs that are not ours, such runs aborted at
-    exit ("corrupted double-linked list", rc 134) in 2 of 22 runs."""
+    exit ("corrupted double-linked list", rc 134) in 2 of 22 runs: 20 runs catch that with 85 %
+    chance; the valgrind probe below is the sure check."""
     scenario = _lag_stage_scenario(pythonfmu_plant, tmp_path)
 
     def run(i: int) -> subprocess.CompletedProcess:
@@ -402,10 +403,10 @@ def test_forty_runs_with_a_third_party_pythonfmu_plant_never_abort_at_exit(pytho
                               capture_output=True, text=True, timeout=300)
 
     with ThreadPoolExecutor(2) as pool:
-        procs = list(pool.map(run, range(40)))
-    assert [p.returncode for p in procs] == [0] * 40, [p.stderr for p in procs if p.returncode]
+        procs = list(pool.map(run, range(20)))
+    assert [p.returncode for p in procs] == [0] * 20, [p.stderr for p in procs if p.returncode]
     assert not [p.stderr for p in procs if "corrupted" in p.stderr or "free()" in p.stderr]
-    for i in (0, 39):   # what ran is the plant, its Integer and Boolean outputs recorded
+    for i in (0, 19):   # what ran is the plant, its Integer and Boolean outputs recorded
         with open(tmp_path / f"out{i}" / "results.csv") as fh:
             assert fh.readline().strip() == "time,plant.angle,plant.rate,plant.steps,plant.moving"
         data = np.loadtxt(tmp_path / f"out{i}" / "results.csv", delimiter=",", skiprows=1)
