@@ -389,6 +389,7 @@ def _short_scenario(tmp_path: Path) -> Path:
     return path
 
 
+@pytest.mark.stress
 def test_twenty_runs_through_fmus_all_exit_cleanly(fmu_dir, tmp_path):
     """pythonfmu's double release at exit crashed 2 of 22 runs before the fix: 20 clean runs
     catch a crash that frequent with 85 % chance (the sure check of the fix is the valgrind
@@ -408,6 +409,7 @@ def test_twenty_runs_through_fmus_all_exit_cleanly(fmu_dir, tmp_path):
     assert not failed, f"{len(failed)} of 20 runs failed, first: {failed[0]}"
 
 
+@pytest.mark.stress
 def test_two_threads_instantiating_at_once_both_get_their_instance(native_host, fmu_file,
                                                                    tmp_path):
     """Both threads of the host instantiate the same FMU at the same moment, so both import
@@ -422,6 +424,7 @@ def test_two_threads_instantiating_at_once_both_get_their_instance(native_host, 
     assert not failed, f"{len(failed)} of 20 failed:\n{failed[0][-600:]}"
 
 
+@pytest.mark.stress
 def test_twenty_native_host_processes_all_exit_cleanly(native_host, fmu_file, tmp_path):
     folder, mid, guid = _extract(fmu_file("rov"), tmp_path)
     args = [folder, mid, guid, H, 50, _vr("rov", "tau[1]"), 10.0, "--", _vr("rov", "eta[1]")]

@@ -390,6 +390,7 @@ def _lag_stage_expected() -> np.ndarray:
     return np.array(rows, dtype=float)
 
 
+@pytest.mark.stress
 def test_twenty_runs_with_a_third_party_pythonfmu_plant_never_abort_at_exit(pythonfmu_plant,
                                                                             tmp_path):
     """Before the exit fix was armed for pythonfmu FMUs that are not ours, such runs aborted at
@@ -480,6 +481,7 @@ slave.close()
 """
 
 
+@pytest.mark.stress
 @pytest.mark.skipif(shutil.which("valgrind") is None, reason="needs valgrind")
 def test_the_exit_fix_removes_pythonfmus_use_after_free_at_exit(pythonfmu_plant, tmp_path):
     """Under valgrind, a process that ran a pythonfmu FMU reads freed memory at exit in
