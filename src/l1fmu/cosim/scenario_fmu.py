@@ -50,6 +50,7 @@ from ..errors import L1fmuError, SlaveError
 from ..fmi.adapter import StateBytes, fmi_text
 from ..fmi.model_description import LOG_CATEGORIES, base_units
 from ..fmi.native import CTL_ERROR, Registration
+from ..timegrid import TIME_TOLERANCE
 from .master import REAL_TYPES, Master
 from .scenario import Scenario, build_master, load_scenario, start_value
 
@@ -57,7 +58,6 @@ SCENARIO_FILE = "l1fmu_scenario.toml"
 """The scenario inside the FMU's ``resources/``, in canonical form."""
 INNER_FOLDER = "l1fmu_inner"
 """Folder of ``resources/`` with the third-party FMUs of the scenario."""
-_TIME_EPS = 1e-9
 
 
 @dataclass(frozen=True)
@@ -259,7 +259,7 @@ class ScenarioSlave(StateBytes, Fmi2Slave):
         self._stop = float(stop_time) if stop_time is not None else self.scenario.stop
 
     def enter_initialization_mode(self):
-        if abs(self._t0 - self.scenario.start) > _TIME_EPS * max(1.0, abs(self._t0)):
+        if abs(self._t0 - self.scenario.start) > TIME_TOLERANCE * max(1.0, abs(self._t0)):
             return self._fail(f"enterInitializationMode refused: the scenario starts at t = "
                               f"{self.scenario.start!r}, the host asked for {self._t0!r}")
         n_steps = max(1, round((self._stop - self.scenario.start) / self.scenario.step))
@@ -297,12 +297,12 @@ class ScenarioSlave(StateBytes, Fmi2Slave):
                                       if self._failure else "the FMU is not initialised"))
         h = master.h
         m = round(step_size / h)
-        if m < 1 or abs(m * h - step_size) > _TIME_EPS * max(h, abs(step_size)):
+        if m < 1 or abs(m * h - step_size) > TIME_TOLERANCE * max(h, abs(step_size)):
             return self._log_error(f"doStep at t = {current_time!r} refused: the step "
                                    f"{step_size!r} s is not a whole multiple of the scenario's "
                                    f"step {h!r} s")
         now = master.start + master.step_index * h
-        if abs(current_time - now) > _TIME_EPS * max(1.0, abs(now)):
+        if abs(current_time - now) > TIME_TOLERANCE * max(1.0, abs(now)):
             return self._log_error(f"doStep refused: it starts at t = {current_time!r} but the "
                                    f"scenario is at t = {now!r}")
         if master.step_index + m > master.n_steps:
