@@ -71,12 +71,15 @@ def scenario(stop: float, algorithm: str, source_multiple: int = 1):
     return parse_scenario(data, source="xy_sequence_disturbed", base_dir=ROOT / "scenarios")
 
 
-def run_master(sc, engine: str, fmu_dir: Path, plane: str = "native", compiled: bool = True):
+def run_master(sc, engine: str, fmu_dir: Path, plane: str = "native", compiled: bool = True,
+               time_calls: bool = False):
     """Wall time (s) and timing of one run of l1fmu's master (``compiled``: its compiled
-    loop where the slaves allow it)."""
+    loop where the slaves allow it; ``time_calls``: the time inside each kind of slave call
+    measured, at the clock's own cost)."""
     with data_plane(plane):
         master = build_master(sc, engine, fmu_dir)
         master.compiled_loop = compiled
+        master.time_calls = time_calls
         t0 = time.perf_counter()
         master.run()
         wall = time.perf_counter() - t0
@@ -118,9 +121,12 @@ def main() -> None:
         jac_short = scenario(short_stop, "jacobi")
         steps, short_steps = gs.n_steps, jac_short.n_steps
         direct, _ = run_master(gs, "direct", fmu_dir)
-        fmi, timing = run_master(gs, "fmi", fmu_dir)
-        fmi_loop, timing_loop = run_master(gs, "fmi", fmu_dir, compiled=False)
-        fmi_py, timing_py = run_master(gs, "fmi", fmu_dir, "python", compiled=False)
+        fmi, _ = run_master(gs, "fmi", fmu_dir)
+        fmi_loop, _ = run_master(gs, "fmi", fmu_dir, compiled=False)
+        fmi_py, _ = run_master(gs, "fmi", fmu_dir, "python", compiled=False)
+        timing, timing_loop, timing_py = (
+            run_master(gs, "fmi", fmu_dir, plane, compiled, time_calls=True)[1]
+            for plane, compiled in (("native", True), ("native", False), ("python", False)))
         fmi_jacobi, _ = run_master(jac, "fmi", fmu_dir)
         cosim = run_libcosim(jac, fmu_dir, fmu_dir)
         cosim_short = run_libcosim(jac_short, fmu_dir, fmu_dir)
@@ -160,7 +166,7 @@ def main() -> None:
     for label, t in (("compiled loop", timing), ("Python loop", timing_loop),
                      ("Python loop+plane", timing_py)):
         per = {k: getattr(t, k) / steps * 1e6 for k in ("set_real", "do_step", "get_real")}
-        print(f"  FMU engine per step, {label}: "
+        print(f"  FMU engine per step, {label} (calls timed): "
               + ", ".join(f"{k} {v:.1f} us" for k, v in per.items())
               + f", master {t.master / steps * 1e6:.1f} us (total {t.total / steps * 1e6:.1f} us)")
 

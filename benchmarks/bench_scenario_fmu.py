@@ -3,7 +3,10 @@
 Measured, each as real-time factor (simulated seconds per wall second) over ``--stop`` seconds:
 
 * the scenario FMU (``l1fmu export --scenario``) driven by fmpy at a 1 ms and a 10 ms host
-  step, reading every output after every step (one fmi2GetReal of all of them);
+  step, reading every output after every step (one fmi2GetReal of all of them), two ways: with
+  fmpy's ``doStep``/``getReal`` (which build ctypes arrays from lists and back on every call:
+  about 19 us for the mission's 114 outputs, whatever the FMU) and with fmpy's loaded FMI
+  functions on arrays made once (what a compiled host pays);
 * ``l1fmu run``'s master on the same scenario: in-process engine and FMU engine;
 * fmpy's container FMU (``fmpy.container_fmu``) of the same three component FMUs, Jacobi as
   the container steps, connection types written as the container's loader wants them
@@ -27,7 +30,7 @@ import zipfile
 from pathlib import Path
 
 from fmpy import extract, read_model_description
-from fmpy.fmi2 import FMU2Slave
+from fmpy.fmi2 import FMU2Slave, fmi2Real, fmi2True, fmi2ValueReference
 
 from l1fmu.cosim.scenario import build_master, load_scenario
 from l1fmu.cosim.scenario_export import export_scenario
@@ -37,8 +40,9 @@ ROOT = Path(__file__).resolve().parents[1]
 SCENARIO = ROOT / "scenarios" / "rov_xy_sequence_blf.toml"
 
 
-def host_rtf(fmu: Path, model_identifier: str, stop: float, h: float) -> float:
-    """fmpy stepping ``fmu`` by ``h`` to ``stop``, reading every output after every step."""
+def host_rtf(fmu: Path, model_identifier: str, stop: float, h: float, arrays: bool) -> float:
+    """fmpy stepping ``fmu`` by ``h`` to ``stop``, reading every output after every step,
+    through fmpy's list-based methods or (``arrays``) its loaded functions on arrays made once."""
     md = read_model_description(str(fmu))
     outputs = [v.valueReference for v in md.modelVariables if v.causality == "output"]
     unzipped = extract(str(fmu))
@@ -49,9 +53,18 @@ def host_rtf(fmu: Path, model_identifier: str, stop: float, h: float) -> float:
     slave.setupExperiment(startTime=0.0, stopTime=stop)
     slave.enterInitializationMode()
     slave.exitInitializationMode()
-    for k in range(int(round(stop / h))):
-        slave.doStep(k * h, h)
-        slave.getReal(outputs)
+    n = int(round(stop / h))
+    if arrays:
+        do_step, get_real = slave._functions["fmi2DoStep"], slave._functions["fmi2GetReal"]
+        vrs, values = (fmi2ValueReference * len(outputs))(*outputs), (fmi2Real * len(outputs))()
+        component, count = slave.component, len(outputs)
+        for k in range(n):
+            if do_step(component, k * h, h, fmi2True) or get_real(component, vrs, count, values):
+                raise RuntimeError(f"{model_identifier}: a call failed at t = {k * h}")
+    else:
+        for k in range(n):
+            slave.doStep(k * h, h)
+            slave.getReal(outputs)
     slave.terminate()
     slave.freeInstance()
     return stop / (time.perf_counter() - wall)
@@ -135,19 +148,29 @@ def main() -> None:
         mid = read_model_description(str(fmu)).coSimulation.modelIdentifier
         rows = [("l1fmu run, in-process engine", master_rtf("direct", args.stop, folder)),
                 ("l1fmu run, FMU engine", master_rtf("fmi", args.stop, folder))]
-        for h in (1e-3, 1e-2):
-            rows.append((f"scenario FMU in fmpy, host step {h * 1000:g} ms",
-                         host_rtf(fmu, mid, args.stop, h)))
+        hosts = [(f"{h * 1000:g} ms, {'arrays' if arrays else 'fmpy lists'}", h, arrays)
+                 for arrays in (False, True) for h in (1e-3, 1e-2)]
+        ours = {label: host_rtf(fmu, mid, args.stop, h, arrays) for label, h, arrays in hosts}
+        rows += [(f"scenario FMU, host step {label}", rtf) for label, rtf in ours.items()]
+        theirs: dict[str, float] = {}
         try:
             container = build_container(folder, folder)
-            for h in (1e-3, 1e-2):
-                rows.append((f"fmpy container, host step {h * 1000:g} ms",
-                             host_rtf(container, "container_fmu", args.stop, h)))
+            theirs = {label: host_rtf(container, "container_fmu", args.stop, h, arrays)
+                      for label, h, arrays in hosts}
         except Exception as exc:  # the container is fmpy's: report how it fails
             print(f"fmpy container: failed: {type(exc).__name__}: {exc}")
+        rows += [(f"fmpy container, host step {label}", rtf) for label, rtf in theirs.items()]
         print(f"\n{args.stop:g} s of the x/y mission; real-time factor (higher is faster)")
         for label, rtf in rows:
             print(f"  {label:48s} {rtf:8.1f}x")
+        print("\ntargets: in-process / scenario FMU at 10 ms (at most 1.2); scenario FMU / "
+              "container (above 1)")
+        for label in ours:
+            versus = f"{ours[label] / theirs[label]:.2f}" if label in theirs else "-"
+            line = f"  host step {label:18s} vs container {versus}"
+            if label.startswith("10 ms"):
+                line += f", in-process / scenario FMU {rows[0][1] / ours[label]:.2f}"
+            print(line)
 
 
 if __name__ == "__main__":

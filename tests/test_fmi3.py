@@ -101,19 +101,24 @@ def test_statespace_plant_closes_the_loop_as_its_linear_system_does(fmi3_dir, fm
 
 
 def test_fmi3_plant_gives_the_bits_of_its_fmi2_twin_in_both_master_loops(fmi3_dir, fmu_dir,
-                                                                           chunks):
+                                                                           chunks, monkeypatch):
     """The same model exported as FMI 2.0 (scalar elements) and FMI 3.0 (arrays) gives the same
-    bits, in the compiled loop (every component an FMU) and in the Python loop (the controller
-    in-process)."""
+    bits, in the compiled loop (every component an FMU, or the controller in-process) and in
+    the Python loop (the controller in-process)."""
     record = ["plant.y", "ctrl.tau", "ctrl.e_x", "ctrl.e_v"]
     ss2 = simulate(parse_scenario(loop_scenario(fmi3_dir["ss2"], record=record)), "fmi", fmu_dir)
     ss3 = simulate(parse_scenario(loop_scenario(fmi3_dir["ss3"], record=record)), "fmi", fmu_dir)
     assert chunks[-1] == (1000, 2000) and len(chunks) == 4   # both runs: 2 chunks of 1000 steps
+    ss3_direct = simulate(parse_scenario(loop_scenario(fmi3_dir["ss3"], record=record)),
+                          "direct")
+    assert len(chunks) == 6
+    monkeypatch.setenv(steploop.LOOP_VARIABLE, "python")
     ss3_python = simulate(parse_scenario(loop_scenario(fmi3_dir["ss3"], record=record)),
                           "direct")
-    assert len(chunks) == 4
-    assert ss2.columns == ss3.columns == ss3_python.columns
+    assert len(chunks) == 6
+    assert ss2.columns == ss3.columns == ss3_direct.columns == ss3_python.columns
     np.testing.assert_array_equal(ss3.data, ss2.data)
+    np.testing.assert_array_equal(ss3_direct.data, ss2.data)
     np.testing.assert_array_equal(ss3_python.data, ss2.data)
     assert np.ptp(ss3["plant.y[1]"]) > 0.3
 
@@ -143,9 +148,9 @@ def test_feedthrough_blocks_in_the_chain_change_no_bit(fmi3_dir):
     assert set(chained["ft_u.Boolean_output"]) == {1.0}
 
 
-@pytest.mark.parametrize("engine", ["direct", "fmi"])    # the Python loop, the compiled loop
+@pytest.mark.parametrize("loop", ["python", "native"])
 def test_one_element_of_an_fmi3_array_input_is_set_without_touching_the_others(
-        fmi3_dir, fmu_dir, chunks, engine):
+        fmi3_dir, fmu_dir, chunks, monkeypatch, loop):
     """FMI 3.0 sets an array whole: element 1 follows its connection, element 2 keeps the value
     the scenario gave it until an event overrides it, and each output element shows its own."""
     data = {"experiment": {"start": 0.0, "stop": 0.01, "step": H},
@@ -157,8 +162,9 @@ def test_one_element_of_an_fmi3_array_input_is_set_without_touching_the_others(
             "events": [{"time": 0.005, "variable": "ft.Float64_vector_input[2]",
                         "action": "override", "value": 3.0}],
             "record": {"variables": ["ref.r", "ft.Float64_vector_output"]}}
-    res = simulate(parse_scenario(data), engine, fmu_dir)
-    assert chunks == ([(0, 5), (5, 10)] if engine == "fmi" else [])    # chunks end at events
+    monkeypatch.setenv(steploop.LOOP_VARIABLE, loop)
+    res = simulate(parse_scenario(data), "direct", fmu_dir)
+    assert chunks == ([(0, 5), (5, 10)] if loop == "native" else [])    # chunks end at events
     np.testing.assert_array_equal(res["ft.Float64_vector_output[1]"], res["ref.r[1]"])
     assert set(res["ref.r[1]"]) == {0.25}
     np.testing.assert_array_equal(res["ft.Float64_vector_output[2]"],
@@ -194,22 +200,24 @@ def test_integer_and_boolean_parameters_of_an_fmi3_plant_are_applied(fmi3_dir):
     np.testing.assert_allclose(y[0], y[1], rtol=0, atol=1e-9)
 
 
-@pytest.mark.parametrize("engine", ["fmi", "direct"])     # the compiled loop, the Python loop
+@pytest.mark.parametrize("engine, loop", [("fmi", "native"), ("direct", "native"),
+                                          ("direct", "python")])
 @pytest.mark.parametrize("parameter, status, log", [
     ("fail_step", "fmi3Error",
      "FMU log: [Error] logStatusError: statespace: failing on purpose in step 250"),
     ("stop_step", "terminateSimulation requested", ""),
 ])
 def test_a_failing_or_ending_fmi3_step_names_component_call_time_status_and_log(
-        fmi3_dir, fmu_dir, chunks, engine, parameter, status, log):
+        fmi3_dir, fmu_dir, chunks, monkeypatch, engine, loop, parameter, status, log):
     """fmi3DoStep fails in step 250 (fmi3Error, with a log line), or returns fmi3OK with
     terminateSimulation there: the run stops in that step (its outputs are not read) and says
     where, in both master loops, with the rows up to its start."""
     scenario = parse_scenario(loop_scenario(fmi3_dir["ss3"], stop=0.5,
                                             plant_parameters={parameter: 250}))
+    monkeypatch.setenv(steploop.LOOP_VARIABLE, loop)
     with pytest.raises(SimulationFailed) as info:
         simulate(scenario, engine, fmu_dir)
-    assert chunks == ([(0, 500)] if engine == "fmi" else [])
+    assert chunks == ([(0, 500)] if loop == "native" else [])
     err = info.value.error
     assert (err.component, err.call, err.status) == ("plant", "fmi3DoStep", status)
     assert err.time == pytest.approx(249 * H, abs=1e-12)      # step 250 starts at 0.249 s

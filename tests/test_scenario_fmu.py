@@ -5,6 +5,7 @@ scenario (the FMU engine, which records every output at every point here)."""
 from __future__ import annotations
 
 import dataclasses
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -17,6 +18,7 @@ from fmu_helpers import close_fmu, host_process, log_capture, native_env, open_f
 from test_steploop import disturbed_scenario
 
 from l1fmu.cli import main
+from l1fmu.cosim import steploop
 from l1fmu.cosim.scenario import load_scenario, to_toml
 from l1fmu.cosim.scenario_export import export_scenario
 from l1fmu.fmi.check import check_fmu
@@ -174,6 +176,45 @@ def test_the_command_exports_and_refuses_a_bad_scenario_with_every_problem(tmp_p
     assert "Traceback" not in err and "line 3" in err and "line 5" in err and "nope" in err
     assert main(["export", "rov", "--scenario", str(bad)]) == 2
     assert "either component types or --scenario" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("loop", ["native", "python"])
+def test_only_host_steps_with_an_event_ahead_reach_python(scenario_fmus, scenario_files,
+                                                          fmu_dir, monkeypatch, loop):
+    """The native layer runs a host doStep through the master's compiled loop; Python's do_step
+    sees only the steps with a timed event within them (the disturbed task at 10 ms: events at
+    0.2, 0.5, 0.8 and 1.0 s). Without the compiled loop every step goes to Python. The outputs
+    are ``l1fmu run``'s bits either way."""
+    fmu = scenario_fmus["disturbed"]
+    stop, h = STOP["disturbed"], 0.01
+    names, vrs = _outputs(fmu)
+    ref = _reference(scenario_files["disturbed"], stop, fmu_dir)
+    monkeypatch.setenv(steploop.LOOP_VARIABLE, loop)
+    slave, unzipped = open_fmu(fmu)
+    seen: list[int] = []
+    try:
+        module = next(m for n, m in sys.modules.items()
+                      if n.startswith("l1fmu_code_") and n.endswith(".cosim.scenario_fmu"))
+        original = module.ScenarioSlave.do_step
+
+        def counted(self, current_time, step_size):
+            seen.append(round(current_time / h))
+            return original(self, current_time, step_size)
+
+        monkeypatch.setattr(module.ScenarioSlave, "do_step", counted)
+        slave.setupExperiment(startTime=0.0, stopTime=stop)
+        slave.enterInitializationMode()
+        slave.exitInitializationMode()
+        rows = [slave.getReal(vrs)]
+        for k in range(int(round(stop / h))):
+            slave.doStep(k * h, h)
+            rows.append(slave.getReal(vrs))
+    finally:
+        close_fmu(slave, unzipped)
+    n = int(round(stop / h))
+    assert seen == ([20, 50, 80, 100] if loop == "native" else list(range(n)))
+    np.testing.assert_array_equal(np.array(rows),
+                                  np.column_stack([ref[name] for name in names])[::10])
 
 
 def test_rollback_and_a_fresh_instance_restore_are_exact(scenario_fmus):

@@ -537,13 +537,21 @@ class Component:
         self._before_step(h)
         status = self.kernel(t, h, self.values, self.x, self.p)
         if status:
-            self._kernel_failed(status, t)
+            self.raise_failure(status, t)
         self.time = t + h
 
     def _before_step(self, h: float) -> None:
         """Bring ``p`` up to date for a step of ``h`` s (for kernels that depend on h)."""
 
-    def _kernel_failed(self, status: int, t: float) -> None:
+    def raise_failure(self, status: int, t: float) -> None:
+        """Raise the error of the kernel's failure ``status`` (> 0) on the step from ``t`` (s),
+        from the state the failed kernel left (wherever the kernel ran).
+
+        Raises
+        ------
+        KernelFailure or L1fmuError
+            Always (a component may raise a more telling ``L1fmuError``).
+        """
         raise KernelFailure(status, t)
 
     def get_state(self) -> tuple:

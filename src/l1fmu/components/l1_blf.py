@@ -720,9 +720,9 @@ class _BlfController(Component):
         name = cls.bound_name(k)
         return f"|{name}| = {error:.6g} >= delta_{name.replace('_', '')} = {limit:.6g}"
 
-    def _kernel_failed(self, status: int, t: float) -> None:
+    def raise_failure(self, status: int, t: float) -> None:
         if status != STATUS_BARRIER:
-            super()._kernel_failed(status, t)
+            super().raise_failure(status, t)
         rec = self.x[_tail(self.x, self.n) + 2 * self.n:][:N_RECORD]
         raise ConstraintViolation(
             f"{self.type_name}: step from t = {t:.9g} s refused: a barrier constraint was "

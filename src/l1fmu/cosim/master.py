@@ -36,6 +36,7 @@ to then.
 
 from __future__ import annotations
 
+import ctypes
 import math
 import signal as _signal
 import time as _time
@@ -256,6 +257,13 @@ class Master:
     compiled_loop : bool
         Step in chunks through the compiled loop (``steploop``) where every slave gives its C
         calls; the results are the same bits as the Python loop's (False keeps that one).
+
+    Attributes
+    ----------
+    timing : Timing
+        The run's wall time; the time inside each kind of slave call only with ``time_calls``
+        set before the first step (reading the clock around every call costs about 1 us a step
+        of the compiled loop, 20 % of the x/y mission's in-process step).
     """
 
     def __init__(self, slaves: list[Slave], connections: list[Connection], start: float,
@@ -287,6 +295,7 @@ class Master:
         self.recording = recording or Recording()
         self.compiled_loop = compiled_loop
         self.timing = Timing()
+        self.time_calls = False
         self._build_inputs()
         self._allocate()
 
@@ -428,6 +437,8 @@ class Master:
         self._row_values = np.zeros(len(rec.names))
         self._row = self._done = self._k = self._ev = 0
         self._loop: steploop.NativeLoop | None = None
+        self._handoff: steploop.Handoff | None = None
+        self._handoff_keep: tuple = ()
 
     def _reached_time(self) -> float | None:
         """Time of the last recorded communication point (s), None before the first."""
@@ -492,14 +503,78 @@ class Master:
         Interrupted
             On a signal noted by ``handle_signal``, at the next step boundary.
         """
+        self.catch_up()
         if not self._k <= k_end <= self.n_steps:
             raise ValueError(f"cannot step from step {self._k} to step {k_end} (the run has "
                              f"{self.n_steps} steps)")
         self._advance(k_end, None)
 
+    def handoff(self, publish: list[str], positions: np.ndarray) -> int | None:
+        """Lend the compiled loop to a caller that runs whole steps in C between the master's
+        own calls: the scenario FMU's native doStep (``steploop.handoff_step``, registered with
+        the layer as its kernel, this ``steploop.Handoff`` as its ``x``).
+
+        Call after ``initialize``; the master keeps the handoff's step, row and next event up
+        to date after each of its calls, and ``catch_up`` takes the steps run there back.
+
+        Parameters
+        ----------
+        publish : list of str
+            Recorded variables copied into the caller's ``values`` after each step there.
+        positions : ndarray of int
+            Their places in ``values``.
+
+        Returns
+        -------
+        int or None
+            The handoff's address; None where the master steps in Python.
+        """
+        if self._loop is None:
+            return None
+        names = self.recording.names
+        sources = np.ascontiguousarray(
+            self._loop.record_source[[names.index(n) for n in publish]], dtype=np.int64)
+        targets = np.ascontiguousarray(positions, dtype=np.int64)
+        pointer = ctypes.POINTER(ctypes.c_int64)
+        self._handoff = steploop.Handoff(
+            plan=ctypes.addressof(self._loop.plan), stop=ctypes.addressof(self._loop.stop),
+            tolerance=TIME_TOLERANCE, publish_from=sources.ctypes.data_as(pointer),
+            publish_to=targets.ctypes.data_as(pointer), n_publish=len(publish))
+        self._handoff_keep = (sources, targets)
+        self._lend()
+        return ctypes.addressof(self._handoff)
+
+    def catch_up(self) -> None:
+        """Take over the steps run through the ``handoff`` since the master's last call.
+
+        Raises
+        ------
+        SlaveError
+            The failure the last of them stopped on (``results`` keeps every step before).
+        """
+        lent = self._handoff
+        if lent is None or (lent.k == self._k and not lent.failed):
+            return
+        self._k, self._row, self._done = lent.k, lent.row, lent.k + 1
+        if lent.failed:
+            lent.failed = 0
+            assert self._loop is not None, "a handoff lends the compiled loop"
+            self._native_failure(self._loop.stop)
+
+    def _lend(self) -> None:
+        """Write the current step, row and next event's step into the handoff, and the
+        overrides and biases in force into the loop it lends."""
+        lent = self._handoff
+        if lent is not None and self._loop is not None:
+            self._loop.sync_events(self._override, self._bias)
+            lent.k, lent.row = self._k, self._row
+            lent.limit = self.events[self._ev].step if self._ev < len(self.events) \
+                else self.n_steps
+
     def get_state(self) -> dict:
         """Exact snapshot of the run so far: every slave's (``Slave.get_state``), the step,
         the events applied, the published outputs and everything recorded (picklable)."""
+        self.catch_up()
         return {"slaves": [s.get_state() for s in self.slaves], "k": self._k, "ev": self._ev,
                 "override": [dict(o) for o in self._override],
                 "bias": [dict(b) for b in self._bias], "outputs": self._outputs.copy(),
@@ -522,6 +597,7 @@ class Master:
         self._data[:self._row], self._full[:self._done] = state["data"], state["full"]
         if self._loop is None and self._done:
             self._loop = self._native_loop(self._full, self._data, self._full_cols)
+        self._lend()
 
     def _advance(self, k_end: int, report: Callable[[float], None] | None) -> None:
         """``advance_to`` with progress reports (``report(fraction)``), as ``run`` gives them."""
@@ -542,7 +618,9 @@ class Master:
                     reached = loop.run(k, end, self._row)
                     self._row += reached // rec.decimation - k // rec.decimation
                     self._done = reached + 1
-                    self.timing.set_real, self.timing.do_step, self.timing.get_real = loop.times()
+                    if self.time_calls:
+                        self.timing.set_real, self.timing.do_step, self.timing.get_real = \
+                            loop.times()
                     if reached < end:
                         k = reached
                         self._native_failure(loop.stop)
@@ -556,6 +634,7 @@ class Master:
                 k += 1
         finally:
             self._k = k
+            self._lend()
 
     def _python_step(self, k: int) -> None:
         """Step ``k`` of the Python loop: every due slave steps, the outputs are recorded."""
@@ -633,12 +712,16 @@ class Master:
 
     def _native_loop(self, full: np.ndarray, data: np.ndarray, full_cols: np.ndarray):
         """The compiled loop for this run, or None: where a slave has no C calls to give
-        (in-process components) or the loop cannot be built (see ``steploop``)."""
-        if not self.compiled_loop or self.recording.typed or \
-                not all(hasattr(s, "native_calls") for s in self.slaves):
+        (``Slave.native_calls``) or the loop cannot be built (see ``steploop``)."""
+        if not self.compiled_loop or self.recording.typed:
             return None
         steps = steploop.library()
-        return None if steps is None else steploop.NativeLoop(self, full, data, full_cols, steps)
+        if steps is None:
+            return None
+        calls = [c for c in (s.native_calls() for s in self.slaves) if c is not None]
+        if len(calls) < len(self.slaves):
+            return None
+        return steploop.NativeLoop(self, calls, full, data, full_cols, steps)
 
     def _native_failure(self, stop) -> None:
         """Raise the error the Python loop would have raised where the compiled one stopped."""
@@ -657,13 +740,14 @@ class Master:
         """Fetch, in one call, the hot outputs of slave ``i`` (or all it has to give)."""
         vrs = self._out_vrs[i] if everything else self._hot_vrs[i]
         if len(vrs):
-            t0 = _time.perf_counter()
+            t0 = _time.perf_counter() if self.time_calls else 0.0
             values = self.slaves[i].get_real(vrs)
             if everything:
                 self._out_buf[i][:] = values
             else:
                 self._out_buf[i][self._hot_slots[i]] = values
-            self.timing.get_real += _time.perf_counter() - t0
+            if self.time_calls:
+                self.timing.get_real += _time.perf_counter() - t0
 
     def _gather(self, i: int) -> None:
         vrs = self._in_vrs[i]
@@ -681,14 +765,16 @@ class Master:
             vals[p] = value
         for p, value in self._bias[i].items():
             vals[p] += value
-        t0 = _time.perf_counter()
+        t0 = _time.perf_counter() if self.time_calls else 0.0
         self.slaves[i].set_real(vrs, vals)
-        self.timing.set_real += _time.perf_counter() - t0
+        if self.time_calls:
+            self.timing.set_real += _time.perf_counter() - t0
 
     def _step_slave(self, i: int, t: float) -> None:
-        t0 = _time.perf_counter()
+        t0 = _time.perf_counter() if self.time_calls else 0.0
         self.slaves[i].do_step(t, self.multiples[i] * self.h)
-        self.timing.do_step += _time.perf_counter() - t0
+        if self.time_calls:
+            self.timing.do_step += _time.perf_counter() - t0
 
     def _record(self, row: np.ndarray, typed: bool = False) -> None:
         col = 0

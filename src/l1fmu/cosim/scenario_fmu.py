@@ -26,10 +26,17 @@ bits. Only where every component is in-process (``has_state``).
 Statuses go through the native layer (``l1fmu.fmi.native``): a refused or failed call logs one
 line with status Error and returns fmi2Error; after a failure every doStep is refused. A failing
 component inside is named in the log with its call and time (``SlaveError``).
+
+While the FMU runs, its native layer serves fmi2GetReal of the outputs from the slave's values
+and fmi2DoStep through the master's compiled loop (``Master.handoff``), both without Python;
+a doStep the C side does not decide (an event or a refusal ahead, a failure to report) goes to
+``do_step`` here. Where the master steps in Python, only fmi2GetReal is served so
+(``forward_step``).
 """
 
 from __future__ import annotations
 
+import ctypes
 import dataclasses
 import hashlib
 import json
@@ -42,6 +49,7 @@ from pathlib import Path
 from typing import ClassVar
 
 import numpy as np
+from numba import cfunc
 from pythonfmu import Fmi2Slave
 from pythonfmu.enums import Fmi2Status
 
@@ -49,8 +57,10 @@ from .. import __version__, components
 from ..errors import L1fmuError, SlaveError
 from ..fmi.adapter import StateBytes, fmi_text
 from ..fmi.model_description import LOG_CATEGORIES, base_units
-from ..fmi.native import CTL_ERROR, Registration
+from ..components.kernel import KERNEL_OPTIONS, KERNEL_SIGNATURE, STATUS_NEEDS_PREPARATION
+from ..fmi.native import CTL_ERROR, CTL_FAST, CTL_TIME, Registration
 from ..timegrid import TIME_TOLERANCE
+from . import steploop
 from .master import REAL_TYPES, Master
 from .scenario import Scenario, build_master, load_scenario, start_value
 
@@ -58,6 +68,13 @@ SCENARIO_FILE = "l1fmu_scenario.toml"
 """The scenario inside the FMU's ``resources/``, in canonical form."""
 INNER_FOLDER = "l1fmu_inner"
 """Folder of ``resources/`` with the third-party FMUs of the scenario."""
+
+
+@cfunc(KERNEL_SIGNATURE, **KERNEL_OPTIONS)
+def forward_step(t, h, values, n_values, x, n_x, p, n_p):
+    """The scenario FMU's kernel for the native layer where the master has no compiled loop:
+    every doStep goes to Python, fmi2GetReal of the outputs is served from the values."""
+    return STATUS_NEEDS_PREPARATION
 
 
 @dataclass(frozen=True)
@@ -222,11 +239,17 @@ class ScenarioSlave(StateBytes, Fmi2Slave):
         self.scenario = load_scenario(path)
         self.variables = interface(self.scenario)
         self.guid = scenario_guid(self.modelName, self.variables, self._text)
-        none = np.zeros(0, dtype=np.int64)
-        self._plane = Registration(self.resources, self.modelName, none, none, none, none, {})
-        self._ctl = self._plane.ctl
         self._values = np.array([v.start for v in self.variables])
         self._outputs = [vr for vr, v in enumerate(self.variables) if v.causality == "output"]
+        none = np.zeros(0, dtype=np.int64)
+        get_offset = np.full(len(self.variables), -1, dtype=np.int64)
+        get_offset[self._outputs] = self._outputs
+        self._plane = Registration(self.resources, self.modelName, get_offset,
+                                   np.full(len(self.variables), -1, dtype=np.int64), none, none,
+                                   {})
+        self._ctl = self._plane.ctl
+        self._empty = np.zeros(0)
+        self._handoff = self._empty
         self._changed: set[int] = set()
         self._master: Master | None = None
         self._slave_of: dict[str, int] = {n: i for i, n in enumerate(self.scenario.components)}
@@ -251,7 +274,26 @@ class ScenarioSlave(StateBytes, Fmi2Slave):
         """Enter the failed state (every later doStep is refused) and log why."""
         if self._failure is None:
             self._failure = message
+        self._ctl[CTL_FAST] = 0.0
         return self._log_error(message)
+
+    def _activate(self) -> None:
+        """Hand fmi2GetReal of the outputs and fmi2DoStep to the native layer (after
+        initialisation or a state restore, inside the forwarded call, as the layer requires)."""
+        master = self._master
+        if master is None or not self._initialised():
+            return
+        address = master.handoff([self.variables[vr].name for vr in self._outputs],
+                                 np.array(self._outputs, dtype=np.int64))
+        step = steploop.handoff_step()
+        if address is None or step is None:
+            self._plane.register((self._values, self._empty, self._empty), forward_step.address)
+        else:  # the layer passes x to the kernel: here the handoff, not a state vector
+            self._handoff = np.ctypeslib.as_array(
+                (ctypes.c_uint8 * ctypes.sizeof(steploop.Handoff)).from_address(address))
+            self._plane.register((self._values, self._handoff, self._empty), step)
+        self._ctl[CTL_TIME] = self._now()
+        self._ctl[CTL_FAST] = 1.0 if self._failure is None else 0.0
 
     # ---- life cycle ---------------------------------------------------------------------
     def setup_experiment(self, start_time, stop_time, tolerance):
@@ -287,10 +329,17 @@ class ScenarioSlave(StateBytes, Fmi2Slave):
         except SlaveError as exc:
             return self._fail(f"initialisation failed: {exc}")
         self._publish()
+        self._activate()
         return True
 
     def do_step(self, current_time, step_size):
         master = self._master
+        if self._failure is None and master is not None and self._initialised():
+            try:
+                master.catch_up()
+            except SlaveError as exc:
+                self._publish()
+                return self._fail(f"doStep at t = {current_time!r} failed: {exc}")
         if self._failure is not None or master is None or not self._initialised():
             return self._log_error(f"doStep at t = {current_time!r} refused: "
                                    + (f"the FMU failed earlier: {self._failure}"
@@ -301,7 +350,7 @@ class ScenarioSlave(StateBytes, Fmi2Slave):
             return self._log_error(f"doStep at t = {current_time!r} refused: the step "
                                    f"{step_size!r} s is not a whole multiple of the scenario's "
                                    f"step {h!r} s")
-        now = master.start + master.step_index * h
+        now = self._now()
         if abs(current_time - now) > TIME_TOLERANCE * max(1.0, abs(now)):
             return self._log_error(f"doStep refused: it starts at t = {current_time!r} but the "
                                    f"scenario is at t = {now!r}")
@@ -330,9 +379,18 @@ class ScenarioSlave(StateBytes, Fmi2Slave):
         return self._master is not None and self._master.initialised
 
     def _publish(self) -> None:
-        """Outputs: the values the master publishes at its current time."""
-        if self._master is not None:
-            self._values[self._outputs] = self._master.current()[self._columns]
+        """Outputs: the values the master publishes at its current time (and that time for
+        the layer)."""
+        master = self._master
+        if master is not None:
+            self._values[self._outputs] = master.current()[self._columns]
+            self._ctl[CTL_TIME] = self._now()
+
+    def _now(self) -> float:
+        """The master's current time (s)."""
+        master = self._master
+        assert master is not None, "the master is built"
+        return master.start + master.step_index * master.h
 
     def _push(self, vr: int) -> None:
         """Hand the value of parameter or input ``vr`` to its component."""
@@ -402,3 +460,4 @@ class ScenarioSlave(StateBytes, Fmi2Slave):
                 return
         self._values[:] = values
         self._changed, self._failure = set(changed), failure
+        self._activate()

@@ -7,6 +7,7 @@ this interface, so the two backends run the same algorithm and can be compared e
 
 from __future__ import annotations
 
+import ctypes
 from abc import ABC, abstractmethod
 from dataclasses import dataclass
 from collections.abc import Callable
@@ -16,6 +17,7 @@ import numpy as np
 
 from ..components import Component
 from ..errors import L1fmuError, SlaveError
+from . import steploop
 from .master import REAL_TYPES, Dependencies
 
 
@@ -170,9 +172,15 @@ class Slave(ABC):
         recording."""
         raise NotImplementedError(f"{type(self).__name__} records Real variables only")
 
+    def native_calls(self) -> tuple[int, int, int, int] | None:
+        """Addresses of the slave's C instance and of its set-Real, get-Real and do-step
+        functions (FMI 2 signatures), for the master's compiled loop (``steploop``); None if it
+        has none (the master then steps in Python)."""
+        return None
+
     def native_failure(self, call: str, status: int, t: float, vrs: np.ndarray | None) -> None:
-        """Raise the error of a call that failed in the master's compiled loop, which runs
-        only slaves that expose their FMI calls (``l1fmu.cosim.steploop``)."""
+        """Raise the error of a call that failed in the master's compiled loop at time ``t``
+        (s): ``status`` > 1, or < 0 for non-finite outputs of ``vrs``."""
         raise NotImplementedError(f"{type(self).__name__} does not run in the compiled loop")
 
     def get_state(self) -> object:
@@ -221,6 +229,10 @@ def ports_of(component: type[Component]) -> tuple[dict[str, Port], dict[str, lis
 class DirectSlave(Slave):
     """In-process backend: an l1fmu component stepped directly.
 
+    In the master's compiled loop the component steps in C (``steploop.KernelSlave``: its
+    kernel on its own buffers); a step the kernel hands back, and every failure, runs through
+    ``do_step`` here, so both loops give the same bits and the same errors.
+
     Parameters
     ----------
     name : str
@@ -237,6 +249,9 @@ class DirectSlave(Slave):
         self.log: list[str] = []
         """What the component reported (``Component.log``), oldest first."""
         component.log = self.log.append
+        self._native: steploop.KernelSlave | None = None
+        self._keep: tuple = ()
+        self._pending: BaseException | None = None
 
     def _fail(self, call: str, exc: Exception) -> SlaveError:
         detail = "\n".join([str(exc)] + [f"  reported: {line}" for line in self.log[-20:]])
@@ -266,9 +281,15 @@ class DirectSlave(Slave):
 
     def get_real(self, vrs: np.ndarray) -> np.ndarray:
         try:
-            return self.component.get_values(self.component.real_offsets(vrs))
+            values = self.component.get_values(self.component.real_offsets(vrs))
         except Exception as exc:
             raise self._fail("getReal", exc) from exc
+        if not np.isfinite(values).all():
+            names = {p.value_reference: p.name for p in self.ports.values() if p.type == "Real"}
+            bad = [names[int(vr)] for vr, v in zip(vrs, values) if not np.isfinite(v)]
+            raise SlaveError(self.name, "getReal", self._time, "non-finite value",
+                             f"  {', '.join(bad)} {'is' if len(bad) == 1 else 'are'} not finite")
+        return values
 
     def do_step(self, t: float, h: float) -> None:
         self._time = t
@@ -290,6 +311,68 @@ class DirectSlave(Slave):
         component_state, time = cast(tuple, state)
         self._time = float(time)
         self.component.set_state(component_state)
+        self._point()
+
+    def native_calls(self) -> tuple[int, int, int, int] | None:
+        """The component as a ``steploop.KernelSlave`` and the loop's in-process calls; None
+        where the component has no C kernel or the compiled loop does not run."""
+        kernel = type(self.component).native_kernel
+        functions = steploop.kernel_functions()
+        if kernel is None or functions is None:
+            return None
+        comp = self.component
+        scalars = comp.scalar_variables()
+        offset = np.array([s.offset for s in scalars], dtype=np.int64)
+        inputs = np.array([s.offset for s in scalars
+                           if s.variable.causality == "input" and s.offset >= 0], dtype=np.int64)
+        python = steploop.PYTHON_STEP(self._python_step)
+        self._native = steploop.KernelSlave(
+            offset=offset.ctypes.data_as(ctypes.POINTER(ctypes.c_int64)),
+            inputs=inputs.ctypes.data_as(ctypes.POINTER(ctypes.c_int64)), n_inputs=len(inputs),
+            kernel=kernel.address, python=ctypes.cast(python, ctypes.c_void_p).value)
+        self._keep = (offset, inputs, python)
+        self._point()
+        return (ctypes.addressof(self._native), *functions)
+
+    def _point(self) -> None:
+        """Point the ``KernelSlave`` at the component's buffers (``x`` and ``p`` are new arrays
+        after a preparation or a state restore)."""
+        native, comp = self._native, self.component
+        if native is None:
+            return
+        double = ctypes.POINTER(ctypes.c_double)
+        for name in ("values", "x", "p"):
+            a = getattr(comp, name)
+            setattr(native, name, a.ctypes.data_as(double))
+            setattr(native, f"n_{name}", len(a))
+        native.clock = comp.clock.ctypes.data_as(double)
+
+    def _python_step(self, t: float, h: float, kernel_status: int) -> int:
+        """``KernelSlave.python``: the step in Python (``kernel_status`` 0) or the report of
+        the kernel's failure; the FMI status, with the error kept for ``native_failure``."""
+        try:
+            if kernel_status == 0:
+                self.do_step(t, h)
+                return 0
+            self._time = t
+            try:
+                self.component.raise_failure(kernel_status, t)
+            except Exception as exc:
+                raise self._fail("doStep", exc) from exc
+        except BaseException as exc:  # nothing may leave a C callback
+            self._pending = exc
+        finally:
+            self._point()
+        return 3
+
+    def native_failure(self, call: str, status: int, t: float, vrs: np.ndarray | None) -> None:
+        self._time = t
+        pending, self._pending = self._pending, None
+        if pending is not None:
+            raise pending
+        if status < 0 and vrs is not None:
+            self.get_real(vrs)
+        raise SlaveError(self.name, call, t, f"status {status}", "in the compiled loop")
 
     def close(self) -> None:
         """Nothing to free in-process."""

@@ -15,7 +15,8 @@
  *
  * On a status worse than fmi2Warning, or a non-finite output, it stops and says where
  * (step, slave, call, status); Python then raises the same error as its own loop would.
- * Time spent inside each kind of FMI call is added to times[0..2] (setReal, doStep, getReal).
+ * With `timed`, time spent inside each kind of FMI call is added to times[0..2] (setReal,
+ * doStep, getReal); the clock is read twice a call, so it is left alone otherwise.
  */
 #define _POSIX_C_SOURCE 200809L
 #include <math.h>
@@ -70,6 +71,7 @@ typedef struct {
     int64_t n_record;          /* recorded columns: outputs[record_source[j]] */
     const int64_t *record_source;
     double *data;              /* n_rows x n_record */
+    int64_t timed;             /* 1: add the time inside each kind of call to times */
     double times[3];
 } Plan;
 
@@ -78,7 +80,10 @@ typedef struct {
     int64_t step, slave, call, status;
 } Stop;
 
-static double now_s(void) {
+/* The monotonic clock (s) where the plan is timed, else 0. */
+static double now_s(const Plan *plan) {
+    if (!plan->timed)
+        return 0.0;
     struct timespec ts;
     clock_gettime(CLOCK_MONOTONIC, &ts);
     return (double)ts.tv_sec + 1e-9 * (double)ts.tv_nsec;
@@ -100,16 +105,16 @@ static int gather_and_set(Plan *plan, SlavePlan *s) {
             v += s->bias_value[q];
         s->in_val[q] = v;
     }
-    double t0 = now_s();
+    double t0 = now_s(plan);
     int status = s->set_real(s->component, s->in_vr, (size_t)s->in_n, s->in_val);
-    plan->times[0] += now_s() - t0;
+    plan->times[0] += now_s(plan) - t0;
     return status > 1 ? status : 0;
 }
 
 static int step(Plan *plan, SlavePlan *s, double t) {
-    double t0 = now_s();
+    double t0 = now_s(plan);
     int status = s->do_step(s->component, t, (double)s->multiple * plan->h, 1);
-    plan->times[1] += now_s() - t0;
+    plan->times[1] += now_s(plan) - t0;
     return status > 1 ? status : 0;
 }
 
@@ -120,9 +125,9 @@ static int refresh(Plan *plan, SlavePlan *s, int everything) {
     double *dest = everything ? s->out_val : s->hot_val;
     if (n == 0)
         return 0;
-    double t0 = now_s();
+    double t0 = now_s(plan);
     int status = s->get_real(s->component, vr, (size_t)n, dest);
-    plan->times[2] += now_s() - t0;
+    plan->times[2] += now_s(plan) - t0;
     if (status > 1)
         return status;
     double check = 0.0;
@@ -305,4 +310,131 @@ __attribute__((visibility("default"))) int l1fmu_fmi3_do_step(void *slave, doubl
     if (status <= 1 && a->early_return)
         return FMI3_TERMINATE;
     return status;
+}
+
+/* ---- in-process components -------------------------------------------------------------------
+ *
+ * An l1fmu component stepped in-process (l1fmu.cosim.slave.DirectSlave) runs in the loop above
+ * without FMI: its SlavePlan's component is a KernelSlave and its calls are the three functions
+ * below, with the FMI 2 signatures. They work on the component's own buffers (values, x, p) and
+ * call its kernel, the C callback every FMU's native data plane calls; the Python loop calls the
+ * same kernel through numba's dispatcher, so both loops give the same bits.
+ *
+ * Whatever the kernel does not decide is handed to the Python side (`python`), which does what
+ * DirectSlave.do_step does and returns the FMI status: a step that cannot start (h not positive
+ * and finite, an input not finite: Python refuses it with its message), a step the kernel needs
+ * Python for (STATUS_NEEDS_PREPARATION: new matrices for another h, a first violation to log;
+ * the kernel changed nothing then) and a kernel failure (its status, for Python to report).
+ */
+typedef int32_t (*kernel_fn)(double, double, double *, int64_t, double *, int64_t, double *,
+                             int64_t);
+/* The Python side: kernel_status 0 steps from t by h in Python, > 0 reports that failure. */
+typedef int (*python_step_fn)(double t, double h, int32_t kernel_status);
+
+#define STATUS_NEEDS_PREPARATION (-1) /* l1fmu.components.kernel */
+
+/* One in-process component (mirrored by l1fmu.cosim.steploop.KernelSlave). */
+typedef struct {
+    double *values;            /* every Real variable */
+    int64_t n_values;
+    double *x;                 /* internal state */
+    int64_t n_x;
+    double *p;                 /* the kernel's derived parameters */
+    int64_t n_p;
+    double *clock;             /* clock[0]: the component's time (s) */
+    const int64_t *offset;     /* per value reference: its place in values */
+    const int64_t *inputs;     /* places of the Real inputs, n_inputs of them */
+    int64_t n_inputs;
+    kernel_fn kernel;
+    python_step_fn python;
+} KernelSlave;
+
+__attribute__((visibility("default"))) int l1fmu_kernel_set_real(void *slave, const uint32_t *vr,
+                                                                 size_t n, const double *vals) {
+    KernelSlave *a = slave;
+    for (size_t j = 0; j < n; j++)
+        a->values[a->offset[vr[j]]] = vals[j];
+    return 0;
+}
+
+__attribute__((visibility("default"))) int l1fmu_kernel_get_real(void *slave, const uint32_t *vr,
+                                                                 size_t n, double *vals) {
+    KernelSlave *a = slave;
+    for (size_t j = 0; j < n; j++)
+        vals[j] = a->values[a->offset[vr[j]]];
+    return 0;
+}
+
+__attribute__((visibility("default"))) int l1fmu_kernel_do_step(void *slave, double t, double h,
+                                                                int no_set_state_before) {
+    KernelSlave *a = slave;
+    (void)no_set_state_before;
+    int ready = h > 0.0 && isfinite(h);
+    for (int64_t k = 0; ready && k < a->n_inputs; k++)
+        ready = isfinite(a->values[a->inputs[k]]);
+    int32_t status = STATUS_NEEDS_PREPARATION;
+    if (ready)
+        status = a->kernel(t, h, a->values, a->n_values, a->x, a->n_x, a->p, a->n_p);
+    if (status == 0) {
+        a->clock[0] = t + h;
+        return 0;
+    }
+    return a->python(t, h, status < 0 ? 0 : status);
+}
+
+/* ---- a scenario FMU's doStep without Python --------------------------------------------------
+ *
+ * The scenario FMU (l1fmu.cosim.scenario_fmu) registers l1fmu_handoff_step with its native layer
+ * as its kernel, with a Handoff as its x buffer: a doStep of H = m h runs the master's steps
+ * k .. k+m-1 through l1fmu_steps and copies the exposed outputs into the FMU's values, with no
+ * Python and no GIL (the layer has checked t against the FMU's time and the stop limit).
+ *
+ * Everything else returns STATUS_NEEDS_PREPARATION, so the layer hands the call to Python (the
+ * master: Master.catch_up, then its own checks and events), having changed nothing: H not a
+ * whole multiple of h (the master's own test, with its tolerance), or an event or the stop time
+ * within [k, k+m) (`limit`, kept by the master). A chunk that stops early on a failure leaves
+ * the state at the failing step with `failed` set, for the master to report in the same call.
+ */
+
+/* Mirrored by l1fmu.cosim.steploop.Handoff; the master writes k, row and limit after each of
+ * its calls and reads k, row and failed back (Master.catch_up). */
+typedef struct {
+    Plan *plan;
+    Stop *stop;
+    int64_t k;                   /* the master's step index */
+    int64_t row;                 /* its next recorded row */
+    int64_t limit;               /* no step k' >= limit here: the next event's step, or the stop */
+    int64_t failed;              /* 1: the last chunk stopped early (stop says where) */
+    double tolerance;            /* l1fmu.timegrid.TIME_TOLERANCE */
+    const int64_t *publish_from; /* per exposed output: its index in plan->outputs */
+    const int64_t *publish_to;   /* its place in the FMU's values */
+    int64_t n_publish;
+} Handoff;
+
+__attribute__((visibility("default"))) int32_t l1fmu_handoff_step(double t, double H,
+                                                                  double *values,
+                                                                  int64_t n_values, double *x,
+                                                                  int64_t n_x, double *p,
+                                                                  int64_t n_p) {
+    Handoff *s = (Handoff *)(void *)x;
+    Plan *plan = s->plan;
+    (void)t, (void)n_values, (void)n_x, (void)p, (void)n_p;
+    double m_real = H / plan->h;
+    if (s->failed || !(m_real >= 0.5) || m_real > 1e15)
+        return STATUS_NEEDS_PREPARATION;
+    int64_t m = (int64_t)llround(m_real);
+    if (fabs((double)m * plan->h - H) > s->tolerance * fmax(plan->h, fabs(H)) ||
+        s->k + m > s->limit)
+        return STATUS_NEEDS_PREPARATION;
+    int64_t k0 = s->k, end = k0 + m;
+    int64_t reached = l1fmu_steps(plan, k0, end, s->row, s->stop);
+    s->row += reached / plan->decimation - k0 / plan->decimation;
+    s->k = reached;
+    if (reached < end) {
+        s->failed = 1;
+        return STATUS_NEEDS_PREPARATION;
+    }
+    for (int64_t j = 0; j < s->n_publish; j++)
+        values[s->publish_to[j]] = plan->outputs[s->publish_from[j]];
+    return 0;
 }

@@ -1,4 +1,5 @@
-"""The master's hot loop in C (``steploop.c``) for runs whose slaves all expose their FMI calls.
+"""The master's hot loop in C (``steploop.c``) for runs whose slaves all give C calls: FMUs
+(their FMI functions) and in-process components (their kernels, ``KernelSlave``).
 
 The Master keeps initialisation, events, signals, progress and errors, and hands the loop
 chunks of steps between them; the loop performs exactly the calls of the Python loop, on the
@@ -63,7 +64,7 @@ class Plan(ctypes.Structure):
         ("h", ctypes.c_double), ("decimation", ctypes.c_int64), ("outputs", _PD),
         ("n_full", ctypes.c_int64), ("full_source", _PI), ("full", _PD),
         ("n_record", ctypes.c_int64), ("record_source", _PI), ("data", _PD),
-        ("times", ctypes.c_double * 3),
+        ("timed", ctypes.c_int64), ("times", ctypes.c_double * 3),
     ]
 
 
@@ -78,6 +79,8 @@ _LIBRARY: list = []
 """The loaded library (or None where it cannot be built), once per process."""
 _FMI3: list = []
 """The loaded library for FMI 3.0 slaves (``fmi3_functions``), once per process."""
+_KERNEL: list = []
+"""The in-process components' calls (``kernel_functions``), once per process."""
 
 
 def library():
@@ -147,6 +150,63 @@ def fmi3_functions() -> tuple:
     return _FMI3[0]
 
 
+class KernelSlave(ctypes.Structure):
+    """``KernelSlave`` of ``steploop.c``: an in-process component behind FMI 2-style Real
+    calls, on its own buffers; ``python(t, h, kernel_status)`` is the Python side."""
+
+    _fields_ = [
+        ("values", _PD), ("n_values", ctypes.c_int64), ("x", _PD), ("n_x", ctypes.c_int64),
+        ("p", _PD), ("n_p", ctypes.c_int64), ("clock", _PD), ("offset", _PI),
+        ("inputs", _PI), ("n_inputs", ctypes.c_int64), ("kernel", ctypes.c_void_p),
+        ("python", ctypes.c_void_p),
+    ]
+
+
+PYTHON_STEP = ctypes.CFUNCTYPE(ctypes.c_int, ctypes.c_double, ctypes.c_double, ctypes.c_int32)
+"""Signature of ``KernelSlave.python``: FMI status of the step from ``t`` by ``h`` done in
+Python (``kernel_status`` 0) or of the kernel failure ``kernel_status`` reported there."""
+
+
+class Handoff(ctypes.Structure):
+    """``Handoff`` of ``steploop.c``: a master's compiled loop lent to ``l1fmu_handoff_step``
+    (``Master.handoff``)."""
+
+    _fields_ = [
+        ("plan", ctypes.c_void_p), ("stop", ctypes.c_void_p), ("k", ctypes.c_int64),
+        ("row", ctypes.c_int64), ("limit", ctypes.c_int64), ("failed", ctypes.c_int64),
+        ("tolerance", ctypes.c_double), ("publish_from", _PI), ("publish_to", _PI),
+        ("n_publish", ctypes.c_int64),
+    ]
+
+
+def _own_functions() -> tuple[int, int, int, int] | None:
+    """Addresses of the loop library's own calls (see ``kernel_functions``, ``handoff_step``),
+    or None where the loop does not run (``library``)."""
+    if library() is None:
+        return None
+    if not _KERNEL:
+        lib = ctypes.CDLL(str(_build()))
+        _KERNEL.append(tuple(ctypes.cast(fn, ctypes.c_void_p).value for fn in (
+            lib.l1fmu_kernel_set_real, lib.l1fmu_kernel_get_real, lib.l1fmu_kernel_do_step,
+            lib.l1fmu_handoff_step)))
+    return _KERNEL[0]
+
+
+def kernel_functions() -> tuple[int, int, int] | None:
+    """Addresses of ``l1fmu_kernel_set_real``, ``l1fmu_kernel_get_real`` and
+    ``l1fmu_kernel_do_step``, the calls of an in-process component in the compiled loop; None
+    where the loop does not run."""
+    own = _own_functions()
+    return None if own is None else own[:3]
+
+
+def handoff_step() -> int | None:
+    """Address of ``l1fmu_handoff_step``, a kernel for the native layer (``steploop.c``); None
+    where the loop does not run."""
+    own = _own_functions()
+    return None if own is None else own[3]
+
+
 def _build() -> Path:
     """The compiled loop in the cache folder, built there first if needed (atomically)."""
     source = _SOURCE.read_bytes()
@@ -178,16 +238,19 @@ class NativeLoop:
     Parameters
     ----------
     master : Master
-        Its index tables, buffers and slaves (every slave has ``native_calls``); the loop
-        reads and writes the Master's own buffers, so the two loops can take turns.
+        Its index tables, buffers and slaves; the loop reads and writes the Master's own
+        buffers, so the two loops can take turns.
+    calls : list of tuple
+        Per slave, ``Slave.native_calls()``: the addresses of its instance and of its
+        set-Real, get-Real and do-step functions.
     full, data : ndarray
         The run's full-rate and recorded arrays, written in place.
     full_cols : ndarray
         Record columns kept at full rate.
     """
 
-    def __init__(self, master, full: np.ndarray, data: np.ndarray, full_cols: np.ndarray,
-                 steps) -> None:
+    def __init__(self, master, calls: list[tuple[int, int, int, int]], full: np.ndarray,
+                 data: np.ndarray, full_cols: np.ndarray, steps) -> None:
         self._steps = steps
         self._keep: list = [full, data]
         outputs = master._outputs
@@ -195,8 +258,8 @@ class NativeLoop:
         n = len(master.slaves)
         plans = (SlavePlan * n)()
         self._overrides = []
-        for i, slave in enumerate(master.slaves):
-            component, set_real, get_real, do_step = slave.native_calls()
+        self._synced: tuple = ()
+        for i, (component, set_real, get_real, do_step) in enumerate(calls):
             in_vr = np.ascontiguousarray(master._in_vrs[i], dtype=np.uint32)
             source = np.full(len(in_vr), -1, dtype=np.int64)
             for src, slots, pos in master._gathers[i]:
@@ -227,16 +290,22 @@ class NativeLoop:
         order = np.ascontiguousarray(master.order, dtype=np.int64)
         record_source = np.array([base[i] + s for i, slots in master._record_plan for s in slots],
                                  dtype=np.int64)
+        self.record_source = record_source
+        """Per recorded column: its index in the master's outputs array."""
         full_source = np.ascontiguousarray(record_source[full_cols], dtype=np.int64)
         self._keep += [plans, order, record_source, full_source, outputs]
         self.plan = Plan(n, plans, _ptr(order, _PI), int(master.algorithm == "jacobi"),
                          master.start, master.h, master.recording.decimation, _ptr(outputs, _PD),
                          len(full_source), _ptr(full_source, _PI), _ptr(full, _PD),
-                         len(record_source), _ptr(record_source, _PI), _ptr(data, _PD))
+                         len(record_source), _ptr(record_source, _PI), _ptr(data, _PD),
+                         int(master.time_calls))
         self.stop = Stop()
 
     def sync_events(self, overrides: list[dict], biases: list[dict]) -> None:
         """Copy the Master's current overrides and biases (input position → value) in."""
+        if self._synced == (overrides, biases):
+            return
+        self._synced = ([dict(o) for o in overrides], [dict(b) for b in biases])
         for (on, value), override, bias in zip(self._overrides, overrides, biases):
             on[:] = 0
             for row, table in ((0, override), (1, bias)):
@@ -250,5 +319,6 @@ class NativeLoop:
         return self._steps(ctypes.byref(self.plan), k0, k1, first_row, ctypes.byref(self.stop))
 
     def times(self) -> tuple[float, float, float]:
-        """Seconds spent in fmi2SetReal, fmi2DoStep and fmi2GetReal so far."""
+        """Seconds spent in fmi2SetReal, fmi2DoStep and fmi2GetReal so far (measured only with
+        the master's ``time_calls``)."""
         return tuple(self.plan.times)

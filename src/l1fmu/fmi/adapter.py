@@ -174,7 +174,9 @@ class ComponentSlave(StateBytes, Fmi2Slave):
     def _activate(self) -> None:
         """Hand the data plane to the native layer (after initialisation or a state restore)."""
         comp = self.component
-        if not self._plane.register((comp.values, comp.x, comp.p), type(comp).native_kernel) \
+        kernel = type(comp).native_kernel
+        if not self._plane.register((comp.values, comp.x, comp.p),
+                                    None if kernel is None else kernel.address) \
                 and self._plane.linked:
             self._warn("the native layer refused the data plane: every call runs through Python")
         self._ctl[CTL_FAST] = 1.0 if self._failed() is None else 0.0

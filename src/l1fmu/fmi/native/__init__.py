@@ -20,12 +20,8 @@ import subprocess
 import sys
 import sysconfig
 from pathlib import Path
-from typing import TYPE_CHECKING
 
 import numpy as np
-
-if TYPE_CHECKING:
-    from numba.core.ccallback import CFunc
 
 WRAPPED_LIBRARY = "l1fmu_pythonfmu.so"
 """File name of pythonfmu's library inside an FMU's ``binaries/linux64``."""
@@ -128,8 +124,9 @@ class Registration:
         self.register(None, None)
 
     def register(self, buffers: tuple[np.ndarray, np.ndarray, np.ndarray] | None,
-                 kernel: CFunc | None) -> bool:
-        """Tell the layer where the buffers ``(values, x, p)`` are and which kernel steps them.
+                 kernel: int | None) -> bool:
+        """Tell the layer where the buffers ``(values, x, p)`` are and which kernel (the
+        address of a C function of ``KERNEL_SIGNATURE``) steps them.
 
         Called during a forwarded FMI call (the layer ties it to the calling instance); with
         ``buffers`` or ``kernel`` None, or with the switch set to ``python``, every call goes to
@@ -153,7 +150,7 @@ class Registration:
             plane.values, plane.n_values = _doubles(values), len(values)
             plane.x, plane.n_x = _doubles(x), len(x)
             plane.p, plane.n_p = _doubles(p), len(p)
-            plane.kernel = kernel.address
+            plane.kernel = kernel
             self._buffers = buffers
         else:
             self._buffers = ()
