@@ -15,8 +15,10 @@ Measured, each as real-time factor (simulated seconds per wall second) over ``--
 
 The issue's targets: the scenario FMU within 1.2x of the in-process engine at a 10 ms host
 step, and faster than the container at every step. Wall times include instantiation and
-initialisation. Run with ``python benchmarks/bench_scenario_fmu.py [--stop SECONDS]``; on a
-loaded machine label the figures "measured under load".
+initialisation. Every configuration runs once per round, ``--repeat`` rounds one after the
+other, and the best of each is printed, so a slow spell of the machine does not fall on one
+side only. Run with ``python benchmarks/bench_scenario_fmu.py [--stop SECONDS] [--repeat N]``;
+on a loaded machine label the figures "measured under load".
 """
 
 from __future__ import annotations
@@ -140,37 +142,46 @@ def _patch_types(fmu: Path) -> None:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--stop", type=float, default=100.0, help="simulated seconds")
+    parser.add_argument("--repeat", type=int, default=3,
+                        help="rounds; each runs every configuration once, the best is kept")
     args = parser.parse_args()
+    hosts = [(f"{h * 1000:g} ms, {'arrays' if arrays else 'fmpy lists'}", h, arrays)
+             for arrays in (False, True) for h in (1e-3, 1e-2)]
     with tempfile.TemporaryDirectory() as tmp:
         folder = Path(tmp)
         export(["reference_6", "rov", "blf_6dof"], folder)
         fmu = export_scenario(SCENARIO, folder)
         mid = read_model_description(str(fmu)).coSimulation.modelIdentifier
-        rows = [("l1fmu run, in-process engine", master_rtf("direct", args.stop, folder)),
-                ("l1fmu run, FMU engine", master_rtf("fmi", args.stop, folder))]
-        hosts = [(f"{h * 1000:g} ms, {'arrays' if arrays else 'fmpy lists'}", h, arrays)
-                 for arrays in (False, True) for h in (1e-3, 1e-2)]
-        ours = {label: host_rtf(fmu, mid, args.stop, h, arrays) for label, h, arrays in hosts}
-        rows += [(f"scenario FMU, host step {label}", rtf) for label, rtf in ours.items()]
-        theirs: dict[str, float] = {}
+        runs = {"l1fmu run, in-process engine": lambda: master_rtf("direct", args.stop, folder),
+                "l1fmu run, FMU engine": lambda: master_rtf("fmi", args.stop, folder)}
+        for label, h, arrays in hosts:
+            runs[f"scenario FMU, host step {label}"] = \
+                lambda h=h, arrays=arrays: host_rtf(fmu, mid, args.stop, h, arrays)
         try:
             container = build_container(folder, folder)
-            theirs = {label: host_rtf(container, "container_fmu", args.stop, h, arrays)
-                      for label, h, arrays in hosts}
+            for label, h, arrays in hosts:
+                runs[f"fmpy container, host step {label}"] = lambda h=h, arrays=arrays: \
+                    host_rtf(container, "container_fmu", args.stop, h, arrays)
         except Exception as exc:  # the container is fmpy's: report how it fails
             print(f"fmpy container: failed: {type(exc).__name__}: {exc}")
-        rows += [(f"fmpy container, host step {label}", rtf) for label, rtf in theirs.items()]
-        print(f"\n{args.stop:g} s of the x/y mission; real-time factor (higher is faster)")
-        for label, rtf in rows:
-            print(f"  {label:48s} {rtf:8.1f}x")
-        print("\ntargets: in-process / scenario FMU at 10 ms (at most 1.2); scenario FMU / "
-              "container (above 1)")
-        for label in ours:
-            versus = f"{ours[label] / theirs[label]:.2f}" if label in theirs else "-"
-            line = f"  host step {label:18s} vs container {versus}"
-            if label.startswith("10 ms"):
-                line += f", in-process / scenario FMU {rows[0][1] / ours[label]:.2f}"
-            print(line)
+        best = {label: 0.0 for label in runs}
+        for _ in range(args.repeat):   # interleaved, so a slow spell of the machine hits all
+            for label, run in runs.items():
+                best[label] = max(best[label], run())
+    print(f"\n{args.stop:g} s of the x/y mission; real-time factor, best of {args.repeat} "
+          "interleaved rounds (higher is faster)")
+    for label, rtf in best.items():
+        print(f"  {label:48s} {rtf:8.1f}x")
+    print("\ntargets: in-process / scenario FMU at 10 ms (at most 1.2); scenario FMU / "
+          "container (above 1)")
+    for label, _, _ in hosts:
+        ours, theirs = best[f"scenario FMU, host step {label}"], \
+            best.get(f"fmpy container, host step {label}")
+        line = f"  host step {label:18s} vs container " + \
+            (f"{ours / theirs:.2f}" if theirs else "-")
+        if label.startswith("10 ms"):
+            line += f", in-process / scenario FMU {best['l1fmu run, in-process engine'] / ours:.2f}"
+        print(line)
 
 
 if __name__ == "__main__":

@@ -37,9 +37,12 @@ def scenario_files(tmp_path_factory) -> dict[str, Path]:
     folder = tmp_path_factory.mktemp("scenarios")
     files = {name: ROOT / "scenarios" / f"{name}.toml" for name in PAPER}
     plant = build_c_plant(folder)
+    stage = stage_scenario(plant, stop=1.0, plant_parameters={"fail_at": 100.0, "fail_mode": 2})
+    open_stage = {"experiment": stage["experiment"],   # nothing connected: nothing read per step
+                  "components": {"plant": {**stage["components"]["plant"], "parameters": {
+                      **stage["components"]["plant"]["parameters"], "fail_mode": 4}}}}
     own = {"disturbed": disturbed_scenario("gauss-seidel", stop=STOP["disturbed"]),
-           "stage": stage_scenario(plant, stop=1.0,
-                                   plant_parameters={"fail_at": 100.0, "fail_mode": 2})}
+           "stage": stage, "open_stage": open_stage}
     for name, data in own.items():
         files[name] = folder / f"{name}.toml"
         files[name].write_text(to_toml(data))
@@ -121,6 +124,23 @@ def test_a_failing_inner_fmu_is_an_error_naming_it_and_stops_the_fmu(native_host
     failure = next(line for line in proc.stderr.splitlines() if "doStep at t =" in line)
     assert " 3 logStatusError] doStep at t = 0.05 failed: component 'plant' failed in " \
         "fmi2DoStep at t = 0.05 s" in failure
+
+
+@pytest.mark.parametrize("loop", ["native", "python"])
+def test_a_non_finite_output_read_only_for_the_host_is_an_error_naming_it(
+        native_host, scenario_fmus, tmp_path, loop):
+    """The open-loop stage, its angle NaN from the step at 0.05 s on (fail_mode 4): no
+    connection reads it, so only the fetch of every output before publishing finds it, in C
+    (``l1fmu_handoff_step``) as in Python (``Master.current``), with the same words."""
+    fmu = scenario_fmus["open_stage"]
+    proc = host_process(native_host, fmu, tmp_path / "open", 100,
+                        {_vr(fmu, "plant.fail_at"): 0.05}, [],
+                        native_env(L1FMU_MASTER_LOOP=loop))
+    assert proc.returncode == 3, "a doStep returns Error"
+    failure = next(line for line in proc.stderr.splitlines() if "doStep at t =" in line)
+    assert " 3 logStatusError] doStep at t = 0.05 failed: component 'plant' failed in " \
+        "fmi2GetReal at t = 0.051 s: non-finite value" in failure
+    assert "angle is not finite" in proc.stderr
 
 
 def test_a_host_step_that_is_not_a_multiple_of_the_scenario_step_is_refused(scenario_fmus):

@@ -194,16 +194,13 @@ class Recording:
     columns come last in ``names``, are read at recorded points only (``Slave.get_typed``,
     as numbers) and make the master step in Python.
 
-    ``live``: fetch every recorded Real variable after every step, recorded there or not, so
-    that ``Master.current`` is up to date between steps (the scenario FMU reads its outputs so,
-    and keeps only two rows)."""
+    """
 
     vrs: dict[int, np.ndarray] = field(default_factory=dict)
     names: list[str] = field(default_factory=list)
     decimation: int = 1
     full_rate: list[str] = field(default_factory=list)
     typed: list[tuple[int, str, np.ndarray]] = field(default_factory=list)
-    live: bool = False
 
 
 class SimulationFailed(Exception):
@@ -317,7 +314,7 @@ class Master:
         for i, vrs in self.recording.vrs.items():
             for v in vrs:
                 needed[i].add(int(v))
-                if next(names) in full_rate or self.recording.live:
+                if next(names) in full_rate:
                     hot[i].add(int(v))
         self._out_vrs = [np.array(sorted(v), dtype=np.intp) for v in needed]
         # every slave's output buffer is a view into one array, which the compiled loop reads
@@ -444,12 +441,33 @@ class Master:
         """Time of the last recorded communication point (s), None before the first."""
         return float(self._full_times[self._done - 1]) if self._done else None
 
-    def current(self) -> np.ndarray:
-        """The recorded Real variables at the current time, in ``recording.names`` order (up
-        to date between steps for every variable only with ``recording.live``)."""
+    def current(self, refresh: bool = True) -> np.ndarray:
+        """The recorded Real variables at the current time, in ``recording.names`` order.
+
+        Parameters
+        ----------
+        refresh : bool
+            Fetch every output of the slaves stepping at the base step first (between
+            recorded points only the connected ones are); False: as they stand (after a
+            failure). A slower slave's outputs are those it published last either way.
+
+        Raises
+        ------
+        SlaveError
+            When a refresh fails.
+        """
+        if refresh:
+            self._refresh_all()
         row = np.zeros(len(self.recording.names))
         self._record(row)
         return row
+
+    def _refresh_all(self) -> None:
+        """Fetch every output of the slaves with step multiple 1 (``l1fmu_handoff_step``
+        does the same in C)."""
+        for i, m in enumerate(self.multiples):
+            if m == 1:
+                self._refresh(i)
 
     @property
     def initialised(self) -> bool:
@@ -557,9 +575,9 @@ class Master:
             return
         self._k, self._row, self._done = lent.k, lent.row, lent.k + 1
         if lent.failed:
-            lent.failed = 0
+            in_refresh, lent.failed = lent.failed == 2, 0
             assert self._loop is not None, "a handoff lends the compiled loop"
-            self._native_failure(self._loop.stop)
+            self._native_failure(self._loop.stop, in_refresh)
 
     def _lend(self) -> None:
         """Write the current step, row and next event's step into the handoff, and the
@@ -723,13 +741,14 @@ class Master:
             return None
         return steploop.NativeLoop(self, calls, full, data, full_cols, steps)
 
-    def _native_failure(self, stop) -> None:
-        """Raise the error the Python loop would have raised where the compiled one stopped."""
+    def _native_failure(self, stop, everything: bool = False) -> None:
+        """Raise the error the Python loop would have raised where the compiled one stopped
+        (``everything``: in a fetch of every output, ``_refresh_all``)."""
         i, k = int(stop.slave), int(stop.step)
         slave, m = self.slaves[i], self.multiples[i]
         t = self.start + k * self.h
         if stop.call in (steploop.CALL_GET_REAL, steploop.CALL_NON_FINITE):
-            everything = (k + 1) % self.recording.decimation == 0 or m > 1
+            everything = everything or (k + 1) % self.recording.decimation == 0 or m > 1
             slave.native_failure(steploop.CALLS[stop.call], int(stop.status), t + self.h,
                                  self._out_vrs[i] if everything else self._hot_vrs[i])
         slave.native_failure(steploop.CALLS[stop.call], int(stop.status), t, None)

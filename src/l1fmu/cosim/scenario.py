@@ -987,8 +987,8 @@ def _whole_steps(start: float, stop: float, step: float) -> int:
 
 def build_master(scenario: Scenario, engine: str = "direct", fmu_dir: Path | None = None, *,
                  fmus: dict[str, Path] | None = None,
-                 slave_factory: Callable[[ComponentSpec, dict[str, Path]], Slave] | None = None,
-                 live: bool = False) -> Master:
+                 slave_factory: Callable[[ComponentSpec, dict[str, Path]], Slave] | None = None
+                 ) -> Master:
     """Create the slaves of a scenario on an engine and wire them into a master.
 
     Parameters
@@ -1004,8 +1004,6 @@ def build_master(scenario: Scenario, engine: str = "direct", fmu_dir: Path | Non
         ``ensure_fmus``).
     slave_factory : callable, optional
         ``factory(spec, fmus) -> Slave`` instead of ``create_slave`` (e.g. to reuse instances).
-    live : bool
-        ``Recording.live``: every recorded variable fetched after every step.
     """
     names = list(scenario.components)
     if engine not in ("direct", "fmi"):
@@ -1041,7 +1039,7 @@ def build_master(scenario: Scenario, engine: str = "direct", fmu_dir: Path | Non
         metric_signals = [m.signal for m in scenario.metrics]
         metric_signals += [m.reference for m in scenario.metrics if isinstance(m.reference, str)]
         recording = Recording(decimation=scenario.decimation,
-                              full_rate=list(dict.fromkeys(metric_signals)), live=live)
+                              full_rate=list(dict.fromkeys(metric_signals)))
         guarded = [f"{n}.{v}" for n, spec in scenario.components.items() if spec.type
                    for v in components.get(spec.type).violation_outputs]
         recording.full_rate = list(dict.fromkeys(recording.full_rate + guarded))

@@ -305,11 +305,11 @@ class ScenarioSlave(StateBytes, Fmi2Slave):
             return self._fail(f"enterInitializationMode refused: the scenario starts at t = "
                               f"{self.scenario.start!r}, the host asked for {self._t0!r}")
         n_steps = max(1, round((self._stop - self.scenario.start) / self.scenario.step))
-        scenario = dataclasses.replace(  # two rows kept: the outputs are read live
+        scenario = dataclasses.replace(  # two rows kept: the outputs are read at each step
             self.scenario, stop=self._stop, decimation=n_steps, metrics=[],
             record=[v.name for v in self.variables if v.causality == "output"])
         try:
-            self._master = build_master(scenario, "direct", live=True)
+            self._master = build_master(scenario, "direct")
         except (L1fmuError, ValueError) as exc:
             return self._fail(f"building the scenario's master failed: {exc}")
         names = self._master.recording.names
@@ -326,9 +326,9 @@ class ScenarioSlave(StateBytes, Fmi2Slave):
             for vr in sorted(self._changed):
                 self._push(vr)
             master.initialize()
+            self._publish()
         except SlaveError as exc:
             return self._fail(f"initialisation failed: {exc}")
-        self._publish()
         self._activate()
         return True
 
@@ -338,7 +338,7 @@ class ScenarioSlave(StateBytes, Fmi2Slave):
             try:
                 master.catch_up()
             except SlaveError as exc:
-                self._publish()
+                self._publish(refresh=False)
                 return self._fail(f"doStep at t = {current_time!r} failed: {exc}")
         if self._failure is not None or master is None or not self._initialised():
             return self._log_error(f"doStep at t = {current_time!r} refused: "
@@ -359,10 +359,10 @@ class ScenarioSlave(StateBytes, Fmi2Slave):
                                    f"past the stop time {master.stop!r}")
         try:
             master.advance_to(master.step_index + m)
-        except SlaveError as exc:
             self._publish()
+        except SlaveError as exc:
+            self._publish(refresh=False)
             return self._fail(f"doStep at t = {current_time!r} failed: {exc}")
-        self._publish()
         return True
 
     def terminate(self):
@@ -378,12 +378,12 @@ class ScenarioSlave(StateBytes, Fmi2Slave):
         """Whether the master has left initialisation (it has recorded the start time)."""
         return self._master is not None and self._master.initialised
 
-    def _publish(self) -> None:
+    def _publish(self, refresh: bool = True) -> None:
         """Outputs: the values the master publishes at its current time (and that time for
-        the layer)."""
+        the layer); ``refresh``: see ``Master.current``."""
         master = self._master
         if master is not None:
-            self._values[self._outputs] = master.current()[self._columns]
+            self._values[self._outputs] = master.current(refresh)[self._columns]
             self._ctl[CTL_TIME] = self._now()
 
     def _now(self) -> float:

@@ -394,6 +394,10 @@ __attribute__((visibility("default"))) int l1fmu_kernel_do_step(void *slave, dou
  * whole multiple of h (the master's own test, with its tolerance), or an event or the stop time
  * within [k, k+m) (`limit`, kept by the master). A chunk that stops early on a failure leaves
  * the state at the failing step with `failed` set, for the master to report in the same call.
+ *
+ * Between recorded points the loop fetches only the outputs someone reads at every step; before
+ * publishing, every output of each slave stepping at the base step is fetched once more
+ * (Master.current does the same in Python); a slower slave's are those it published last.
  */
 
 /* Mirrored by l1fmu.cosim.steploop.Handoff; the master writes k, row and limit after each of
@@ -404,7 +408,8 @@ typedef struct {
     int64_t k;                   /* the master's step index */
     int64_t row;                 /* its next recorded row */
     int64_t limit;               /* no step k' >= limit here: the next event's step, or the stop */
-    int64_t failed;              /* 1: the last chunk stopped early (stop says where) */
+    int64_t failed;              /* the last call stopped early (stop says where): 1 in a
+                                    step, 2 in the fetch of every output after its steps */
     double tolerance;            /* l1fmu.timegrid.TIME_TOLERANCE */
     const int64_t *publish_from; /* per exposed output: its index in plan->outputs */
     const int64_t *publish_to;   /* its place in the FMU's values */
@@ -433,6 +438,17 @@ __attribute__((visibility("default"))) int32_t l1fmu_handoff_step(double t, doub
     if (reached < end) {
         s->failed = 1;
         return STATUS_NEEDS_PREPARATION;
+    }
+    for (int64_t i = 0; i < plan->n_slaves; i++) {
+        int rc;
+        if (plan->slaves[i].multiple == 1 && (rc = refresh(plan, &plan->slaves[i], 1))) {
+            s->stop->step = end - 1;
+            s->stop->slave = i;
+            s->stop->call = rc < 0 ? CALL_NON_FINITE : CALL_GET_REAL;
+            s->stop->status = rc;
+            s->failed = 2;
+            return STATUS_NEEDS_PREPARATION;
+        }
     }
     for (int64_t j = 0; j < s->n_publish; j++)
         values[s->publish_to[j]] = plan->outputs[s->publish_from[j]];
