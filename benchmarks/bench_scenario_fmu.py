@@ -72,6 +72,33 @@ def host_rtf(fmu: Path, model_identifier: str, stop: float, h: float, arrays: bo
     return stop / (time.perf_counter() - wall)
 
 
+def get_real_cost(fmu: Path, model_identifier: str,
+                  calls: int = 5000) -> tuple[float, float, int]:
+    """Microseconds per fmi2GetReal of every output of ``fmu`` (initialised, at t = 0):
+    through fmpy's ``getReal`` (lists in and out) and its loaded function on arrays made once;
+    and how many outputs."""
+    md = read_model_description(str(fmu))
+    outputs = [v.valueReference for v in md.modelVariables if v.causality == "output"]
+    slave = FMU2Slave(guid=md.guid, unzipDirectory=extract(str(fmu)),
+                      modelIdentifier=model_identifier, instanceName="cost")
+    slave.instantiate(loggingOn=False)
+    slave.setupExperiment(startTime=0.0, stopTime=1.0)
+    slave.enterInitializationMode()
+    slave.exitInitializationMode()
+    get_real, component = slave._functions["fmi2GetReal"], slave.component
+    vrs, values = (fmi2ValueReference * len(outputs))(*outputs), (fmi2Real * len(outputs))()
+    t0 = time.perf_counter()
+    for _ in range(calls):
+        slave.getReal(outputs)
+    t1 = time.perf_counter()
+    for _ in range(calls):
+        get_real(component, vrs, len(outputs), values)
+    t2 = time.perf_counter()
+    slave.terminate()
+    slave.freeInstance()
+    return (t1 - t0) / calls * 1e6, (t2 - t1) / calls * 1e6, len(outputs)
+
+
 def master_rtf(engine: str, stop: float, fmu_dir: Path) -> float:
     """``l1fmu run``'s master on the scenario (recording as the scenario says)."""
     scenario = dataclasses.replace(load_scenario(SCENARIO), stop=stop)
@@ -164,6 +191,7 @@ def main() -> None:
                     host_rtf(container, "container_fmu", args.stop, h, arrays)
         except Exception as exc:  # the container is fmpy's: report how it fails
             print(f"fmpy container: failed: {type(exc).__name__}: {exc}")
+        lists_us, arrays_us, n_outputs = get_real_cost(fmu, mid)
         best = {label: 0.0 for label in runs}
         for _ in range(args.repeat):   # interleaved, so a slow spell of the machine hits all
             for label, run in runs.items():
@@ -172,6 +200,8 @@ def main() -> None:
           "interleaved rounds (higher is faster)")
     for label, rtf in best.items():
         print(f"  {label:48s} {rtf:8.1f}x")
+    print(f"\none fmi2GetReal of the scenario FMU's {n_outputs} outputs: "
+          f"{lists_us:.1f} us through fmpy's getReal, {arrays_us:.1f} us on arrays made once")
     print("\ntargets: in-process / scenario FMU at 10 ms (at most 1.2); scenario FMU / "
           "container (above 1)")
     for label, _, _ in hosts:

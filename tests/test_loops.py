@@ -22,7 +22,8 @@ import pytest
 
 from c_fixtures import build_feedthrough
 from l1fmu.cosim.fmu import FmuSlave
-from l1fmu.cosim.master import AlgebraicLoop, Connection, Master
+from l1fmu.cosim.master import Master
+from l1fmu.cosim.ordering import AlgebraicLoop, Connection
 from l1fmu.cosim.scenario import parse_scenario, to_toml
 from l1fmu.errors import ScenarioError
 from l1fmu.runner import simulate

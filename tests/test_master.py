@@ -7,8 +7,9 @@ import signal
 import numpy as np
 import pytest
 
-from l1fmu.cosim.master import (Connection, Dependencies, Event, Master, Recording,
-                                dependency_order, event_step)
+from l1fmu.cosim.master import Event, Master, event_step
+from l1fmu.cosim.ordering import Connection, Dependencies, dependency_order
+from l1fmu.cosim.recording import Recording
 from l1fmu.cosim.scenario import build_master, parse_scenario
 from l1fmu.cosim.slave import Port, Slave
 from l1fmu.errors import SlaveError
@@ -217,3 +218,34 @@ def test_ctrl_c_keeps_the_results_and_closes_every_slave():
     assert info.value.t == pytest.approx(0.3)
     assert info.value.result.time[-1] == pytest.approx(0.3) and len(info.value.result.time) == 4
     assert plant.closed == 1
+
+
+def test_in_process_slaves_reset_for_another_run_give_the_bits_of_new_ones():
+    """``Slave.terminate`` and ``reset`` (what a pool of reused slaves relies on): a used
+    in-process slave refuses a second run's fixed parameters until it is reset; after the reset
+    the run is a new slave's, bit for bit, although an event of the first run changed a
+    tunable parameter (``dist.bias[1]``) that the scenario does not set."""
+    from test_steploop import disturbed_scenario
+
+    from l1fmu.cosim.scenario import create_slave
+
+    data = disturbed_scenario("gauss-seidel", stop=0.6)
+    data["events"] = [{"time": 0.3, "variable": "dist.bias[1]", "action": "override",
+                       "value": 50.0}]
+    scenario = parse_scenario(data)
+    kept: dict = {}
+
+    def reused(spec, fmus):
+        return kept.setdefault(spec.name, create_slave(spec, fmus))
+
+    fresh = build_master(scenario).run()
+    first = build_master(scenario, slave_factory=reused).run()
+    assert first["dist.tau_d[1]"][-1] - fresh["dist.tau_d[1]"][0] > 40.0   # the bias acted
+    with pytest.raises(SlaveError, match="failed in setStart at t = 0 s: ParameterError"):
+        build_master(scenario, slave_factory=reused).run()
+    assert all(slave.terminate() for slave in kept.values())
+    for slave in kept.values():
+        slave.reset()
+    again = build_master(scenario, slave_factory=reused).run()
+    np.testing.assert_array_equal(first.data, fresh.data)
+    np.testing.assert_array_equal(again.data, fresh.data)

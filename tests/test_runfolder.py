@@ -20,7 +20,7 @@ from hypothesis import strategies as st
 from hypothesis.extra.numpy import arrays
 
 from l1fmu.cli import main
-from l1fmu.cosim.master import Result
+from l1fmu.cosim.recording import Result
 from l1fmu.cosim.scenario import to_toml
 from l1fmu.runfolder import (KILLED_REASON, PARTIAL, FolderInUse, ResultsStream, RunFolder,
                              csv_text, recover)

@@ -40,7 +40,8 @@ import pytest
 import l1fmu.cosim.fmu as fmu_module
 from l1fmu.cli import main
 from l1fmu.cosim.fmu import EXTRACT_PREFIX, FmuSlave
-from l1fmu.cosim.master import Master, Recording
+from l1fmu.cosim.master import Master
+from l1fmu.cosim.recording import Recording
 from l1fmu.interrupts import SIGNALS, Interrupted, handle_signal
 from l1fmu import components
 from l1fmu.cosim.scenario import load_scenario, to_toml

@@ -18,7 +18,7 @@ from typing import TYPE_CHECKING
 if TYPE_CHECKING:
     from pathlib import Path
 
-    from .cosim.master import Result
+    from .cosim.recording import Result
 
 
 class Interrupted(KeyboardInterrupt):

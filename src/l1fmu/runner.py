@@ -7,7 +7,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from collections.abc import Callable
 
-from .cosim.master import Result, SimulationFailed
+from .cosim.master import SimulationFailed
+from .cosim.recording import Result
 from .cosim.scenario import Scenario, build_master, load_scenario
 from .cosim.ssp_read import read_ssp
 from .fmi.folder import ensure_fmus

@@ -12,7 +12,8 @@ from __future__ import annotations
 from typing import Any
 
 from . import components
-from .cosim.master import Result, SimulationFailed
+from .cosim.master import SimulationFailed
+from .cosim.recording import Result
 
 EXIT_VIOLATED = 3
 """Exit code of ``l1fmu run`` when a barrier constraint was violated."""

@@ -20,7 +20,7 @@ from collections.abc import Callable
 import numpy as np
 
 from .. import components
-from ..cosim.master import Result
+from ..cosim.recording import Result
 from ..cosim.scenario import Scenario, parse_scenario
 from ..cosim.tomlpos import tomllib
 from ..metrics.evaluate import MetricSpec, evaluate

@@ -36,7 +36,7 @@ from ..errors import L1fmuError, SlaveError
 from ..interrupts import check_signals, deferred_signals
 from ..names import split_element
 from . import steploop
-from .master import Dependencies
+from .ordering import Dependencies
 from .slave import Port, Slave, description_dependencies
 
 _STATUS = ("OK", "Warning", "Discard", "Error", "Fatal", "Pending")

@@ -69,9 +69,10 @@ from ..metrics.evaluate import MetricSpec
 from ..metrics.measures import METRICS, OPTIONS, problems
 from ..names import split_element
 from ..timegrid import TIME_TOLERANCE
-from .master import (REAL_TYPES, Algorithm, Connection, Event, Master, Recording, dependency_order,
-                     event_step, feedthrough_loop, initial_strength, loop_message,
-                     variable_namer)
+from .master import Event, Master, event_step
+from .ordering import (REAL_TYPES, Algorithm, Connection, dependency_order, feedthrough_loop,
+                       initial_strength, loop_message, variable_namer)
+from .recording import Recording
 from .slave import (DirectSlave, Port, Slave, component_dependencies, ports_of,
                     resolve_ports)
 from .tomlpos import KeyPath, positions, tomllib
@@ -622,7 +623,7 @@ class _Validator:
         return [float(v) for v in value] * (n if len(value) == 1 else 1)
 
     def _feedthrough_loop(self, comps: dict[str, ComponentSpec], connections) -> None:
-        """An algebraic loop (``l1fmu.cosim.master.feedthrough_loop``), from the dependencies
+        """An algebraic loop (``l1fmu.cosim.ordering.feedthrough_loop``), from the dependencies
         each component declares, as a problem of the connections."""
         names = list(comps)
         deps, conns = _dependency_graph(comps, connections)

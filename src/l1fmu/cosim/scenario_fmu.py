@@ -61,7 +61,8 @@ from ..components.kernel import KERNEL_OPTIONS, KERNEL_SIGNATURE, STATUS_NEEDS_P
 from ..fmi.native import CTL_ERROR, CTL_FAST, CTL_TIME, Registration
 from ..timegrid import TIME_TOLERANCE
 from . import steploop
-from .master import REAL_TYPES, Master
+from .master import Master
+from .ordering import REAL_TYPES
 from .scenario import Scenario, build_master, load_scenario, start_value
 
 SCENARIO_FILE = "l1fmu_scenario.toml"

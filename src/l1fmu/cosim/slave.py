@@ -18,7 +18,7 @@ import numpy as np
 from ..components import Component
 from ..errors import L1fmuError, SlaveError
 from . import steploop
-from .master import REAL_TYPES, Dependencies
+from .ordering import REAL_TYPES, Dependencies
 
 
 @dataclass(frozen=True)
@@ -191,6 +191,28 @@ class Slave(ABC):
         """Restore a snapshot of ``get_state`` into this slave (or a fresh one of the same
         component)."""
         raise NotImplementedError(f"{type(self).__name__} takes no state snapshot")
+
+    def terminate(self) -> bool:
+        """End the run (``fmi2Terminate`` where the state allows it); this default ends
+        nothing and offers no reuse.
+
+        Returns
+        -------
+        bool
+            Whether ``reset`` can make the slave serve another run.
+        """
+        return False
+
+    def reset(self) -> None:
+        """Back to the state right after creation, ready for ``set_start`` (after
+        ``terminate`` returned True).
+
+        Raises
+        ------
+        SlaveError
+            When the slave refuses.
+        """
+        raise NotImplementedError(f"{type(self).__name__} cannot be reset")
 
     @abstractmethod
     def close(self) -> None:
@@ -373,6 +395,17 @@ class DirectSlave(Slave):
         if status < 0 and vrs is not None:
             self.get_real(vrs)
         raise SlaveError(self.name, call, t, f"status {status}", "in the compiled loop")
+
+    def terminate(self) -> bool:
+        """Nothing to end in-process: always reusable."""
+        return True
+
+    def reset(self) -> None:
+        """The component back to its construction (``Component.reset``), the log emptied."""
+        self.component.reset()
+        self._time = 0.0
+        self.log.clear()
+        self._pending = None
 
     def close(self) -> None:
         """Nothing to free in-process."""

@@ -10,7 +10,7 @@ from typing import TYPE_CHECKING, Any
 from .measures import compute
 
 if TYPE_CHECKING:
-    from ..cosim.master import Result
+    from ..cosim.recording import Result
 
 
 @dataclass
