@@ -182,7 +182,7 @@ def test_what_is_no_fmu_at_all_is_one_problem_and_nothing_else(stage, tmp_path):
 def test_serializing_a_state_that_cannot_be_got_is_a_problem(stage, tmp_path):
     """FMI 2.0: canSerializeFMUstate requires canGetAndSetFMUstate."""
     path = variant(stage, tmp_path / "serialize.fmu", lambda t: t.replace(
-        'canSerializeFMUstate="false"', 'canSerializeFMUstate="true"'))
+        'canGetAndSetFMUstate="true"', 'canGetAndSetFMUstate="false"'))
     assert ("co-simulation: canSerializeFMUstate is true but canGetAndSetFMUstate is false"
             in _verdict(path)[0])
 

@@ -19,7 +19,7 @@ from test_steploop import disturbed_scenario
 
 from l1fmu.cli import main
 from l1fmu.cosim import steploop
-from l1fmu.cosim.scenario import load_scenario, to_toml
+from l1fmu.cosim.scenario import load_scenario, parse_scenario, to_toml
 from l1fmu.cosim.scenario_export import export_scenario
 from l1fmu.fmi.check import check_fmu
 from l1fmu.runner import simulate
@@ -237,11 +237,13 @@ def test_only_host_steps_with_an_event_ahead_reach_python(scenario_fmus, scenari
                                   np.column_stack([ref[name] for name in names])[::10])
 
 
-def test_rollback_and_a_fresh_instance_restore_are_exact(scenario_fmus):
-    """The disturbed task (multi-rate, events at 0.5, 0.8 and 1.0 s after the saved 0.3 s)."""
-    fmu = scenario_fmus["disturbed"]
+@pytest.mark.parametrize("name", ["disturbed", "stage"])
+def test_rollback_and_a_fresh_instance_restore_are_exact(scenario_fmus, name):
+    """The disturbed task (multi-rate, events at 0.5, 0.8 and 1.0 s after the saved 0.3 s), and
+    the C rotary stage inside (its own serialized state, ``FmuSlave.get_state``)."""
+    fmu = scenario_fmus[name]
     _, vrs = _outputs(fmu)
-    stop, h = STOP["disturbed"], 0.01
+    stop, h = STOP[name], 0.01
 
     def steps(slave, k0: int, k1: int = int(round(stop / h))) -> np.ndarray:
         rows = []
@@ -274,8 +276,20 @@ def test_rollback_and_a_fresh_instance_restore_are_exact(scenario_fmus):
     np.testing.assert_array_equal(np.vstack([steps_before, after]), expected[1:])
     np.testing.assert_array_equal(rolled_back, after)
     np.testing.assert_array_equal(restored, after)
-    stage = read_model_description(str(scenario_fmus["stage"])).coSimulation
-    assert not stage.canGetAndSetFMUstate, "a third-party FMU inside: no state"
+    assert read_model_description(str(fmu)).coSimulation.canSerializeFMUstate
+
+
+def test_an_fmu_inside_without_serializable_state_leaves_the_scenario_fmu_without(tmp_path):
+    """``canGetAndSetFMUstate`` of the scenario FMU: true with only in-process components or
+    the stage (which declares it), false with the late-publishing plant (which does not)."""
+    from c_fixtures import build_late_init_plant
+    from test_init_order import late_scenario
+
+    from l1fmu.cosim.scenario_fmu import has_state
+
+    assert has_state(load_scenario(ROOT / "scenarios" / "single_link_blf.toml"))
+    assert has_state(parse_scenario(stage_scenario(build_c_plant(tmp_path), stop=0.1)))
+    assert not has_state(late_scenario(build_late_init_plant(tmp_path), stop=0.1))
 
 
 def test_an_export_table_chooses_the_outputs_and_its_mistakes_have_places():

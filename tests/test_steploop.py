@@ -188,14 +188,15 @@ def test_stepping_in_pieces_gives_the_bits_of_one_run(fmu_dir, engine):
     _same(pieces, whole)
 
 
-def test_a_state_rolls_back_and_restores_into_a_fresh_master_exactly():
+@pytest.mark.parametrize("engine", ["direct", "fmi"])  # component snapshots; FMU states
+def test_a_state_rolls_back_and_restores_into_a_fresh_master_exactly(fmu_dir, engine):
     """get_state at a step between events; rollback and a fresh master (state pickled) both
-    continue with the bits of one run."""
+    continue with the bits of one run (through FMUs: each FMU's serialized state)."""
     import pickle
 
     scenario = parse_scenario(disturbed_scenario("gauss-seidel"))
-    whole = build_master(scenario, "direct").run()
-    master = build_master(scenario, "direct")
+    whole = build_master(scenario, engine, fmu_dir).run()
+    master = build_master(scenario, engine, fmu_dir)
     master.initialize()
     master.advance_to(650)
     saved = pickle.dumps(master.get_state())
@@ -204,7 +205,9 @@ def test_a_state_rolls_back_and_restores_into_a_fresh_master_exactly():
     assert master.step_index == 650 and len(master.results().full.time) == 651
     master.advance_to(1500)
     _same(master.results(), whole)
-    fresh = build_master(scenario, "direct")
+    master.close()
+    fresh = build_master(scenario, engine, fmu_dir)
     fresh.set_state(pickle.loads(saved))
     fresh.advance_to(1500)
     _same(fresh.results(), whole)
+    fresh.close()

@@ -23,12 +23,13 @@ import threading
 import zipfile
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, cast
 
 import numpy as np
 from fmpy import extract, platform_tuple, read_model_description
-from fmpy.fmi2 import (FMU2Slave, fmi2CallbackAllocateMemoryTYPE, fmi2CallbackFreeMemoryTYPE,
-                       fmi2CallbackFunctions, fmi2CallbackLoggerTYPE)
+from fmpy.fmi2 import (FMU2Slave, fmi2Byte, fmi2CallbackAllocateMemoryTYPE,
+                       fmi2CallbackFreeMemoryTYPE, fmi2CallbackFunctions, fmi2CallbackLoggerTYPE,
+                       fmi2FMUstate)
 from fmpy.fmi3 import FMU3Slave, fmi3IntermediateUpdateCallback, fmi3LogMessageCallback
 
 from .. import tempdirs
@@ -127,6 +128,14 @@ def read_ports(path: Path) -> tuple[dict[str, Port], dict[str, list[str]]]:
 def is_fmi3(md) -> bool:
     """Whether a model description (fmpy's) is FMI 3.0's."""
     return str(md.fmiVersion).startswith("3.")
+
+
+def has_fmu_state(md) -> bool:
+    """Whether an FMU (fmpy's model description) offers what ``FmuSlave.get_state`` takes: FMI
+    2.0 co-simulation with canGetAndSetFMUstate and canSerializeFMUstate."""
+    cs = md.coSimulation
+    return not is_fmi3(md) and cs is not None and bool(cs.canGetAndSetFMUstate) \
+        and bool(cs.canSerializeFMUstate)
 
 
 def _read_description(path: Path):
@@ -762,6 +771,62 @@ class FmuSlave(Slave):
                 raise SlaveError(self.name, call, t, "non-finite value", self._log_text())
             self.get_real(vrs)
         self._check(status, call)
+
+    def has_state(self) -> bool:
+        """Whether ``get_state`` serves: an FMI 2.0 FMU that declares canGetAndSetFMUstate and
+        canSerializeFMUstate."""
+        return has_fmu_state(self.md)
+
+    def get_state(self) -> object:
+        """The FMU's serialized state (``fmi2GetFMUstate``, ``fmi2SerializeFMUstate``; the
+        FMU's copy freed again) with the slave's time and life-cycle flag (picklable).
+
+        Raises
+        ------
+        SlaveError
+            When the FMU does not declare serializable state, or a call fails.
+        """
+        if not self.has_state():
+            raise SlaveError(self.name, "fmi2GetFMUstate", self._time, "not offered",
+                             "  the FMU does not declare canGetAndSetFMUstate and "
+                             "canSerializeFMUstate (FMI 2.0)")
+        f = self._functions()
+        state, size = fmi2FMUstate(), ctypes.c_size_t()
+        self._check(f["fmi2GetFMUstate"](self._instance, ctypes.byref(state)), "fmi2GetFMUstate")
+        try:
+            self._check(f["fmi2SerializedFMUstateSize"](self._instance, state, ctypes.byref(size)),
+                        "fmi2SerializedFMUstateSize")
+            data = (fmi2Byte * size.value)()
+            self._check(f["fmi2SerializeFMUstate"](self._instance, state, data, size),
+                        "fmi2SerializeFMUstate")
+        finally:
+            f["fmi2FreeFMUstate"](self._instance, ctypes.byref(state))
+        return bytes(data), self._time, self._initialized
+
+    def set_state(self, state: object) -> None:
+        """Restore a state of ``get_state`` (``fmi2DeSerializeFMUstate``,
+        ``fmi2SetFMUstate``), into this instance or a fresh one of the same FMU.
+
+        Raises
+        ------
+        SlaveError
+            As ``get_state``.
+        """
+        data, time, initialized = cast(tuple, state)
+        if not self.has_state():
+            raise SlaveError(self.name, "fmi2SetFMUstate", self._time, "not offered",
+                             "  the FMU does not declare canGetAndSetFMUstate and "
+                             "canSerializeFMUstate (FMI 2.0)")
+        f = self._functions()
+        handle = fmi2FMUstate()
+        buffer = (fmi2Byte * len(data)).from_buffer_copy(data)
+        self._check(f["fmi2DeSerializeFMUstate"](self._instance, buffer, len(data),
+                                                 ctypes.byref(handle)), "fmi2DeSerializeFMUstate")
+        try:
+            self._check(f["fmi2SetFMUstate"](self._instance, handle), "fmi2SetFMUstate")
+        finally:
+            f["fmi2FreeFMUstate"](self._instance, ctypes.byref(handle))
+        self._time, self._initialized = float(time), bool(initialized)
 
     def terminate(self) -> bool:
         """``fmi2Terminate`` where the state allows it (initialised, no Error or Fatal before).

@@ -155,9 +155,16 @@ def scenario_guid(model_identifier: str, variables: list[ExposedVariable], text:
 
 
 def has_state(scenario: Scenario) -> bool:
-    """Whether the scenario FMU can get and set its state: every component is in-process (the
-    state of a third-party FMU inside is not taken)."""
-    return all(spec.fmu is None for spec in scenario.components.values())
+    """Whether the scenario FMU can get and set its state: every component is in-process or an
+    FMU that offers serializable state (``has_fmu_state``)."""
+    if all(spec.fmu is None for spec in scenario.components.values()):
+        return True
+    from fmpy import read_model_description   # fmpy: needed only with an FMU inside
+
+    from .fmu import has_fmu_state
+
+    return all(spec.fmu is None or has_fmu_state(read_model_description(str(spec.fmu)))
+               for spec in scenario.components.values())
 
 
 def model_description_xml(model_identifier: str, scenario: Scenario, text: str) -> bytes:
@@ -431,7 +438,7 @@ class ScenarioSlave(StateBytes, Fmi2Slave):
     # ---- state --------------------------------------------------------------------------
     def _get_fmu_state(self):
         if not has_state(self.scenario):
-            self._log_error("getFMUstate refused: a third-party FMU inside has no state here")
+            self._log_error("getFMUstate refused: an FMU inside offers no serializable state")
             return (None, b"")
         master = self._master.get_state() if self._master is not None and \
             self._initialised() else None
