@@ -5,7 +5,11 @@ scenario (the FMU engine, which records every output at every point here)."""
 from __future__ import annotations
 
 import dataclasses
+import signal
+import subprocess
 import sys
+import time
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import numpy as np
@@ -186,6 +190,60 @@ def test_l1fmu_check_finds_no_problem_and_the_export_is_deterministic(scenario_f
         assert (found.fmi_version, found.problems) == ("2.0", []), fmu.name
     again = export_scenario(scenario_files["stage"], tmp_path)
     assert again.read_bytes() == scenario_fmus["stage"].read_bytes()
+
+
+def _export_command(scenario: Path, out: Path) -> list[str]:
+    return [str(Path(sys.executable).with_name("l1fmu")), "export", "--scenario", str(scenario),
+            "--out", str(out)]
+
+
+@pytest.fixture(scope="module")
+def exported_alone(scenario_files, scenario_fmus, tmp_path_factory) -> tuple[Path, float]:
+    """The single-link L1 scenario FMU written by the command alone (its build record names the
+    interpreter the command runs on, so it is compared with the command's own exports), and
+    the wall time that took (s)."""
+    out = tmp_path_factory.mktemp("alone")
+    start = time.monotonic()
+    done = subprocess.run(_export_command(scenario_files["single_link_l1"], out),
+                          capture_output=True, text=True, timeout=600)
+    assert done.returncode == 0, done.stderr
+    return out / scenario_fmus["single_link_l1"].name, time.monotonic() - start
+
+
+def test_two_scenario_exports_into_one_folder_at_once_write_one_same_fmu(exported_alone,
+                                                                        scenario_files, tmp_path):
+    alone, _ = exported_alone
+    out = tmp_path / "out"
+    command = _export_command(scenario_files["single_link_l1"], out)
+    with ThreadPoolExecutor(2) as pool:
+        procs = list(pool.map(lambda c: subprocess.run(c, capture_output=True, text=True,
+                                                       timeout=600), [command, command]))
+    assert [p.returncode for p in procs] == [0, 0], procs[0].stderr + procs[1].stderr
+    assert sorted(p.name for p in out.iterdir()) == [".l1fmu-export.lock", alone.name]
+    assert (out / alone.name).read_bytes() == alone.read_bytes()
+
+
+def test_a_scenario_export_killed_half_way_leaves_no_partial_fmu(exported_alone, scenario_files,
+                                                                 tmp_path):
+    """SIGKILL at 30, 60 and 90 % of an export's time: the folder holds the lock and nothing
+    else, or the whole FMU (written whole or not at all); the next export writes the FMU of an
+    uninterrupted one."""
+    alone, seconds = exported_alone
+    out = tmp_path / "out"
+    command = _export_command(scenario_files["single_link_l1"], out)
+    for fraction in (0.3, 0.6, 0.9):
+        proc = subprocess.Popen(command, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+        time.sleep(fraction * seconds)
+        proc.kill()
+        assert proc.wait(timeout=60) in (-signal.SIGKILL, 0)
+        left = sorted(p.name for p in out.iterdir()) if out.exists() else []
+        assert left in ([], [".l1fmu-export.lock"], [".l1fmu-export.lock", alone.name]), left
+        if alone.name in left:
+            assert (out / alone.name).read_bytes() == alone.read_bytes()
+            (out / alone.name).unlink()
+    again = subprocess.run(command, capture_output=True, text=True, timeout=600)
+    assert again.returncode == 0, again.stderr
+    assert (out / alone.name).read_bytes() == alone.read_bytes()
 
 
 def test_the_command_exports_and_refuses_a_bad_scenario_with_every_problem(tmp_path, capsys):
