@@ -109,6 +109,58 @@ def test_the_scenario_fmu_is_l1fmu_run_bit_for_bit_at_1_and_10_ms(name, scenario
     np.testing.assert_array_equal(_host_run(scenario_fmus[name], stop, 1e-2), expected[::10])
 
 
+def test_a_string_parameter_set_by_the_host_is_the_scenario_with_that_value(scenario_fmus,
+                                                                           fmu_dir, tmp_path):
+    """The single link's ``uncertainty`` (a String the scenario sets) is a fixed String
+    parameter of the FMU: set to ``constant`` before initialisation it gives ``l1fmu run``'s
+    bits of the scenario edited so; a value outside its choices fails initialisation naming
+    the component; after initialisation it is refused."""
+    fmu = scenario_fmus["single_link_blf"]
+    md = read_model_description(str(fmu))
+    var = next(v for v in md.modelVariables if v.name == "link.uncertainty")
+    assert (var.type, var.causality, var.variability, var.start) == \
+        ("String", "parameter", "fixed", "time_varying")
+    names, vrs = _outputs(fmu)
+    stop = DEFAULT_STOP
+    edited = load_scenario(ROOT / "scenarios" / "single_link_blf.toml")
+    edited.components["link"].parameters["uncertainty"] = "constant"
+    path = tmp_path / "constant.toml"
+    path.write_text(to_toml(edited.to_dict()))
+    ref = _reference(path, stop, fmu_dir)
+    default = _reference(ROOT / "scenarios" / "single_link_blf.toml", stop, fmu_dir)
+    expected = np.column_stack([ref[n] for n in names])
+    assert np.abs(expected - np.column_stack([default[n] for n in names])).max() > 1e-6
+
+    def host(value: str) -> tuple[np.ndarray, list[str]]:
+        callbacks, lines = log_capture()
+        slave, unzipped = open_fmu(fmu, callbacks=callbacks)
+        rows = []
+        try:
+            slave.setupExperiment(startTime=0.0, stopTime=stop)
+            slave.enterInitializationMode()
+            slave.setString([var.valueReference], [value])
+            slave.exitInitializationMode()
+            assert slave.getString([var.valueReference]) == [value.encode()]
+            rows.append(slave.getReal(vrs))
+            for k in range(int(round(stop / 1e-3))):
+                slave.doStep(k * 1e-3, 1e-3)
+                rows.append(slave.getReal(vrs))
+            with pytest.raises(FMICallException):
+                slave.setString([var.valueReference], ["time_varying"])
+        except FMICallException:
+            if value == "constant":
+                raise
+        finally:
+            close_fmu(slave, unzipped)
+        return np.array(rows), lines
+
+    rows, _ = host("constant")
+    np.testing.assert_array_equal(rows, expected)
+    _, lines = host("nonsense")
+    assert any("initialisation failed: component 'link' failed in setStart" in line
+               and "nonsense" in line for line in lines), lines
+
+
 def test_a_third_party_fmu_inside_matches_l1fmu_run(scenario_fmus, scenario_files, fmu_dir):
     stop = STOP["stage"]
     ref = _reference(scenario_files["stage"], stop, fmu_dir)

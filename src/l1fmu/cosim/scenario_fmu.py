@@ -12,9 +12,10 @@ unchanged, so the outputs at ``t_k`` are the bits ``l1fmu run`` records there.
 
 The interface (``interface``), in this order of value references:
 
-* parameters: the Real parameters the scenario sets, as ``component.parameter[i]``, with the
-  scenario's value as start; ``tunable`` where the component's is (changed between steps as a
-  timed event would), else ``fixed`` (until initialisation);
+* parameters: the parameters the scenario sets, as ``component.parameter[i]``, with the
+  scenario's value as start: Real ones ``tunable`` where the component's is (changed between
+  steps as a timed event would), else ``fixed`` (until initialisation); Integer, Boolean and
+  String ones (a controller's ``on_violation``, a plant's ``uncertainty``) ``fixed``;
 * inputs: the Real inputs no connection and no event sets, start the component's;
 * outputs: ``[export] outputs`` if given, else the recorded Real variables (``[record]
   variables``, default every output), each the value the master publishes at the current time.
@@ -92,9 +93,11 @@ class ExposedVariable:
     variability : {"fixed", "tunable", "continuous"}
     unit : str
         Unit symbol, empty if none.
-    start : float
-        Start value (NaN for outputs).
+    start : float, int, bool or str
+        Start value, of the variable's type (NaN for outputs).
     description : str
+    type : {"Real", "Integer", "Boolean", "String"}
+        Its FMI 2.0 type; all but Real only for parameters.
     """
 
     name: str
@@ -103,8 +106,14 @@ class ExposedVariable:
     causality: str
     variability: str
     unit: str
-    start: float
+    start: float | int | bool | str
     description: str
+    type: str = "Real"
+
+
+TYPED = {"Integer": int, "Boolean": bool, "String": str}
+"""The FMI 2.0 types of the parameters a scenario FMU exposes besides Real, and their values'
+Python types."""
 
 
 def _description(scenario: Scenario, component: str, port: str) -> str:
@@ -123,9 +132,14 @@ def interface(scenario: Scenario) -> list[ExposedVariable]:
     for name, spec in scenario.components.items():
         given = set(spec.parameters)
         for port in spec.ports.values():
+            what = (scenario, name, port.name)
+            if port.type in TYPED and port.causality == "parameter" and port.name in given:
+                params.append(ExposedVariable(
+                    f"{name}.{port.name}", name, port.name, "parameter", "fixed", "",
+                    TYPED[port.type](spec.parameters[port.name]), _description(*what),
+                    port.type))
             if port.type not in REAL_TYPES:
                 continue
-            what = (scenario, name, port.name)
             if port.causality == "parameter" and (
                     port.name in given or port.name.split("[", 1)[0] in given):
                 params.append(ExposedVariable(
@@ -205,18 +219,18 @@ def model_description_xml(model_identifier: str, scenario: Scenario, text: str) 
     for vr, v in enumerate(variables):
         attrib = {"name": v.name, "valueReference": str(vr), "description": v.description,
                   "causality": v.causality, "variability": v.variability}
-        real: dict[str, str] = {}
+        typed: dict[str, str] = {}
         if v.causality == "output":
             attrib["initial"] = "calculated"
             outputs.append(vr + 1)
         else:
             if v.causality == "parameter":
                 attrib["initial"] = "exact"
-            real["start"] = repr(float(v.start))
+            typed["start"] = _start_text(v)
             knowns.append(vr + 1)
         if v.unit:
-            real["unit"] = v.unit
-        ET.SubElement(ET.SubElement(model_vars, "ScalarVariable", attrib), "Real", real)
+            typed["unit"] = v.unit
+        ET.SubElement(ET.SubElement(model_vars, "ScalarVariable", attrib), v.type, typed)
     structure = ET.SubElement(root, "ModelStructure")
     if outputs:
         out_node = ET.SubElement(structure, "Outputs")
@@ -228,6 +242,15 @@ def model_description_xml(model_identifier: str, scenario: Scenario, text: str) 
                           {"index": str(i), "dependencies": " ".join(map(str, knowns))})
     ET.indent(root)
     return b'<?xml version="1.0" encoding="UTF-8"?>\n' + ET.tostring(root, encoding="utf-8") + b"\n"
+
+
+def _start_text(v: ExposedVariable) -> str:
+    """A start value as the model description writes it."""
+    if v.type == "Boolean":
+        return "true" if v.start else "false"
+    if v.type == "Real":
+        return repr(float(v.start))
+    return str(v.start)
 
 
 class ScenarioSlave(StateBytes, Fmi2Slave):
@@ -247,7 +270,8 @@ class ScenarioSlave(StateBytes, Fmi2Slave):
         self.scenario = load_scenario(path)
         self.variables = interface(self.scenario)
         self.guid = scenario_guid(self.modelName, self.variables, self._text)
-        self._values = np.array([v.start for v in self.variables])
+        self._values = np.array([v.start if v.type == "Real" else 0.0 for v in self.variables])
+        self._typed = {vr: v.start for vr, v in enumerate(self.variables) if v.type != "Real"}
         self._outputs = [vr for vr, v in enumerate(self.variables) if v.causality == "output"]
         none = np.zeros(0, dtype=np.int64)
         get_offset = np.full(len(self.variables), -1, dtype=np.int64)
@@ -406,15 +430,68 @@ class ScenarioSlave(StateBytes, Fmi2Slave):
         master = self._master
         assert master is not None, "values reach the components once the master is built"
         slave = master.slaves[self._slave_of[v.component]]
+        if v.type != "Real":
+            slave.set_start({v.port: self._typed[vr]})
+            return
         port = slave.ports[v.port]
         slave.set_real(np.array([port.value_reference], dtype=np.intp),
                        np.array([self._values[vr]]))
 
+    def _not_of(self, kind: str, vrs: list[int], call: str) -> bool:
+        """Log a refusal of ``call`` if a value reference is not a variable of type ``kind``."""
+        bad = [vr for vr in vrs if not 0 <= vr < len(self.variables)
+               or self.variables[vr].type != kind]
+        if bad:
+            self._log_error(f"{call} refused: value reference(s) {bad} are not {kind} variables "
+                            "of this FMU")
+        return bool(bad)
+
     def get_real(self, vrs):
-        return self._values[list(vrs)].tolist()
+        vrs = list(vrs)
+        if self._not_of("Real", vrs, "getReal"):
+            return [0.0] * len(vrs)
+        return self._values[vrs].tolist()
+
+    def _get_typed(self, kind: str, vrs) -> list:
+        vrs = list(vrs)
+        if self._not_of(kind, vrs, f"get{kind}"):
+            return [TYPED[kind]()] * len(vrs)
+        return [self._typed[vr] for vr in vrs]
+
+    def _set_typed(self, kind: str, vrs, values) -> None:
+        vrs = list(vrs)
+        if self._not_of(kind, vrs, f"set{kind}"):
+            return
+        if self._initialised():
+            self._log_error(f"setting {', '.join(self.variables[vr].name for vr in vrs)} "
+                            "refused: fixed parameters cannot change after initialisation")
+            return
+        for vr, value in zip(vrs, values):
+            self._typed[vr] = TYPED[kind](value)
+            self._changed.add(vr)
+
+    def get_integer(self, vrs):
+        return self._get_typed("Integer", vrs)
+
+    def get_boolean(self, vrs):
+        return self._get_typed("Boolean", vrs)
+
+    def get_string(self, vrs):
+        return self._get_typed("String", vrs)
+
+    def set_integer(self, vrs, values):
+        self._set_typed("Integer", vrs, values)
+
+    def set_boolean(self, vrs, values):
+        self._set_typed("Boolean", vrs, values)
+
+    def set_string(self, vrs, values):
+        self._set_typed("String", vrs, values)
 
     def set_real(self, vrs, values):
         vrs = list(vrs)
+        if self._not_of("Real", vrs, "setReal"):
+            return
         bad = [self.variables[vr].name for vr in vrs if self.variables[vr].causality == "output"]
         if bad:
             self._log_error(f"setting {', '.join(bad)} refused: outputs cannot be set")
@@ -442,8 +519,9 @@ class ScenarioSlave(StateBytes, Fmi2Slave):
             return (None, b"")
         master = self._master.get_state() if self._master is not None and \
             self._initialised() else None
-        return (self.guid, pickle.dumps((master, self._values.copy(), sorted(self._changed),
-                                         self._failure, self._t0, self._stop),
+        return (self.guid, pickle.dumps((master, self._values.copy(), dict(self._typed),
+                                         sorted(self._changed), self._failure, self._t0,
+                                         self._stop),
                                         protocol=pickle.HIGHEST_PROTOCOL))
 
     def _set_fmu_state(self, state):
@@ -452,7 +530,7 @@ class ScenarioSlave(StateBytes, Fmi2Slave):
             self._log_error("setFMUstate refused: the state was not saved by this FMU "
                             f"({self.modelName}, interface {self.guid})")
             return
-        master_state, values, changed, failure, t0, stop = pickle.loads(payload)
+        master_state, values, typed, changed, failure, t0, stop = pickle.loads(payload)
         if master_state is not None:
             if self._master is not None and self._stop != stop:
                 self.terminate()
@@ -467,5 +545,6 @@ class ScenarioSlave(StateBytes, Fmi2Slave):
                 self._fail(f"setFMUstate failed: {exc}")
                 return
         self._values[:] = values
+        self._typed = dict(typed)
         self._changed, self._failure = set(changed), failure
         self._activate()
