@@ -22,6 +22,7 @@ from __future__ import annotations
 import contextlib
 import datetime as _dt
 import json
+import logging
 import os
 import signal
 import socket
@@ -133,10 +134,12 @@ def _connect(workers: int | None, scheduler: str | None, connect_timeout: float,
     scratch = tempdirs.make("dask")
     try:
         # the scheduler and every worker put their dask-scratch-space there, not in the
-        # temporary folder where it would stay behind
+        # temporary folder where it would stay behind; Dask's own logs are silenced below
+        # CRITICAL: the sweep reports every run and every lost worker itself, and a worker whose
+        # heartbeat meets the scheduler closing (a stop on a signal) logged a traceback
         with _signals_blocked(), dask.config.set({"temporary-directory": str(scratch)}):
             cluster = LocalCluster(n_workers=n, threads_per_worker=1, processes=True,
-                                   dashboard_address=":0")
+                                   dashboard_address=":0", silence_logs=logging.CRITICAL)
     except BaseException:
         tempdirs.remove(scratch)
         raise
