@@ -9,6 +9,7 @@ import signal
 import subprocess
 import sys
 import time
+from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
@@ -77,11 +78,15 @@ def _vr(fmu: Path, name: str) -> int:
     return next(v.valueReference for v in md.modelVariables if v.name == name)
 
 
-def _host_run(fmu: Path, stop: float, h: float, sets: dict[int, float] | None = None):
-    """fmpy as the host: outputs at t = 0 and after each step of ``h``."""
+def _host_run(fmu: Path, stop: float, h: float, sets: dict[int, float] | None = None,
+              opened: Callable[[], None] | None = None):
+    """fmpy as the host: outputs at t = 0 and after each step of ``h`` (``opened()`` called
+    once the FMU is instantiated)."""
     _, vrs = _outputs(fmu)
     slave, unzipped = open_fmu(fmu)
     try:
+        if opened is not None:
+            opened()
         slave.setupExperiment(startTime=0.0, stopTime=stop)
         slave.enterInitializationMode()
         for vr, value in (sets or {}).items():
@@ -317,12 +322,12 @@ def test_only_host_steps_with_an_event_ahead_reach_python(scenario_fmus, scenari
     are ``l1fmu run``'s bits either way."""
     fmu = scenario_fmus["disturbed"]
     stop, h = STOP["disturbed"], 0.01
-    names, vrs = _outputs(fmu)
+    names, _ = _outputs(fmu)
     ref = _reference(scenario_files["disturbed"], stop, fmu_dir)
     monkeypatch.setenv(steploop.LOOP_VARIABLE, loop)
-    slave, unzipped = open_fmu(fmu)
     seen: list[int] = []
-    try:
+
+    def count_python_steps() -> None:
         module = next(m for n, m in sys.modules.items()
                       if n.startswith("l1fmu_code_") and n.endswith(".cosim.scenario_fmu"))
         original = module.ScenarioSlave.do_step
@@ -332,19 +337,11 @@ def test_only_host_steps_with_an_event_ahead_reach_python(scenario_fmus, scenari
             return original(self, current_time, step_size)
 
         monkeypatch.setattr(module.ScenarioSlave, "do_step", counted)
-        slave.setupExperiment(startTime=0.0, stopTime=stop)
-        slave.enterInitializationMode()
-        slave.exitInitializationMode()
-        rows = [slave.getReal(vrs)]
-        for k in range(int(round(stop / h))):
-            slave.doStep(k * h, h)
-            rows.append(slave.getReal(vrs))
-    finally:
-        close_fmu(slave, unzipped)
+
+    rows = _host_run(fmu, stop, h, opened=count_python_steps)
     n = int(round(stop / h))
     assert seen == ([20, 50, 80, 100] if loop == "native" else list(range(n)))
-    np.testing.assert_array_equal(np.array(rows),
-                                  np.column_stack([ref[name] for name in names])[::10])
+    np.testing.assert_array_equal(rows, np.column_stack([ref[name] for name in names])[::10])
 
 
 @pytest.mark.parametrize("name", ["disturbed", "stage"])
