@@ -319,6 +319,7 @@ class DirectSlave(Slave):
             self.component.step(t, h)
         except Exception as exc:
             raise self._fail("doStep", exc) from exc
+        self._time = t + h   # a later getReal is at the step's end, as FmuSlave's
 
     def get_typed(self, kind: str, vrs: np.ndarray) -> np.ndarray:
         """The component's Integer or Boolean parameters (its options) as numbers."""
