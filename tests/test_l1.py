@@ -12,7 +12,8 @@ import scipy.linalg
 import scipy.signal
 
 from l1fmu.metrics.measures import iae, overshoot_percent, settling_time
-from l1fmu.components.l1 import L1Controller1, L1Controller6, l1_norm, l1_norm_condition
+from l1fmu.components.l1 import L1Controller1, L1Controller6
+from l1fmu.math.lti import l1_norm, l1_norm_condition
 from l1fmu.cosim.scenario import load_scenario, parse_scenario
 from l1fmu.runner import simulate
 
