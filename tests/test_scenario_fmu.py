@@ -344,6 +344,34 @@ def test_only_host_steps_with_an_event_ahead_reach_python(scenario_fmus, scenari
     np.testing.assert_array_equal(rows, np.column_stack([ref[name] for name in names])[::10])
 
 
+def test_two_instances_stepped_in_turn_in_one_process_each_give_one_runs_bits(scenario_fmus):
+    """Each instance has its own master, plan and handoff: two instances of the disturbed task
+    in one process, stepped in turn at different host steps, give the rows of one alone."""
+    fmu = scenario_fmus["disturbed"]
+    _, vrs = _outputs(fmu)
+    stop = STOP["disturbed"]
+    alone = _host_run(fmu, stop, 0.01)
+    a, a_dir = open_fmu(fmu, "a")
+    b, b_dir = open_fmu(fmu, "b")
+    try:
+        for slave in (a, b):
+            slave.setupExperiment(startTime=0.0, stopTime=stop)
+            slave.enterInitializationMode()
+            slave.exitInitializationMode()
+        rows_a, rows_b = [a.getReal(vrs)], [b.getReal(vrs)]
+        for k in range(int(round(stop / 0.01))):
+            a.doStep(k * 0.01, 0.01)
+            rows_a.append(a.getReal(vrs))
+            for j in range(10):   # b at 1 ms, read at the same points
+                b.doStep(k * 0.01 + j * 1e-3, 1e-3)
+            rows_b.append(b.getReal(vrs))
+    finally:
+        close_fmu(a, a_dir)
+        close_fmu(b, b_dir)
+    np.testing.assert_array_equal(np.array(rows_a), alone)
+    np.testing.assert_array_equal(np.array(rows_b), alone)
+
+
 @pytest.mark.parametrize("name", ["disturbed", "stage"])
 def test_rollback_and_a_fresh_instance_restore_are_exact(scenario_fmus, name):
     """The disturbed task (multi-rate, events at 0.5, 0.8 and 1.0 s after the saved 0.3 s), and
