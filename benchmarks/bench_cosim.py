@@ -44,7 +44,8 @@ else:  # pragma: no cover
 from libcosimpy.CosimExecution import CosimExecution
 from libcosimpy.CosimLogging import CosimLogLevel, log_output_level
 
-from l1fmu.cosim.scenario import build_master, parse_scenario
+from l1fmu.cosim.assembly import build_master
+from l1fmu.cosim.scenario import parse_scenario
 from l1fmu.cosim.ssp import step_nanoseconds, write_ssp
 from l1fmu.fmi.export import export
 from l1fmu.fmi.native import data_plane

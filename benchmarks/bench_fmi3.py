@@ -33,7 +33,8 @@ sys.path.insert(0, str(ROOT / "tests"))
 from fmi3_fixtures import build_statespace, build_statespace2  # noqa: E402
 
 from l1fmu.cosim.fmu import FmuSlave  # noqa: E402
-from l1fmu.cosim.scenario import build_master, parse_scenario  # noqa: E402
+from l1fmu.cosim.assembly import build_master  # noqa: E402
+from l1fmu.cosim.scenario import parse_scenario  # noqa: E402
 
 H = 1e-3
 CALLS = 5000

@@ -19,7 +19,8 @@ import time
 from pathlib import Path
 
 from l1fmu.cosim.master import Master
-from l1fmu.cosim.scenario import build_master, load_scenario
+from l1fmu.cosim.assembly import build_master
+from l1fmu.cosim.scenario import load_scenario
 
 ROOT = Path(__file__).resolve().parents[1]
 SCENARIO = ROOT / "scenarios" / "rov_position_blf.toml"

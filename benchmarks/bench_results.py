@@ -25,7 +25,7 @@ from pathlib import Path
 
 from bench_cosim import scenario
 
-from l1fmu.cosim.scenario import build_master
+from l1fmu.cosim.assembly import build_master
 from l1fmu.fmi.export import export
 from l1fmu.runfolder import FLUSH_INTERVAL_S, ResultsStream
 

@@ -34,7 +34,8 @@ from pathlib import Path
 from fmpy import extract, read_model_description
 from fmpy.fmi2 import FMU2Slave, fmi2Real, fmi2True, fmi2ValueReference
 
-from l1fmu.cosim.scenario import build_master, load_scenario
+from l1fmu.cosim.assembly import build_master
+from l1fmu.cosim.scenario import load_scenario
 from l1fmu.cosim.scenario_export import export_scenario
 from l1fmu.fmi.export import export, fmu_path
 

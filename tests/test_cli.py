@@ -18,7 +18,8 @@ import pytest
 import l1fmu.cli as cli
 from l1fmu import components
 from l1fmu.cli import Progress
-from l1fmu.cosim.scenario import load_scenario, to_toml
+from l1fmu.cosim.scenario import load_scenario
+from l1fmu.cosim.scenario_toml import to_toml
 from l1fmu.metrics.evaluate import evaluate
 from l1fmu.runner import simulate
 

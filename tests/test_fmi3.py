@@ -16,7 +16,8 @@ from fmi3_fixtures import build_feedthrough3, build_statespace, build_statespace
 from l1fmu.cli import main
 from l1fmu.cosim import steploop
 from l1fmu.cosim.master import SimulationFailed
-from l1fmu.cosim.scenario import parse_scenario, to_toml
+from l1fmu.cosim.scenario import parse_scenario
+from l1fmu.cosim.scenario_toml import to_toml
 from l1fmu.cosim.ssp import write_ssp
 from l1fmu.errors import L1fmuError, ScenarioError
 from l1fmu.fmi.check import check_fmu

@@ -21,7 +21,8 @@ from fmpy.fmi2 import FMU2Slave
 
 from c_fixtures import build_feedthrough, build_late_init_plant
 from c_plant import DELTA_EV, DELTA_EX, E_X0, STEP, build_c_plant, stage_scenario
-from l1fmu.cosim.scenario import build_master, parse_scenario
+from l1fmu.cosim.assembly import build_master
+from l1fmu.cosim.scenario import parse_scenario
 from l1fmu.cosim.slave import component_dependencies, description_dependencies
 from l1fmu.cosim.ssp import write_ssp
 from l1fmu.components import get

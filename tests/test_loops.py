@@ -23,7 +23,8 @@ import pytest
 from c_fixtures import build_feedthrough
 from l1fmu.cosim.fmu import FmuSlave
 from l1fmu.cosim.master import AlgebraicLoop, Connection, Master
-from l1fmu.cosim.scenario import parse_scenario, to_toml
+from l1fmu.cosim.scenario import parse_scenario
+from l1fmu.cosim.scenario_toml import to_toml
 from l1fmu.errors import ScenarioError
 from l1fmu.runner import simulate
 

@@ -9,7 +9,8 @@ import pytest
 
 from l1fmu.cosim.master import (Connection, Dependencies, Event, Master, Recording,
                                 dependency_order, event_step)
-from l1fmu.cosim.scenario import build_master, parse_scenario
+from l1fmu.cosim.assembly import build_master
+from l1fmu.cosim.scenario import parse_scenario
 from l1fmu.cosim.slave import Port, Slave
 from l1fmu.errors import SlaveError
 from l1fmu.cosim.master import SimulationFailed

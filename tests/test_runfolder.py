@@ -21,7 +21,7 @@ from hypothesis.extra.numpy import arrays
 
 from l1fmu.cli import main
 from l1fmu.cosim.master import Result
-from l1fmu.cosim.scenario import to_toml
+from l1fmu.cosim.scenario_toml import to_toml
 from l1fmu.runfolder import (KILLED_REASON, PARTIAL, FolderInUse, ResultsStream, RunFolder,
                              csv_text, recover)
 from l1fmu.runner import run_to_folder

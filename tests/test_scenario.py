@@ -16,7 +16,8 @@ if sys.version_info >= (3, 11):
 else:  # pragma: no cover
     import tomli as tomllib
 
-from l1fmu.cosim.scenario import load_scenario, parse_scenario, to_toml
+from l1fmu.cosim.scenario import load_scenario, parse_scenario
+from l1fmu.cosim.scenario_toml import to_toml
 from l1fmu.errors import ScenarioError
 
 SCENARIOS = Path(__file__).resolve().parents[1] / "scenarios"

@@ -19,7 +19,8 @@ from test_steploop import disturbed_scenario
 
 from l1fmu.cli import main
 from l1fmu.cosim import steploop
-from l1fmu.cosim.scenario import load_scenario, to_toml
+from l1fmu.cosim.scenario import load_scenario
+from l1fmu.cosim.scenario_toml import to_toml
 from l1fmu.cosim.scenario_export import export_scenario
 from l1fmu.fmi.check import check_fmu
 from l1fmu.runner import simulate

@@ -43,7 +43,8 @@ from l1fmu.cosim.fmu import EXTRACT_PREFIX, FmuSlave
 from l1fmu.cosim.master import Master, Recording
 from l1fmu.interrupts import SIGNALS, Interrupted, handle_signal
 from l1fmu import components
-from l1fmu.cosim.scenario import load_scenario, to_toml
+from l1fmu.cosim.scenario import load_scenario
+from l1fmu.cosim.scenario_toml import to_toml
 from l1fmu.cosim.slave import Port, Slave
 from l1fmu.runfolder import ResultsStream
 from l1fmu.runner import run_to_folder

@@ -25,7 +25,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from l1fmu.cosim.scenario import build_master, parse_scenario
+from l1fmu.cosim.assembly import build_master
+from l1fmu.cosim.scenario import parse_scenario
 from l1fmu.cosim.ssp import NS, SSD_NAME, step_nanoseconds, write_ssp
 from l1fmu.errors import L1fmuError
 from l1fmu.fmi.export import fmu_path

@@ -18,7 +18,8 @@ import numpy as np
 import pytest
 
 from l1fmu.cli import main
-from l1fmu.cosim.scenario import load_scenario, parse_scenario, to_toml
+from l1fmu.cosim.scenario import load_scenario, parse_scenario
+from l1fmu.cosim.scenario_toml import to_toml
 from l1fmu.cosim.ssp import L1FMU_ANNOTATION, NS, PARAMETER_SET, SSD_NAME, write_ssp
 from l1fmu.cosim.ssp_read import read_ssp
 from l1fmu.cosim.tomlpos import tomllib

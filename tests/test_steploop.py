@@ -10,7 +10,8 @@ import pytest
 
 from l1fmu.cosim import steploop
 from l1fmu.cosim.master import SimulationFailed
-from l1fmu.cosim.scenario import build_master, load_scenario, parse_scenario
+from l1fmu.cosim.assembly import build_master
+from l1fmu.cosim.scenario import load_scenario, parse_scenario
 from l1fmu.cosim.slave import DirectSlave
 from l1fmu.cosim.tomlpos import tomllib
 

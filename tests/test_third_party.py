@@ -29,7 +29,8 @@ from check_fmus import gain3_library, stage_files, variant, with_typed_variables
 from l1fmu.cli import main
 from l1fmu.cosim.fmu import FmuSlave
 from l1fmu.cosim.master import SimulationFailed
-from l1fmu.cosim.scenario import load_scenario, parse_scenario, to_toml
+from l1fmu.cosim.scenario import load_scenario, parse_scenario
+from l1fmu.cosim.scenario_toml import to_toml
 from l1fmu.errors import ScenarioError
 from l1fmu.fmi.check import check_fmu
 from l1fmu.runner import simulate

@@ -23,7 +23,8 @@ import pytest
 from c_fixtures import AXES6_INPUTS, AXES6_POSE, AXES6_RATE, build_axes6, build_feedthrough
 from c_plant import SOURCE_DIR, build_c_fmu, build_c_plant, stage_scenario
 from l1fmu.cli import main
-from l1fmu.cosim.scenario import load_scenario, parse_scenario, to_toml
+from l1fmu.cosim.scenario import load_scenario, parse_scenario
+from l1fmu.cosim.scenario_toml import to_toml
 from l1fmu.cosim.ssp import SSD_NAME, write_ssp
 from l1fmu.cosim.ssp_read import read_ssp
 from l1fmu.cosim.transforms import UnitDefinition, conversion

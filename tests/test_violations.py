@@ -18,7 +18,8 @@ import pytest
 
 from l1fmu.cli import main
 from l1fmu.cosim.master import SimulationFailed
-from l1fmu.cosim.scenario import parse_scenario, to_toml
+from l1fmu.cosim.scenario import parse_scenario
+from l1fmu.cosim.scenario_toml import to_toml
 from l1fmu.runner import simulate
 from l1fmu.sweep.worker import execute
 

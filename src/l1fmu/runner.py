@@ -8,7 +8,9 @@ from pathlib import Path
 from collections.abc import Callable
 
 from .cosim.master import Result, SimulationFailed
-from .cosim.scenario import Scenario, build_master, load_scenario
+from .cosim.assembly import build_master
+from .cosim.scenario import load_scenario
+from .cosim.scenario_model import Scenario
 from .cosim.ssp_read import read_ssp
 from .fmi.folder import ensure_fmus
 from .interrupts import SIGNALS, Interrupted, deferred_signals

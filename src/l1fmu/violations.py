@@ -23,7 +23,7 @@ def violations(scenario, result: Result) -> dict[str, dict[str, Any]]:
 
     Parameters
     ----------
-    scenario : l1fmu.cosim.scenario.Scenario
+    scenario : l1fmu.cosim.scenario_model.Scenario
     result : Result
         What the run recorded (up to its failure, if any).
 

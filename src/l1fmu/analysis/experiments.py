@@ -21,7 +21,8 @@ import numpy as np
 
 from .. import components
 from ..cosim.master import Result
-from ..cosim.scenario import Scenario, parse_scenario
+from ..cosim.scenario import parse_scenario
+from ..cosim.scenario_model import Scenario
 from ..cosim.tomlpos import tomllib
 from ..metrics.evaluate import MetricSpec, evaluate
 from ..runner import simulate

@@ -19,7 +19,9 @@ from .. import tempdirs
 from ..fmi.export import (RUNTIME_REQUIREMENTS, build_fmu, carried_files, compile_kernels,
                           entry_script, external_dependencies, folder_lock, forget_carried,
                           load_carried, native_layer, stage_code)
-from .scenario import Scenario, load_scenario, to_toml
+from .scenario import load_scenario
+from .scenario_model import Scenario
+from .scenario_toml import to_toml
 from .scenario_fmu import INNER_FOLDER, SCENARIO_FILE, interface, model_description_xml
 
 SCENARIO_PREFIX = "l1fmu_scenario_"

@@ -62,7 +62,9 @@ from ..fmi.native import CTL_ERROR, CTL_FAST, CTL_TIME, Registration
 from ..timegrid import TIME_TOLERANCE
 from . import steploop
 from .master import REAL_TYPES, Master
-from .scenario import Scenario, build_master, load_scenario, start_value
+from .assembly import build_master, start_value
+from .scenario import load_scenario
+from .scenario_model import Scenario
 
 SCENARIO_FILE = "l1fmu_scenario.toml"
 """The scenario inside the FMU's ``resources/``, in canonical form."""

@@ -91,7 +91,8 @@ import numpy as np
 from ..errors import L1fmuError
 from ..fmi.folder import ensure_fmus
 from ..paths import write_atomically
-from .scenario import ComponentSpec, Scenario, initialization_order
+from .assembly import initialization_order
+from .scenario_model import ComponentSpec, Scenario
 from .slave import Port
 from .transforms import BASE_UNITS, UnitDefinition, fmu_units, si_unit
 

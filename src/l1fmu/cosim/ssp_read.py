@@ -37,7 +37,8 @@ from collections.abc import Callable
 
 from .. import tempdirs
 from ..errors import Problem, ScenarioError
-from .scenario import Scenario, parse_scenario
+from .scenario import parse_scenario
+from .scenario_model import Scenario
 from .ssp import L1FMU_ANNOTATION, NS, OSP_ANNOTATION, SSD_NAME
 
 def _boolean(text: str) -> bool:

@@ -31,7 +31,7 @@ from pathlib import Path
 from typing import Any
 
 from ..cosim.fmu import FmuSlave
-from ..cosim.scenario import create_slave
+from ..cosim.assembly import create_slave
 from ..errors import SlaveError
 
 _MAX_IDLE = 16
@@ -193,7 +193,8 @@ atexit.register(close_pools, True)
 def execute(task: dict[str, Any]) -> dict[str, Any]:
     """Run one sweep run; returns its record (see ``l1fmu.sweep.runner`` for the fields)."""
     from ..cosim.master import SimulationFailed
-    from ..cosim.scenario import build_master, parse_scenario
+    from ..cosim.assembly import build_master
+    from ..cosim.scenario import parse_scenario
     from ..cosim.tomlpos import tomllib
     from ..errors import L1fmuError, ScenarioError
     from ..metrics.evaluate import evaluate
