@@ -158,6 +158,69 @@ def test_apply_parameters_element_and_base(scenario):
     assert controller(again).v("k_v").tolist() == [700.0] * 6
 
 
+def worker_task(scenario: Path, text: str, parameters: dict) -> dict:
+    """A sweep task as the client submits it, for the in-process engine."""
+    return {"id": "t", "index": 0, "parameters": parameters, "text": text,
+            "source": str(scenario), "base_dir": str(scenario.parent), "engine": "direct"}
+
+
+def test_a_worker_parses_the_scenario_once_and_each_run_gives_the_same_bits(scenario,
+                                                                             monkeypatch):
+    """Runs in a worker take the scenario parsed once and replace the varied components'
+    parameters (both components here, one of them in the BLF's sub-table): each run equals
+    the scenario parsed from the dict with the values applied, to the bit."""
+    from l1fmu.cosim import scenario as scenario_module
+    from l1fmu.metrics.evaluate import evaluate
+    from l1fmu.runner import simulate
+    from l1fmu.sweep.worker import execute
+
+    parses = []
+    parse = scenario_module.parse_scenario
+    monkeypatch.setattr(scenario_module, "parse_scenario",
+                        lambda *args, **kw: parses.append(args[1]) or parse(*args, **kw))
+    text = scenario.read_text() + "\n# parsed once per worker (test_sweep)\n"
+    runs = [{"ctrl.k_v[1]": 900.0, "ctrl.gamma_theta": 1e4, "rov.added_mass_scale": 1.1},
+            {"ctrl.gamma_theta": 5e4, "rov.added_mass_scale": 0.9}]
+    records = [execute(worker_task(scenario, text, params)) for params in runs]
+    assert parses == [str(scenario)]   # one parse for both runs
+    results = []
+    for params, rec in zip(runs, records):
+        sc = parse(apply_parameters(tomllib.loads(text), params), str(scenario), text,
+                   scenario.parent)
+        result = simulate(sc, "direct")
+        results.append(result)
+        assert rec["status"] == "ok", rec["error"]
+        assert rec["metrics"] == evaluate(sc.metrics, result)
+    assert results[0].data.tolist() != results[1].data.tolist()  # the values took effect
+    # the scenario a run builds its master from, against a second parse: the same run
+    from l1fmu.sweep.spec import varied_scenario
+
+    data = tomllib.loads(text)
+    mine = simulate(varied_scenario(parse(data, str(scenario), text, scenario.parent), data,
+                                    runs[0], text), "direct")
+    assert mine.time.tobytes() == results[0].time.tobytes()
+    assert mine.data.tobytes() == results[0].data.tobytes()
+
+
+def test_a_refused_value_in_a_worker_gives_the_error_of_a_full_parse(scenario):
+    """One refused value in each of two components: the run's error is the text
+    parse_scenario gives for the dict with those values, lines included."""
+    from l1fmu.cosim.scenario import parse_scenario, with_parameters
+    from l1fmu.sweep.worker import execute
+
+    text = scenario.read_text()
+    params = {"rov.added_mass_scale": -1.0, "ctrl.e_x0[1]": 2.0, "ctrl.mu_bounds[1]": 5.0}
+    with pytest.raises(ScenarioError) as info:
+        parse_scenario(apply_parameters(tomllib.loads(text), params), str(scenario), text,
+                       scenario.parent)
+    assert len(info.value.problems) == 3 and "(line " in str(info.value)
+    rec = execute(worker_task(scenario, text, params))
+    assert (rec["status"], rec["error_type"]) == ("failed", "ScenarioError")
+    assert rec["error"] == str(info.value)
+    with pytest.raises(L1fmuError, match="has no component plant"):
+        with_parameters(parse_scenario(tomllib.loads(text)), {"plant": {}})
+
+
 # ---- on Dask ----------------------------------------------------------------------------
 def test_local_cluster_sweep_matches_in_process_runs(scenario, fmus, tmp_path, monkeypatch):
     """6 runs on a 2-worker local cluster (FMUs, instances reused) = the same runs done one

@@ -29,7 +29,8 @@ from check_fmus import gain3_library, stage_files, variant, with_typed_variables
 from l1fmu.cli import main
 from l1fmu.cosim.fmu import FmuSlave
 from l1fmu.cosim.master import SimulationFailed
-from l1fmu.cosim.scenario import load_scenario, parse_scenario
+from l1fmu.cosim.tomlpos import tomllib
+from l1fmu.cosim.scenario import load_scenario, parse_scenario, with_parameters
 from l1fmu.cosim.scenario_toml import to_toml
 from l1fmu.errors import ScenarioError
 from l1fmu.fmi.check import check_fmu
@@ -277,6 +278,28 @@ def test_every_type_mistake_in_fmu_parameters_is_reported_with_its_place(typed_p
         assert lines[int(line.rstrip(")")) - 1].startswith(f"{key} = ")
     assert got == {**{f"components.plant.parameters.{k}": m for k, (_, m) in TYPE_MISTAKES.items()},
                    "events[1].value": "torque = 50.0 is above its maximum 10"}
+
+
+def test_fmu_parameters_replaced_in_a_parsed_scenario_are_checked_as_a_parse_checks_them(
+        typed_plant, tmp_path):
+    """with_parameters (a sweep run) on an FMU-file component: the same problems, text and
+    lines as parse_scenario of the dict with the new table; a good table is taken as given."""
+    path = tmp_path / "typed_ok.toml"
+    path.write_text(to_toml(stage_scenario(typed_plant, stop=1.0)))
+    text = path.read_text()
+    data = tomllib.loads(text)
+    base = parse_scenario(data, str(path), text, tmp_path)
+    table = {**data["components"]["plant"].get("parameters", {}),
+             **{k: v for k, (v, _) in TYPE_MISTAKES.items()}}
+    data["components"]["plant"]["parameters"] = table
+    with pytest.raises(ScenarioError) as parsed:
+        parse_scenario(data, str(path), text, tmp_path)
+    with pytest.raises(ScenarioError) as replaced:
+        with_parameters(base, {"plant": table}, text)
+    assert len(replaced.value.problems) == len(TYPE_MISTAKES)
+    assert str(replaced.value) == str(parsed.value)
+    good = {"J": 0.02, "mode": "track"}
+    assert with_parameters(base, {"plant": good}).components["plant"].parameters == good
 
 
 @pytest.mark.parametrize("value, message", [

@@ -51,10 +51,11 @@ A scenario is a TOML file (or the same structure as a dict)::
 
 from __future__ import annotations
 
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
-from ..errors import Problem, ScenarioError
+from ..errors import L1fmuError, Problem, ScenarioError
 from ..interrupts import deferred_signals
 from .scenario_check import Validator
 from .scenario_model import Scenario
@@ -109,3 +110,43 @@ def parse_scenario(data: dict[str, Any], source: str = "<scenario>", text: str =
     # so a signal is only noted here and raised after validation, as Interrupted
     with deferred_signals():
         return v.run(data)
+
+
+def with_parameters(scenario: Scenario, tables: dict[str, dict[str, Any]], text: str = ""
+                    ) -> Scenario:
+    """A validated scenario with the parameters of some of its components replaced.
+
+    Only what parameters affect is checked again: each given component's parameter checks, as
+    ``parse_scenario`` runs them. The result is the scenario ``parse_scenario`` gives for the
+    scenario's dict with these tables in place (a sweep run, without parsing it again).
+
+    Parameters
+    ----------
+    scenario : Scenario
+        The scenario as parsed (``load_scenario``, ``parse_scenario``).
+    tables : dict
+        Per component name, its whole ``[components.NAME.parameters]`` table as a file gives
+        it (controller sub-tables and ``nominal`` included).
+    text : str
+        The TOML text ``scenario`` was parsed from, if any: problems then name their line.
+
+    Raises
+    ------
+    ScenarioError
+        Listing every problem of the new tables, as ``parse_scenario`` lists them.
+    L1fmuError
+        If a name in ``tables`` is not a component of the scenario.
+    """
+    unknown = [name for name in tables if name not in scenario.components]
+    if unknown:
+        raise L1fmuError(f"{scenario.source} has no component {', '.join(unknown)} "
+                         f"(known: {', '.join(scenario.components)})")
+    v = Validator(scenario.source, text, scenario.base_dir)
+    comps = dict(scenario.components)
+    with deferred_signals():  # parameter checks build components (see parse_scenario)
+        for name, spec in comps.items():
+            if name in tables:
+                comps[name] = replace(spec, parameters=v.parameters(spec, tables[name]))
+    if v.problems:
+        raise ScenarioError(scenario.source, v.problems)
+    return replace(scenario, components=comps)

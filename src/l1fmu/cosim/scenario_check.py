@@ -22,7 +22,7 @@ from .assembly import dependency_graph
 from .master import REAL_TYPES, feedthrough_loop, loop_message, variable_namer
 from .scenario_model import ComponentSpec, Scenario
 from .slave import Port, ports_of, resolve_ports
-from .tomlpos import KeyPath, positions
+from .tomlpos import Entry, KeyPath, positions
 from .transforms import CONNECTION_KEYS, combine, conversion, fmu_units, si_unit, split_names
 
 TOP_KEYS = {"title", "description", "connections", "experiment", "algorithm", "components",
@@ -50,10 +50,7 @@ class Validator:
 
     def __init__(self, source: str, text: str, base_dir: Path):
         self.source = source
-        self.where = positions(text) if text else {}
-        elements = Counter((path[:-1], entry.key.line) for path, entry in self.where.items()
-                           if path and isinstance(path[-1], int))
-        self.crowded = {key for key, n in elements.items() if n > 1}   # (array, line) pairs
+        self.text = text
         self.base_dir = base_dir
         self.problems: list[Problem] = []
         self.declared: list[str] = []    # every component name, valid or not
@@ -61,6 +58,19 @@ class Validator:
         self.attempted: set[tuple[str, str]] = set()
         self.maybe_fed: set[str] = set()  # components an unreadable connection may lead into
         self.transforms: dict[int, tuple[float, float]] = {}
+
+    @functools.cached_property
+    def where(self) -> dict[KeyPath, Entry]:
+        """The place of every key in the text: scanned at the first problem, as a valid
+        scenario needs none."""
+        return positions(self.text) if self.text else {}
+
+    @functools.cached_property
+    def crowded(self) -> set[tuple[KeyPath, int]]:
+        """(array, line) pairs of the arrays with more than one element on that line."""
+        elements = Counter((path[:-1], entry.key.line) for path, entry in self.where.items()
+                           if path and isinstance(path[-1], int))
+        return {key for key, n in elements.items() if n > 1}
 
     def problem(self, path: KeyPath, message: str) -> None:
         """Record a problem at a key path, placed at the most specific position known."""
@@ -169,6 +179,42 @@ class Validator:
             out[name] = ComponentSpec(name, ctype, fmu, params, multiple, ports, groups)
         return out
 
+    def parameters(self, spec: ComponentSpec, table: dict[str, Any]) -> dict[str, Any]:
+        """The parameters a ``[components.NAME.parameters]`` table gives the validated
+        component ``spec``, as it takes them; a problem for each value it refuses."""
+        path = ("components", spec.name)
+        if spec.fmu is None:
+            return self._type_parameters(spec.component_type, table, path)
+        self._fmu_parameters(spec.ports, spec.groups, table, path)
+        return table
+
+    def _type_parameters(self, ctype: str, params: dict[str, Any], path: KeyPath
+                         ) -> dict[str, Any]:
+        """``parameters`` of an l1fmu component type (``path``: the component's table)."""
+        # sub-tables per controller type and nominal = <set> (components.controllers)
+        params, places, found = scenario_parameters(ctype, params)
+        for key, message in found:
+            self.problem(path + ("parameters",) + key, message)
+        # each refused value and each inconsistency, at the key of the parameter at fault
+        for pname, message in components.get(ctype)().parameter_problems(params):
+            self.problem(path + ("parameters",) + places.get(pname, ()), message)
+        return params
+
+    def _fmu_parameters(self, ports: dict[str, Port], groups: dict[str, list[str]],
+                        params: dict[str, Any], path: KeyPath) -> None:
+        """``parameters`` of an FMU file component (``path``: the component's table)."""
+        for pname in params:
+            try:
+                named = resolve_ports(ports, groups, pname)
+            except KeyError:
+                self.problem(path + ("parameters", pname), f"the FMU has no variable '{pname}'")
+                continue
+            if any(p.causality not in ("parameter", "input") for p in named):
+                self.problem(path + ("parameters", pname),
+                             f"'{pname}' is an {named[0].causality}, not a parameter or input")
+                continue
+            self._fmu_values(named, params[pname], path + ("parameters", pname))
+
     def _component_ports(self, spec, params, path):
         has_type, has_fmu = "type" in spec, "fmu" in spec
         if has_type == has_fmu:
@@ -181,13 +227,7 @@ class Validator:
             except KeyError as exc:
                 self.problem(path + ("type",), exc.args[0])
                 return None
-            # sub-tables per controller type and nominal = <set> (components.controllers)
-            params, places, found = scenario_parameters(str(spec["type"]), params)
-            for key, message in found:
-                self.problem(path + ("parameters",) + key, message)
-            # each refused value and each inconsistency, at the key of the parameter at fault
-            for pname, message in cls().parameter_problems(params):
-                self.problem(path + ("parameters",) + places.get(pname, ()), message)
+            params = self._type_parameters(str(spec["type"]), params, path)
             # a class is hashable; mypy checks Component.__hash__, the instances' method
             ports, groups = _class_ports(cls)  # type: ignore[arg-type]
             return (str(spec["type"]), None, dict(ports), {k: list(v) for k, v in groups.items()},
@@ -202,17 +242,7 @@ class Validator:
         except L1fmuError as exc:
             self.problem(path + ("fmu",), str(exc))
             return None
-        for pname in params:
-            try:
-                named = resolve_ports(ports, groups, pname)
-            except KeyError:
-                self.problem(path + ("parameters", pname), f"the FMU has no variable '{pname}'")
-                continue
-            if any(p.causality not in ("parameter", "input") for p in named):
-                self.problem(path + ("parameters", pname),
-                             f"'{pname}' is an {named[0].causality}, not a parameter or input")
-                continue
-            self._fmu_values(named, params[pname], path + ("parameters", pname))
+        self._fmu_parameters(ports, groups, params, path)
         return None, fmu, ports, groups, params
 
     def _fmu_values(self, ports: list[Port], value: Any, path: KeyPath) -> None:

@@ -245,12 +245,10 @@ def _normalise(value: Any, vtype: str) -> Any:
     return value
 
 
-def _check(scenario, varies: Sequence[Vary], data: dict, text: str, source: str,
-           base_dir: Path) -> tuple[list[Vary], list[Problem]]:
+def _check(scenario, varies: Sequence[Vary], data: dict, text: str
+           ) -> tuple[list[Vary], list[Problem]]:
     """Check every varied name (and every grid value) against the scenario. Returns the
     variations that passed, with grid values in the parameters' types, and every problem."""
-    from ..cosim.scenario import parse_scenario
-
     problems: list[Problem] = []
     out: list[Vary] = []
     seen: dict[tuple[str, tuple[str, ...]], str] = {}  # (component, elements) -> --vary name
@@ -305,7 +303,7 @@ def _check(scenario, varies: Sequence[Vary], data: dict, text: str, source: str,
         bad = False
         for value in values:
             try:
-                parse_scenario(apply_parameters(data, {v.name: value}), source, text, base_dir)
+                varied_scenario(scenario, data, {v.name: value}, text)
             except ScenarioError as exc:
                 for p in exc.problems:
                     problems.append(Problem(place, f"value {value!r}: {p}"))
@@ -336,6 +334,23 @@ def apply_parameters(data: dict, parameters: dict[str, Any]) -> dict:
         params.pop(param, None)
         params[param] = value
     return data
+
+
+def varied_scenario(scenario, data: dict, parameters: dict[str, Any], text: str = ""):
+    """The scenario of a run: ``scenario`` (validated from ``data``, the dict of ``text``)
+    with the run's values, as ``parse_scenario`` gives it for ``apply_parameters(data,
+    parameters)``; only the varied components are checked again (``with_parameters``).
+
+    Raises
+    ------
+    l1fmu.errors.ScenarioError
+        For each value a component refuses, as ``parse_scenario`` lists it.
+    """
+    from ..cosim.scenario import with_parameters
+
+    applied = apply_parameters(data, parameters)["components"]
+    varied = dict.fromkeys(name.partition(".")[0] for name in parameters)
+    return with_parameters(scenario, {c: applied[c]["parameters"] for c in varied}, text)
 
 
 def run_id(text: str, parameters: dict[str, Any]) -> str:
@@ -392,8 +407,7 @@ def make_plan(scenario: str | Path, varies: Sequence[Vary | str], samples: int |
     text = path.read_text()
     data = tomllib.loads(text)
     base_dir = path.parent.resolve()
-    checked, found = _check(base, [v for v in parsed if v.name not in dupes], data, text,
-                            str(path), base_dir)
+    checked, found = _check(base, [v for v in parsed if v.name not in dupes], data, text)
     if problems or found:
         raise ScenarioError(str(path), problems + found)
     grid = [v for v in checked if not v.random]

@@ -24,6 +24,7 @@ open (their extraction folders would stay behind).
 from __future__ import annotations
 
 import atexit
+import functools
 import threading
 import time
 import traceback
@@ -194,12 +195,10 @@ def execute(task: dict[str, Any]) -> dict[str, Any]:
     """Run one sweep run; returns its record (see ``l1fmu.sweep.runner`` for the fields)."""
     from ..cosim.master import SimulationFailed
     from ..cosim.assembly import build_master
-    from ..cosim.scenario import parse_scenario
-    from ..cosim.tomlpos import tomllib
     from ..errors import L1fmuError, ScenarioError
     from ..metrics.evaluate import evaluate
     from ..violations import stopped_by_violation, summary_lines, violations
-    from .spec import apply_parameters
+    from .spec import varied_scenario
 
     t0, c0 = time.perf_counter(), time.thread_time()
     timeout = task.get("timeout")
@@ -233,8 +232,8 @@ def execute(task: dict[str, Any]) -> dict[str, Any]:
         if missing:
             raise FileNotFoundError("FMU file(s) not found on this worker (workers must see the "
                                     f"client's files): {', '.join(missing)}")
-        data = apply_parameters(tomllib.loads(task["text"]), task["parameters"])
-        scenario = parse_scenario(data, task["source"], task["text"], Path(task["base_dir"]))
+        base, data = _parsed(task["text"], task["source"], task["base_dir"])
+        scenario = varied_scenario(base, data, task["parameters"], task["text"])
         if pool is not None:
             before = pool.reused
             # FMU paths come from the client, where ensure_fmus ran once for the sweep
@@ -284,6 +283,17 @@ def execute(task: dict[str, Any]) -> dict[str, Any]:
     record["wall_time"] = time.perf_counter() - t0
     record["cpu_time"] = time.thread_time() - c0
     return record
+
+
+@functools.lru_cache(maxsize=4)
+def _parsed(text: str, source: str, base_dir: str) -> tuple[Any, dict[str, Any]]:
+    """The validated scenario of a sweep and its dict, parsed once per worker process (every
+    run of the sweep shares them, unchanged: ``varied_scenario`` makes each run's copy)."""
+    from ..cosim.scenario import parse_scenario
+    from ..cosim.tomlpos import tomllib
+
+    data = tomllib.loads(text)
+    return parse_scenario(data, source, text, Path(base_dir)), data
 
 
 def _worker_name() -> str | None:
