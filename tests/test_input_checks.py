@@ -96,14 +96,19 @@ def test_the_console_script_reports_a_list_for_an_integer_without_a_traceback(tm
 
 
 def test_construction_lists_every_problem_at_once():
+    """Each problem with the parameter at fault, as a list (nothing splits a message); the
+    construction's error lists the same problems."""
+    parameters = {"proj_eps": "x", "gain": 1.0, "A_m": [0.5], "omega_min": [3.0]}
+    problems = components.get("l1_1dof")().parameter_problems(parameters)
+    assert [name for name, _ in problems] == ["proj_eps", "gain", "A_m", "omega_min"]
+    messages = [message for _, message in problems]
+    assert messages[0].startswith("'proj_eps' expects a number")
+    assert messages[1].startswith("unknown variable 'gain'")
+    assert messages[2] == "'A_m' = 0.5 is above its maximum -1e-09"
+    assert messages[3] == "'omega_min[1]' = 3 must be below 'omega_max[1]' = 2"
     with pytest.raises(ParameterError) as info:
-        components.create("l1_1dof", proj_eps="x", gain=1.0, A_m=[0.5], omega_min=[3.0])
-    problems = str(info.value).split(": ", 1)[1].split("; ")
-    assert len(problems) == 4, problems
-    assert problems[0].startswith("'proj_eps' expects a number")
-    assert problems[1].startswith("unknown variable 'gain'")
-    assert problems[2] == "'A_m' = 0.5 is above its maximum -1e-09"
-    assert any("'omega_min[1]' = 3 must be below 'omega_max[1]' = 2" in p for p in problems)
+        components.create("l1_1dof", **parameters)
+    assert str(info.value) == "l1_1dof: " + "; ".join(messages)
 
 
 def test_an_inconsistency_with_a_refused_value_is_not_reported():
