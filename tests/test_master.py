@@ -7,10 +7,11 @@ import signal
 import numpy as np
 import pytest
 
+from l1fmu.cosim.assembly import build_master
 from l1fmu.cosim.master import Event, Master, event_step
 from l1fmu.cosim.ordering import Connection, Dependencies, dependency_order
 from l1fmu.cosim.recording import Recording
-from l1fmu.cosim.scenario import build_master, parse_scenario
+from l1fmu.cosim.scenario import parse_scenario
 from l1fmu.cosim.slave import Port, Slave
 from l1fmu.errors import SlaveError
 from l1fmu.cosim.master import SimulationFailed
@@ -227,7 +228,7 @@ def test_in_process_slaves_reset_for_another_run_give_the_bits_of_new_ones():
     tunable parameter (``dist.bias[1]``) that the scenario does not set."""
     from test_steploop import disturbed_scenario
 
-    from l1fmu.cosim.scenario import create_slave
+    from l1fmu.cosim.assembly import create_slave
 
     data = disturbed_scenario("gauss-seidel", stop=0.6)
     data["events"] = [{"time": 0.3, "variable": "dist.bias[1]", "action": "override",

@@ -7,9 +7,11 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from collections.abc import Callable
 
+from .cosim.assembly import build_master
 from .cosim.master import SimulationFailed
 from .cosim.recording import Result
-from .cosim.scenario import Scenario, build_master, load_scenario
+from .cosim.scenario import load_scenario
+from .cosim.scenario_model import Scenario
 from .cosim.ssp_read import read_ssp
 from .fmi.folder import ensure_fmus
 from .interrupts import SIGNALS, Interrupted, deferred_signals
