@@ -15,10 +15,12 @@ Measured, each as real-time factor (simulated seconds per wall second) over ``--
 
 The issue's targets: the scenario FMU within 1.2x of the in-process engine at a 10 ms host
 step, and faster than the container at every step. Wall times include instantiation and
-initialisation. Every configuration runs once per round, ``--repeat`` rounds one after the
-other, and the best of each is printed, so a slow spell of the machine does not fall on one
-side only. Run with ``python benchmarks/bench_scenario_fmu.py [--stop SECONDS] [--repeat N]``;
-on a loaded machine label the figures "measured under load".
+initialisation. Every configuration runs once per round (the scenario FMU and the container
+back to back at each host step), ``--repeat`` rounds one after the other; the best of each is
+printed, and each target as the median of the rounds' own ratios, so a slow spell of the
+machine does not fall on one side only. Run with
+``python benchmarks/bench_scenario_fmu.py [--stop SECONDS] [--repeat N]``; on a loaded machine
+label the figures "measured under load".
 """
 
 from __future__ import annotations
@@ -26,6 +28,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import json
+import statistics
 import tempfile
 import time
 import zipfile
@@ -170,48 +173,54 @@ def _patch_types(fmu: Path) -> None:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--stop", type=float, default=100.0, help="simulated seconds")
-    parser.add_argument("--repeat", type=int, default=3,
-                        help="rounds; each runs every configuration once, the best is kept")
+    parser.add_argument("--repeat", type=int, default=5,
+                        help="rounds; each runs every configuration once")
     args = parser.parse_args()
     hosts = [(f"{h * 1000:g} ms, {'arrays' if arrays else 'fmpy lists'}", h, arrays)
              for arrays in (False, True) for h in (1e-3, 1e-2)]
+    inproc, fmi = "l1fmu run, in-process engine", "l1fmu run, FMU engine"
     with tempfile.TemporaryDirectory() as tmp:
         folder = Path(tmp)
         export(["reference_6", "rov", "blf_6dof"], folder)
         fmu = export_scenario(SCENARIO, folder)
         mid = read_model_description(str(fmu)).coSimulation.modelIdentifier
-        runs = {"l1fmu run, in-process engine": lambda: master_rtf("direct", args.stop, folder),
-                "l1fmu run, FMU engine": lambda: master_rtf("fmi", args.stop, folder)}
-        for label, h, arrays in hosts:
-            runs[f"scenario FMU, host step {label}"] = \
-                lambda h=h, arrays=arrays: host_rtf(fmu, mid, args.stop, h, arrays)
+        runs = {inproc: lambda: master_rtf("direct", args.stop, folder),
+                fmi: lambda: master_rtf("fmi", args.stop, folder)}
         try:
             container = build_container(folder, folder)
-            for label, h, arrays in hosts:
-                runs[f"fmpy container, host step {label}"] = lambda h=h, arrays=arrays: \
-                    host_rtf(container, "container_fmu", args.stop, h, arrays)
         except Exception as exc:  # the container is fmpy's: report how it fails
             print(f"fmpy container: failed: {type(exc).__name__}: {exc}")
+            container = None
+        for label, h, arrays in hosts:   # each pair back to back: a slow spell hits both
+            runs[f"scenario FMU, host step {label}"] = \
+                lambda h=h, arrays=arrays: host_rtf(fmu, mid, args.stop, h, arrays)
+            if container is not None:
+                runs[f"fmpy container, host step {label}"] = lambda h=h, arrays=arrays: \
+                    host_rtf(container, "container_fmu", args.stop, h, arrays)
         lists_us, arrays_us, n_outputs = get_real_cost(fmu, mid)
-        best = {label: 0.0 for label in runs}
-        for _ in range(args.repeat):   # interleaved, so a slow spell of the machine hits all
+        samples: dict[str, list[float]] = {label: [] for label in runs}
+        for _ in range(args.repeat):
             for label, run in runs.items():
-                best[label] = max(best[label], run())
+                samples[label].append(run())
     print(f"\n{args.stop:g} s of the x/y mission; real-time factor, best of {args.repeat} "
           "interleaved rounds (higher is faster)")
-    for label, rtf in best.items():
-        print(f"  {label:48s} {rtf:8.1f}x")
+    for label, rtfs in samples.items():
+        print(f"  {label:48s} {max(rtfs):8.1f}x")
     print(f"\none fmi2GetReal of the scenario FMU's {n_outputs} outputs: "
           f"{lists_us:.1f} us through fmpy's getReal, {arrays_us:.1f} us on arrays made once")
-    print("\ntargets: in-process / scenario FMU at 10 ms (at most 1.2); scenario FMU / "
-          "container (above 1)")
+    print("\ntargets, as the median (lowest-highest) of the rounds' own ratios: scenario FMU / "
+          "container (above 1); in-process / scenario FMU at 10 ms (at most 1.2)")
+
+    def ratio(top: str, bottom: str) -> str:
+        values = sorted(a / b for a, b in zip(samples[top], samples[bottom]))
+        return f"{statistics.median(values):.2f} ({values[0]:.2f}-{values[-1]:.2f})"
+
     for label, _, _ in hosts:
-        ours, theirs = best[f"scenario FMU, host step {label}"], \
-            best.get(f"fmpy container, host step {label}")
+        ours, theirs = f"scenario FMU, host step {label}", f"fmpy container, host step {label}"
         line = f"  host step {label:18s} vs container " + \
-            (f"{ours / theirs:.2f}" if theirs else "-")
+            (ratio(ours, theirs) if theirs in samples else "-")
         if label.startswith("10 ms"):
-            line += f", in-process / scenario FMU {best['l1fmu run, in-process engine'] / ours:.2f}"
+            line += f", in-process / scenario FMU {ratio(inproc, ours)}"
         print(line)
 
 
