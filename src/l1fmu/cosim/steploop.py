@@ -76,7 +76,8 @@ class Stop(ctypes.Structure):
 
 
 _LIBRARY: list = []
-"""The loaded library (or None where it cannot be built), once per process."""
+"""The loaded library (a ``ctypes.CDLL``, or None where it cannot be built), once per
+process."""
 _FMI3: list = []
 """The loaded library for FMI 3.0 slaves (``fmi3_functions``), once per process."""
 _KERNEL: list = []
@@ -89,21 +90,22 @@ def library():
         return None
     if not _LIBRARY:
         _LIBRARY.append(_load())
-    return _LIBRARY[0]
+    return None if _LIBRARY[0] is None else _LIBRARY[0].l1fmu_steps
 
 
 def _load():
+    """The compiled library with ``l1fmu_steps``'s signature set, or None (said once)."""
     try:
         path = _build()
     except (OSError, subprocess.CalledProcessError) as exc:
         print(f"note: the master's compiled loop is not available ({exc}); using its Python "
               "loop", file=sys.stderr)
         return None
-    fn = ctypes.CDLL(str(path)).l1fmu_steps
-    fn.argtypes = [ctypes.POINTER(Plan), ctypes.c_int64, ctypes.c_int64, ctypes.c_int64,
-                   ctypes.POINTER(Stop)]
-    fn.restype = ctypes.c_int64
-    return fn
+    lib = ctypes.CDLL(str(path))
+    lib.l1fmu_steps.argtypes = [ctypes.POINTER(Plan), ctypes.c_int64, ctypes.c_int64,
+                                ctypes.c_int64, ctypes.POINTER(Stop)]
+    lib.l1fmu_steps.restype = ctypes.c_int64
+    return lib
 
 
 class Fmi3Slave(ctypes.Structure):
@@ -185,7 +187,7 @@ def _own_functions() -> tuple[int, int, int, int] | None:
     if library() is None:
         return None
     if not _KERNEL:
-        lib = ctypes.CDLL(str(_build()))
+        lib = _LIBRARY[0]   # loaded by library()
         _KERNEL.append(tuple(ctypes.cast(fn, ctypes.c_void_p).value for fn in (
             lib.l1fmu_kernel_set_real, lib.l1fmu_kernel_get_real, lib.l1fmu_kernel_do_step,
             lib.l1fmu_handoff_step)))
