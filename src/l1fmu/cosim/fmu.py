@@ -777,6 +777,13 @@ class FmuSlave(Slave):
         canSerializeFMUstate."""
         return has_fmu_state(self.md)
 
+    def _require_state(self, call: str) -> None:
+        """Raise the ``SlaveError`` of ``call`` where the FMU offers no serializable state."""
+        if not self.has_state():
+            raise SlaveError(self.name, call, self._time, "not offered",
+                             "  the FMU does not declare canGetAndSetFMUstate and "
+                             "canSerializeFMUstate (FMI 2.0)")
+
     def get_state(self) -> object:
         """The FMU's serialized state (``fmi2GetFMUstate``, ``fmi2SerializeFMUstate``; the
         FMU's copy freed again) with the slave's time and life-cycle flag (picklable).
@@ -786,10 +793,7 @@ class FmuSlave(Slave):
         SlaveError
             When the FMU does not declare serializable state, or a call fails.
         """
-        if not self.has_state():
-            raise SlaveError(self.name, "fmi2GetFMUstate", self._time, "not offered",
-                             "  the FMU does not declare canGetAndSetFMUstate and "
-                             "canSerializeFMUstate (FMI 2.0)")
+        self._require_state("fmi2GetFMUstate")
         f = self._functions()
         state, size = fmi2FMUstate(), ctypes.c_size_t()
         self._check(f["fmi2GetFMUstate"](self._instance, ctypes.byref(state)), "fmi2GetFMUstate")
@@ -813,10 +817,7 @@ class FmuSlave(Slave):
             As ``get_state``.
         """
         data, time, initialized = cast(tuple, state)
-        if not self.has_state():
-            raise SlaveError(self.name, "fmi2SetFMUstate", self._time, "not offered",
-                             "  the FMU does not declare canGetAndSetFMUstate and "
-                             "canSerializeFMUstate (FMI 2.0)")
+        self._require_state("fmi2SetFMUstate")
         f = self._functions()
         handle = fmi2FMUstate()
         buffer = (fmi2Byte * len(data)).from_buffer_copy(data)
