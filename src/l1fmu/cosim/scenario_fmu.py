@@ -32,13 +32,14 @@ While the FMU runs, its native layer serves fmi2GetReal of the outputs from the 
 and fmi2DoStep through the master's compiled loop (``Master.handoff``), both without Python;
 a doStep the C side does not decide (an event or a refusal ahead, a failure to report) goes to
 ``do_step`` here. Where the master steps in Python, only fmi2GetReal is served so
-(``forward_step``).
+(``forward_kernel``).
 """
 
 from __future__ import annotations
 
 import ctypes
 import dataclasses
+import functools
 import hashlib
 import json
 import math
@@ -47,7 +48,7 @@ import uuid
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass
 from pathlib import Path
-from typing import ClassVar
+from typing import TYPE_CHECKING, ClassVar
 
 import numpy as np
 from numba import cfunc
@@ -68,17 +69,27 @@ from .ordering import REAL_TYPES
 from .scenario import load_scenario
 from .scenario_model import Scenario
 
+if TYPE_CHECKING:
+    from numba.core.ccallback import CFunc
+
 SCENARIO_FILE = "l1fmu_scenario.toml"
 """The scenario inside the FMU's ``resources/``, in canonical form."""
 INNER_FOLDER = "l1fmu_inner"
 """Folder of ``resources/`` with the third-party FMUs of the scenario."""
 
 
-@cfunc(KERNEL_SIGNATURE, **KERNEL_OPTIONS)
 def forward_step(t, h, values, n_values, x, n_x, p, n_p):
     """The scenario FMU's kernel for the native layer where the master has no compiled loop:
     every doStep goes to Python, fmi2GetReal of the outputs is served from the values."""
     return STATUS_NEEDS_PREPARATION
+
+
+@functools.cache
+def forward_kernel() -> CFunc:
+    """``forward_step`` as a C callback, made on first need (only where the master has no
+    compiled loop): making it takes about 0.45 s even from numba's cache, which every scenario
+    FMU's start would otherwise pay. The cache keeps it alive for the layer's pointer."""
+    return cfunc(KERNEL_SIGNATURE, **KERNEL_OPTIONS)(forward_step)
 
 
 @dataclass(frozen=True)
@@ -321,7 +332,8 @@ class ScenarioSlave(StateBytes, Fmi2Slave):
                                  np.array(self._outputs, dtype=np.int64))
         step = steploop.handoff_step()
         if address is None or step is None:
-            self._plane.register((self._values, self._empty, self._empty), forward_step.address)
+            self._plane.register((self._values, self._empty, self._empty),
+                                 forward_kernel().address)
         else:  # the layer passes x to the kernel: here the handoff, not a state vector
             self._handoff = np.ctypeslib.as_array(
                 (ctypes.c_uint8 * ctypes.sizeof(steploop.Handoff)).from_address(address))
