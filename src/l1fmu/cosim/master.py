@@ -301,7 +301,6 @@ class Master:
         self._row = self._done = self._k = self._ev = 0
         self._loop: steploop.NativeLoop | None = None
         self._handoff: steploop.Handoff | None = None
-        self._handoff_keep: tuple = ()
 
     def _reached_time(self) -> float | None:
         """Time of the last recorded communication point (s), None before the first."""
@@ -416,15 +415,7 @@ class Master:
         if self._loop is None:
             return None
         names = self.recording.names
-        sources = np.ascontiguousarray(
-            self._loop.record_source[[names.index(n) for n in publish]], dtype=np.int64)
-        targets = np.ascontiguousarray(positions, dtype=np.int64)
-        pointer = ctypes.POINTER(ctypes.c_int64)
-        self._handoff = steploop.Handoff(
-            plan=ctypes.addressof(self._loop.plan), stop=ctypes.addressof(self._loop.stop),
-            tolerance=TIME_TOLERANCE, publish_from=sources.ctypes.data_as(pointer),
-            publish_to=targets.ctypes.data_as(pointer), n_publish=len(publish))
-        self._handoff_keep = (sources, targets)
+        self._handoff = self._loop.handoff([names.index(n) for n in publish], positions)
         self._lend()
         return ctypes.addressof(self._handoff)
 

@@ -24,6 +24,7 @@ from pathlib import Path
 import numpy as np
 
 from ..paths import write_atomically
+from ..timegrid import TIME_TOLERANCE
 
 LOOP_VARIABLE = "L1FMU_MASTER_LOOP"
 """Environment variable: ``python`` keeps the Master's Python loop."""
@@ -292,8 +293,7 @@ class NativeLoop:
         order = np.ascontiguousarray(master.order, dtype=np.int64)
         record_source = np.array([base[i] + s for i, slots in master._record_plan for s in slots],
                                  dtype=np.int64)
-        self.record_source = record_source
-        """Per recorded column: its index in the master's outputs array."""
+        self._record_source = record_source
         full_source = np.ascontiguousarray(record_source[full_cols], dtype=np.int64)
         self._keep += [plans, order, record_source, full_source, outputs]
         self.plan = Plan(n, plans, _ptr(order, _PI), int(master.algorithm == "jacobi"),
@@ -302,6 +302,17 @@ class NativeLoop:
                          len(record_source), _ptr(record_source, _PI), _ptr(data, _PD),
                          int(master.time_calls))
         self.stop = Stop()
+        self._handoff_arrays: tuple = ()
+
+    def handoff(self, columns: list[int], positions: np.ndarray) -> Handoff:
+        """A ``Handoff`` of this plan (step, row and limit still to be written) that publishes
+        the recorded ``columns`` into the caller's values at ``positions``."""
+        sources = np.ascontiguousarray(self._record_source[columns], dtype=np.int64)
+        targets = np.ascontiguousarray(positions, dtype=np.int64)
+        self._handoff_arrays = (sources, targets)   # alive as long as the newest handoff
+        return Handoff(plan=ctypes.addressof(self.plan), stop=ctypes.addressof(self.stop),
+                       tolerance=TIME_TOLERANCE, publish_from=_ptr(sources, _PI),
+                       publish_to=_ptr(targets, _PI), n_publish=len(columns))
 
     def sync_events(self, overrides: list[dict], biases: list[dict]) -> None:
         """Copy the Master's current overrides and biases (input position → value) in."""
