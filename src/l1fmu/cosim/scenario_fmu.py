@@ -283,6 +283,7 @@ class ScenarioSlave(StateBytes, Fmi2Slave):
         self.scenario = load_scenario(path)
         self.variables = interface(self.scenario)
         self.guid = scenario_guid(self.modelName, self.variables, self._text)
+        self._has_state = has_state(self.scenario)   # reads inner FMUs' descriptions: once
         self._values = np.array([v.start if v.type == "Real" else 0.0 for v in self.variables])
         self._typed = {vr: v.start for vr, v in enumerate(self.variables) if v.type != "Real"}
         self._outputs = [vr for vr, v in enumerate(self.variables) if v.causality == "output"]
@@ -528,7 +529,7 @@ class ScenarioSlave(StateBytes, Fmi2Slave):
 
     # ---- state --------------------------------------------------------------------------
     def _get_fmu_state(self):
-        if not has_state(self.scenario):
+        if not self._has_state:
             self._log_error("getFMUstate refused: an FMU inside offers no serializable state")
             return (None, b"")
         master = self._master.get_state() if self._master is not None and \
